@@ -1,0 +1,120 @@
+"""Plants of the paper, integrated with RK4 under a zero-order hold on the input.
+
+`LongitudinalVehicle` is Scenario 1 (adaptive cruise control); `Scenario2Plant`
+is the numerical system of Scenario 2. Both are pure: the caller supplies time,
+the input and the disturbance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from smlc_rover.settings import require
+
+State = tuple[float, ...]
+Derivative = Callable[[State, float, float], State]
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Scenario 1 parameters: mass m [kg], aerodynamic drag k_a [kg/m], engine lag tau [s]."""
+
+    mass: float = 9.0
+    drag: float = 0.26
+    tau: float = 0.1
+
+    def __post_init__(self) -> None:
+        require(self.mass > 0, "mass", "must be > 0 kg")
+        require(self.drag >= 0, "drag", "must be >= 0")
+        require(self.tau > 0, "tau", "must be > 0 s")
+
+
+def rk4_step(f: Derivative, x: State, u: float, d: float, h: float) -> State:
+    """One classical Runge-Kutta step of x' = f(x, u, d), u and d held over the step."""
+    k1 = f(x, u, d)
+    k2 = f(tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k1)), u, d)
+    k3 = f(tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k2)), u, d)
+    k4 = f(tuple(xi + h * ki for xi, ki in zip(x, k3)), u, d)
+    return tuple(
+        xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)
+    )
+
+
+class Plant:
+    """A chain-of-integrators plant x1' = x2, ..., xn' = f(x) + g u + d, stepped with RK4."""
+
+    order: int
+
+    def __init__(self, initial: State) -> None:
+        self.initial: State = tuple(float(v) for v in initial)
+        self.state: State = self.initial
+
+    def derivative(self, x: State, u: float, d: float) -> State:
+        """x' for state x, input u and disturbance d."""
+        raise NotImplementedError
+
+    def reset(self, initial: State | None = None) -> None:
+        """Return to the initial state (or a new one)."""
+        if initial is not None:
+            self.initial = tuple(float(v) for v in initial)
+        self.state = self.initial
+
+    def advance(
+        self, u: float, t: float, dt: float, disturbance: Callable[[float], float], substeps: int
+    ) -> None:
+        """Advance by dt with u held (zero-order hold) in `substeps` RK4 steps.
+
+        The disturbance is sampled at the midpoint of each substep.
+        """
+        h = dt / substeps
+        x = self.state
+        for i in range(substeps):
+            x = rk4_step(self.derivative, x, u, disturbance(t + (i + 0.5) * h), h)
+        self.state = x
+
+    def highest_derivative(self, u: float, d: float) -> float:
+        """The rate of the last state (jerk for the vehicle), for metrics."""
+        return self.derivative(self.state, u, d)[-1]
+
+
+class LongitudinalVehicle(Plant):
+    """Paper Scenario 1: position, speed, acceleration of a vehicle with engine lag and drag.
+
+    x3' = -2 (k_a/m) |x2| x3 - (1/tau)(x3 + (k_a/m) x2 |x2|) + u/(m tau) + d.
+    This is the paper's model with x2^2 written x2 |x2| so that drag opposes motion
+    in reverse too; for x2 >= 0 it is the paper's equation exactly.
+    """
+
+    order = 3
+
+    def __init__(self, params: VehicleParams, initial: State = (0.0, 0.0, 0.0)) -> None:
+        super().__init__(initial)
+        self.params = params
+
+    def derivative(self, x: State, u: float, d: float) -> State:
+        p = self.params
+        _, v, a = x
+        ka_m = p.drag / p.mass
+        jerk = (
+            -2.0 * ka_m * abs(v) * a
+            - (a + ka_m * v * abs(v)) / p.tau
+            + u / (p.mass * p.tau)
+            + d
+        )
+        return (v, a, jerk)
+
+
+class Scenario2Plant(Plant):
+    """Paper Scenario 2: x1' = x2, x2' = -2 x1 - x2 + exp(x1) + u + d."""
+
+    order = 2
+
+    def __init__(self, initial: State = (1.0, -1.0)) -> None:
+        super().__init__(initial)
+
+    def derivative(self, x: State, u: float, d: float) -> State:
+        x1, x2 = x
+        # exp is capped so that a diverging baseline controller cannot overflow the plant.
+        return (x2, -2.0 * x1 - x2 + math.exp(min(x1, 50.0)) + u + d)

@@ -1,0 +1,57 @@
+"""Plain data passed between the pure core's pieces: measurements, kinematics, errors, outputs."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+NAN = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """One sensor sample of a vehicle along its track; NaN marks a quantity not measured."""
+
+    position: float = NAN
+    speed: float = NAN
+    accel: float = NAN
+
+
+@dataclass(frozen=True, slots=True)
+class Kinematics:
+    """Estimated longitudinal state of a vehicle: position [m], speed [m/s], accel, jerk."""
+
+    position: float
+    speed: float
+    accel: float
+    jerk: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """What a controller computed in one step.
+
+    u is the unsaturated command in plant units, throttle the saturated command in
+    [-1, 1] (throttle * u_max is what the actuator applies). k, alpha and q are None
+    for controllers that do not have them.
+    """
+
+    s: float
+    u: float
+    u_c: float
+    u_n: float
+    throttle: float
+    saturated: bool
+    k: float | None = None
+    alpha: float | None = None
+    q: float | None = None
+
+
+def saturate(u: float, u_max: float) -> tuple[float, bool]:
+    """Throttle in [-1, 1] for command u with full scale u_max, and whether it clipped."""
+    throttle = u / u_max
+    if throttle > 1.0:
+        return 1.0, True
+    if throttle < -1.0:
+        return -1.0, True
+    return throttle, False
