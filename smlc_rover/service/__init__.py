@@ -1,0 +1,1 @@
+"""The controller service: its loop, states and failsafes, checkpoints, systemd notify."""

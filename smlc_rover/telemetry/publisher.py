@@ -1,0 +1,224 @@
+"""The service's Zenoh edge: samples and events out, liveliness, status and params queryables.
+
+The control loop only ever touches a bounded queue: `publish_sample` stamps the
+sample and does a non-blocking `put_nowait` (dropping, and counting, when full).
+One worker thread owns every data-plane Zenoh call: it encodes and puts samples
+and events, and answers queries. Queryable callbacks only enqueue the query, so
+they never block Zenoh's threads, and the provider callables run on the worker,
+one at a time, never concurrently with each other. If Zenoh cannot start, the
+object logs why and stays a no-op with `available = False`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import zenoh
+
+from smlc_rover.telemetry.keys import DEFAULT_PREFIX, vehicle_keys
+from smlc_rover.telemetry.schema import SCHEMA_VERSION, encode
+from smlc_rover.telemetry.zconfig import ConfigSource, load_config, peer_config
+
+log = logging.getLogger(__name__)
+
+Provider = Callable[[], Mapping[str, Any]]
+
+_STOP = object()
+_SAMPLE, _EVENT, _STATUS, _PARAMS = "sample", "event", "status", "params"
+
+
+class Telemetry:
+    """Publishes one vehicle's telemetry over Zenoh without ever blocking the caller."""
+
+    def __init__(self, prefix: str = DEFAULT_PREFIX, vehicle: str = "rover1", *,
+                 zenoh_config: ConfigSource = None, status: Provider | None = None,
+                 params: Provider | None = None, queue_size: int = 256,
+                 close_timeout: float = 1.0) -> None:
+        """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet."""
+        if queue_size < 1:
+            raise ValueError(f"telemetry queue_size must be >= 1, got {queue_size}")
+        self.keys = vehicle_keys(prefix, vehicle)
+        self.available = False
+        self.error: str | None = None
+        self.published = 0
+        self.dropped = 0
+        self.failures = 0
+        self._config_source = zenoh_config
+        self._providers: dict[str, Provider | None] = {_STATUS: status, _PARAMS: params}
+        self._close_timeout = close_timeout
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
+        self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
+        self._warned: set[str] = set()
+        self._session: zenoh.Session | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._declared: list[Any] = []
+        self._worker: threading.Thread | None = None
+        self._closed = False
+
+    def __enter__(self) -> Telemetry:
+        self.start()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def start(self) -> bool:
+        """Open the session and declare everything; on any failure log it and stay a no-op."""
+        if self._session is not None or self._closed:
+            return self.available
+        try:
+            self._session = zenoh.open(load_config(self._config_source, peer_config()))
+            self._declare(self._session)
+        except Exception as exc:  # any cause (file, port in use, ...) must not stop the service
+            self.error = f"{type(exc).__name__}: {exc}"
+            log.warning("Zenoh telemetry is disabled (the vehicle is still controlled): %s",
+                        self.error)
+            self._close_zenoh()
+            return False
+        self._worker = threading.Thread(target=self._run, name=f"telemetry-{self.keys.vehicle}",
+                                        daemon=True)
+        self._worker.start()
+        self.available = True
+        log.info("Zenoh telemetry on %s/*", self.keys.base)
+        return True
+
+    def _declare(self, session: zenoh.Session) -> None:
+        """Publishers (DROP, so no put ever waits), the liveliness token and both queryables."""
+        drop = zenoh.CongestionControl.DROP
+        json_encoding = zenoh.Encoding.APPLICATION_JSON
+        self._publishers[_SAMPLE] = session.declare_publisher(
+            self.keys.telemetry, encoding=json_encoding, congestion_control=drop,
+            priority=zenoh.Priority.DATA)
+        self._publishers[_EVENT] = session.declare_publisher(
+            self.keys.event, encoding=json_encoding, congestion_control=drop,
+            priority=zenoh.Priority.DATA_HIGH, express=True)
+        self._declared = [
+            *self._publishers.values(),
+            session.liveliness().declare_token(self.keys.alive),
+            session.declare_queryable(self.keys.status, self._enqueuer(_STATUS), complete=True),
+            session.declare_queryable(self.keys.params, self._enqueuer(_PARAMS), complete=True),
+        ]
+
+    def _enqueuer(self, kind: str) -> Callable[[zenoh.Query], None]:
+        """A queryable callback that hands the query to the worker and returns at once."""
+        def on_query(query: zenoh.Query) -> None:
+            if not self._offer((kind, query)):
+                self._warn_once(f"{kind} query", f"{kind} query dropped: telemetry queue is full")
+        return on_query
+
+    def _offer(self, item: tuple[str, Any]) -> bool:
+        """Queue `item` for the worker without waiting; False if the queue is full."""
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            return False
+        return True
+
+    def _publish(self, kind: str, data: Mapping[str, Any]) -> bool:
+        """Stamp and queue one payload of stream `kind`; count a drop if the queue is full."""
+        if not self.available:
+            return False
+        if self._offer((kind, self._stamp(kind, data))):
+            return True
+        self.dropped += 1
+        return False
+
+    def _stamp(self, kind: str, data: Mapping[str, Any]) -> dict[str, Any]:
+        """`data` after the header; seq counts every call, so queue drops show as gaps."""
+        seq = next(self._seq[kind])  # itertools.count is atomic under the GIL: any thread may call
+        return {"schema": SCHEMA_VERSION, "seq": seq, "vehicle": self.keys.vehicle, **data}
+
+    def publish_sample(self, sample: Mapping[str, Any]) -> bool:
+        """Queue one control-step sample (fields of SAMPLE_FIELDS); True if queued, never blocks."""
+        return self._publish(_SAMPLE, sample)
+
+    def publish_event(self, event: Mapping[str, Any]) -> bool:
+        """Queue an event (`kind` plus the fields of EVENT_KIND_FIELDS[kind]); never blocks."""
+        return self._publish(_EVENT, {"time": None, "wall_time": time.time(), **event})
+
+    def stats(self) -> dict[str, int]:
+        """Counters of this publisher: published, dropped (queue full), failures, queued now."""
+        return {"published": self.published, "dropped": self.dropped,
+                "failures": self.failures, "queued": self._queue.qsize()}
+
+    def _run(self) -> None:
+        """Worker: drain the queue until the stop marker; every data-plane Zenoh call is here."""
+        while (item := self._queue.get()) is not _STOP:
+            kind, data = item
+            try:
+                if kind in self._publishers:
+                    self._publishers[kind].put(encode(data))
+                    self.published += 1
+                else:
+                    self._answer(kind, data)
+            except Exception as exc:  # a Zenoh or provider fault must not kill the worker
+                self.failures += 1
+                self._warn_once(kind, f"telemetry {kind} failed (counted from now on): {exc!r}")
+
+    def _answer(self, kind: str, query: zenoh.Query) -> None:
+        """Reply to a status or params query with the provider's answer, then finalise it."""
+        key = self.keys.status if kind == _STATUS else self.keys.params
+        with query:
+            try:
+                body = self._reply_body(kind)
+            except Exception as exc:
+                query.reply_err(encode({"error": f"{kind} provider failed: {exc!r}"}))
+                raise
+            query.reply(key, encode(body), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+    def _reply_body(self, kind: str) -> dict[str, Any]:
+        """The provider's mapping plus the header (and, for status, the publisher's stats)."""
+        provider = self._providers[kind]
+        body: dict[str, Any] = dict(provider()) if provider is not None else {}
+        body.update(schema=SCHEMA_VERSION, vehicle=self.keys.vehicle)
+        if kind == _STATUS:
+            body["telemetry"] = self.stats()
+        return body
+
+    def _warn_once(self, kind: str, message: str) -> None:
+        """Log the first failure of each kind; later ones are only counted (100 Hz would flood)."""
+        if kind not in self._warned:
+            self._warned.add(kind)
+            log.warning(message)
+
+    def close(self) -> None:
+        """Flush the queue, undeclare everything and close the session, within close_timeout."""
+        if self._closed:
+            return
+        self._closed = True
+        self.available = False
+        deadline = time.monotonic() + self._close_timeout
+        if self._worker is not None:
+            try:
+                self._queue.put(_STOP, timeout=self._close_timeout / 2)
+            except queue.Full:
+                log.warning("telemetry worker is stuck; closing without flushing")
+            self._worker.join(max(0.0, deadline - time.monotonic()))
+        closer = threading.Thread(target=self._close_zenoh, name="telemetry-close", daemon=True)
+        closer.start()
+        closer.join(max(0.0, deadline - time.monotonic()))
+        if closer.is_alive():
+            log.warning("Zenoh session did not close within %.1f s; leaving it to exit",
+                        self._close_timeout)
+
+    def _close_zenoh(self) -> None:
+        """Undeclare the token, queryables and publishers, then close the session (best effort)."""
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except Exception as exc:
+                log.debug("undeclare failed: %r", exc)
+        self._declared = []
+        self._publishers = {}
+        if self._session is not None:
+            try:
+                self._session.close()
+            except Exception as exc:
+                log.debug("Zenoh session close failed: %r", exc)
+            self._session = None

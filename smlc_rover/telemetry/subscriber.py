@@ -1,0 +1,171 @@
+"""A telemetry consumer: decoded samples and events of one vehicle or all, liveliness, queries.
+
+Zenoh callbacks here only decode and append under a lock (no Zenoh calls, no
+waiting); readers take snapshots or drain. Payloads with an unknown schema or a
+bad field are not raised in Zenoh's thread: they are kept, with the reason, in
+`rejected`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from smlc_rover.telemetry.keys import (
+    DEFAULT_PREFIX,
+    WILDCARD_VEHICLE,
+    subscription_keys,
+    vehicle_keys,
+    vehicle_of,
+)
+from smlc_rover.telemetry.schema import SchemaError, decode_event, decode_reply, decode_sample
+from smlc_rover.telemetry.zconfig import ConfigSource, consumer_config, load_config
+
+Decoder = Callable[[bytes], dict[str, Any]]
+
+
+class QueryFailed(RuntimeError):
+    """A status or params query got no usable reply; the message names the key and why."""
+
+
+class TelemetrySubscriber:
+    """Collects one vehicle's (or every vehicle's, with `*`) telemetry and tracks liveliness."""
+
+    def __init__(self, zenoh_config: ConfigSource = None, vehicle: str = WILDCARD_VEHICLE,
+                 prefix: str = DEFAULT_PREFIX, *, max_items: int = 100_000) -> None:
+        """Open a session (default: a peer connecting to the service on loopback) and subscribe."""
+        self.keys = subscription_keys(prefix, vehicle)
+        self.rejected: deque[str] = deque(maxlen=1000)
+        self.liveliness_changes: list[tuple[str, bool]] = []
+        self._cond = threading.Condition()
+        self._samples: deque[dict[str, Any]] = deque(maxlen=max_items)
+        self._events: deque[dict[str, Any]] = deque(maxlen=max_items)
+        self._alive: set[str] = set()
+        self._session = zenoh.open(load_config(zenoh_config, consumer_config()))
+        try:
+            self._subscribers = [
+                self._session.declare_subscriber(
+                    self.keys.telemetry, self._collector(self._samples, decode_sample)),
+                self._session.declare_subscriber(
+                    self.keys.event, self._collector(self._events, decode_event)),
+                self._session.liveliness().declare_subscriber(
+                    self.keys.alive, self._on_liveliness, history=True),
+            ]
+        except Exception:
+            self._session.close()
+            raise
+
+    def __enter__(self) -> TelemetrySubscriber:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def _collector(self, store: deque[dict[str, Any]], decode: Decoder
+                   ) -> Callable[[zenoh.Sample], None]:
+        """A subscriber callback that decodes into `store`, or records why it could not."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                item = decode(sample.payload.to_bytes())
+            except SchemaError as exc:
+                with self._cond:
+                    self.rejected.append(f"{sample.key_expr}: {exc}")
+                return
+            with self._cond:
+                store.append(item)
+                self._cond.notify_all()
+        return on_sample
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        """Track a vehicle's token appearing (PUT) or disappearing (DELETE)."""
+        vehicle = vehicle_of(self.keys.prefix, str(sample.key_expr))
+        present = sample.kind == zenoh.SampleKind.PUT
+        with self._cond:
+            if present:
+                self._alive.add(vehicle)
+            else:
+                self._alive.discard(vehicle)
+            self.liveliness_changes.append((vehicle, present))
+            self._cond.notify_all()
+
+    def _snapshot(self, store: deque[dict[str, Any]], clear: bool) -> list[dict[str, Any]]:
+        """The items of `store`, oldest first, optionally removing them."""
+        with self._cond:
+            items = list(store)
+            if clear:
+                store.clear()
+            return items
+
+    def samples(self) -> list[dict[str, Any]]:
+        """A snapshot of the samples received so far (oldest first)."""
+        return self._snapshot(self._samples, clear=False)
+
+    def events(self) -> list[dict[str, Any]]:
+        """A snapshot of the events received so far (oldest first)."""
+        return self._snapshot(self._events, clear=False)
+
+    def take_samples(self) -> list[dict[str, Any]]:
+        """The samples received since the last take, removing them (for streaming consumers)."""
+        return self._snapshot(self._samples, clear=True)
+
+    def take_events(self) -> list[dict[str, Any]]:
+        """The events received since the last take, removing them."""
+        return self._snapshot(self._events, clear=True)
+
+    def alive(self) -> set[str]:
+        """Vehicles whose liveliness token is currently present."""
+        with self._cond:
+            return set(self._alive)
+
+    def wait_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Wait up to `timeout` s for `condition()` (evaluated under the lock); True if it held."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not condition():
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._cond.wait(remaining)
+            return True
+
+    def wait_samples(self, count: int, timeout: float) -> bool:
+        """Wait until at least `count` samples are held."""
+        return self.wait_until(lambda: len(self._samples) >= count, timeout)
+
+    def wait_alive(self, vehicle: str, present: bool = True, timeout: float = 5.0) -> bool:
+        """Wait until `vehicle`'s liveliness is `present` (or gone, with present=False)."""
+        return self.wait_until(lambda: (vehicle in self._alive) == present, timeout)
+
+    def query_status(self, vehicle: str, timeout: float = 2.0) -> dict[str, Any]:
+        """The vehicle's status reply (state, counters, version, config summary, telemetry)."""
+        return self._query(vehicle_keys(self.keys.prefix, vehicle).status, timeout)
+
+    def query_params(self, vehicle: str, timeout: float = 2.0) -> dict[str, Any]:
+        """The vehicle's learned controller parameters."""
+        return self._query(vehicle_keys(self.keys.prefix, vehicle).params, timeout)
+
+    def _query(self, key: str, timeout: float) -> dict[str, Any]:
+        """The first valid reply to a get on `key`, or QueryFailed naming the key."""
+        problems: list[str] = []
+        for reply in self._session.get(key, timeout=timeout):
+            if reply.ok is None:
+                problems.append(reply.err.payload.to_string())
+                continue
+            try:
+                return decode_reply(reply.ok.payload.to_bytes())
+            except SchemaError as exc:
+                problems.append(str(exc))
+        why = "; ".join(problems) or f"no reply within {timeout} s"
+        raise QueryFailed(f"query {key}: {why}")
+
+    def close(self) -> None:
+        """Undeclare the subscribers and close the session."""
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._subscribers = []
+        self._session.close()
