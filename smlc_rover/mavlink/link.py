@@ -1,0 +1,304 @@
+"""VehicleLink: the typed facade the service loop calls, over one pymavlink connection.
+
+Nothing here blocks except `wait_heartbeat`: `poll` drains what has arrived, rate
+requests are resent from `poll` until acknowledged, sends never wait. Hostile input
+(random bytes, truncated frames, bad CRC, unknown ids, bad or missing signatures,
+MAVLink 1 frames, other system ids) is dropped and counted, never raised.
+
+Checked in ArduPilot's sources: MANUAL_CONTROL and RC_CHANNELS_OVERRIDE are accepted only
+from the GCS system id (SYSID_MYGCS, default 255; MAV_GCS_SYSID with an optional range
+MAV_GCS_SYSID_HI on recent versions, libraries/GCS_MAVLink/GCS.cpp) and MANUAL_CONTROL
+only with target = the vehicle's own system id; both count as a GCS heartbeat for the
+failsafe (GCS_MAVLINK handle_manual_control / handle_rc_channels_override, Rover's
+GCS_Mavlink.cpp). Overrides expire after RC_OVERRIDE_TIME (default 3 s, 0 disables
+overrides, -1 never expires; libraries/RC_Channel/RC_Channels_VarInfo.h). ArduPilot
+switches a MAVLink2-configured port to sending MAVLink 2 once it receives MAVLink 2
+(GCS_MAVLINK::packetReceived), so our own MAVLink 2 heartbeat upgrades the link.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink import mavutil
+
+from smlc_rover.mavlink.commands import (
+    INT16_MAX,
+    manual_control_z,
+    rc_override_channels,
+    rc_pwm,
+)
+from smlc_rover.mavlink.config import MavlinkSettings
+from smlc_rover.mavlink.connection import open_connection
+from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
+from smlc_rover.mavlink.messages import Decoder, Invalid, Sample, VehicleStatus
+
+mavlink = mavutil.mavlink
+log = logging.getLogger(__name__)
+
+Event = Sample | IntervalResult
+_READ_CHUNK = 4096
+_SIGNATURE_REASON = "Invalid signature"
+
+
+@dataclass(frozen=True, slots=True)
+class LinkCounters:
+    """A snapshot of what the link has seen and sent since it opened."""
+
+    received: dict[str, int]
+    sent: dict[str, int]
+    foreign: dict[int, int]
+    ignored: dict[str, int]
+    bad_data: int
+    signing_rejected: int
+    mavlink1_dropped: int
+    unknown_messages: int
+    invalid_samples: int
+    stray_acks: int
+    nonfinite_throttle: int
+    receive_errors: int
+    send_errors: int
+
+    @property
+    def foreign_total(self) -> int:
+        """Messages from system ids that are neither the vehicle nor the lead."""
+        return sum(self.foreign.values())
+
+
+class VehicleLink:
+    """One MAVLink connection to the vehicle's autopilot (and the lead system, if any)."""
+
+    def __init__(self, settings: MavlinkSettings, connection: Any, datagram: bool,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._s = settings
+        self._conn = connection
+        self._datagram = datagram
+        self._clock = clock
+        self._decoder = Decoder(settings)
+        self._intervals = IntervalRequests(settings.command_timeout, settings.command_retries)
+        self._accepted = {settings.vehicle_system} | (
+            {settings.lead_system} if settings.lead_system is not None else set())
+        self._received: Counter[str] = Counter()
+        self._sent: Counter[str] = Counter()
+        self._foreign: Counter[int] = Counter()
+        self._errors: Counter[str] = Counter()
+
+    @classmethod
+    def open(cls, settings: MavlinkSettings,
+             clock: Callable[[], float] = time.monotonic) -> VehicleLink:
+        """Open the configured endpoint (MAVLink 2, signed if a key file is configured)."""
+        connection, datagram = open_connection(settings)
+        return cls(settings, connection, datagram, clock)
+
+    def close(self) -> None:
+        """Close the connection (does not touch the throttle: release it first)."""
+        self._conn.close()
+
+    def __enter__(self) -> VehicleLink:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    @property
+    def counters(self) -> LinkCounters:
+        """Counts of received, sent, dropped and rejected traffic."""
+        e = self._errors
+        return LinkCounters(
+            received=dict(self._received), sent=dict(self._sent), foreign=dict(self._foreign),
+            ignored=dict(self._decoder.ignored), bad_data=e["bad_data"],
+            signing_rejected=e["signing_rejected"], mavlink1_dropped=e["mavlink1"],
+            unknown_messages=e["unknown"], invalid_samples=e["invalid"],
+            stray_acks=e["stray_ack"], nonfinite_throttle=e["nonfinite_throttle"],
+            receive_errors=e["receive"], send_errors=e["send"],
+        )
+
+    @property
+    def pending_intervals(self) -> int:
+        """Rate requests not yet acknowledged (queued or in flight)."""
+        return len(self._intervals)
+
+    # ---- sending ---------------------------------------------------------------------
+
+    def _send(self, msg: Any) -> None:
+        """Send one message; transport errors are counted, never raised."""
+        try:
+            self._conn.mav.send(msg)
+        except OSError as exc:
+            self._errors["send"] += 1
+            log.warning("MAVLink send of %s failed: %s", msg.get_type(), exc)
+            return
+        self._sent[msg.get_type()] += 1
+
+    def send_heartbeat(self, system_status: int = mavlink.MAV_STATE_ACTIVE) -> None:
+        """Announce this onboard controller (type 18, autopilot 8); send at 1 Hz."""
+        self._send(self._conn.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            system_status))
+
+    def send_throttle(self, throttle: float) -> None:
+        """Command throttle in [-1, 1] (clipped; NaN/inf sends 0 and is counted)."""
+        if not math.isfinite(throttle):
+            self._errors["nonfinite_throttle"] += 1
+            log.warning("non-finite throttle %r: sending 0", throttle)
+        self._send_override(throttle)
+
+    def release_throttle(self) -> None:
+        """Stop overriding: hand throttle (and steering) back to the RC radio.
+
+        For safety send_throttle(0) first; the autopilot would also drop the override by
+        itself after RC_OVERRIDE_TIME.
+        """
+        self._send_override(None)
+
+    def _send_override(self, throttle: float | None) -> None:
+        """MANUAL_CONTROL or RC_CHANNELS_OVERRIDE carrying `throttle`, or releasing it (None)."""
+        s = self._s
+        if s.throttle_output == "manual_control":
+            z = INT16_MAX if throttle is None else manual_control_z(throttle)
+            steer = 0 if throttle is not None and s.steering == "neutral" else INT16_MAX
+            # Rover reads only y (steering) and z (throttle); x and r are marked unused.
+            msg = self._conn.mav.manual_control_encode(
+                s.vehicle_system, INT16_MAX, steer, z, INT16_MAX, 0)
+        else:
+            pwm = None if throttle is None else rc_pwm(
+                throttle, s.rc_pwm_min, s.rc_pwm_trim, s.rc_pwm_max)
+            msg = self._conn.mav.rc_channels_override_encode(
+                s.vehicle_system, s.vehicle_component,
+                *rc_override_channels(s.rc_throttle_channel, pwm))
+        self._send(msg)
+
+    def request_intervals(self, rates: Mapping[int, float]) -> None:
+        """Ask for message rates {message id: Hz}; sent and resent by `poll` until acked.
+
+        Results come back from `poll` as IntervalResult events.
+        """
+        self._intervals.add(rates)
+        self._service_intervals()
+
+    def _service_intervals(self) -> list[IntervalResult]:
+        """Send the rate request that is due, if any; return any request given up on."""
+        given_up, attempt = self._intervals.tick(self._clock())
+        if attempt is not None:
+            self._send(self._conn.mav.command_long_encode(
+                self._s.vehicle_system, self._s.vehicle_component,
+                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, attempt.confirmation,
+                attempt.message_id, attempt.interval_us, 0, 0, 0, 0, 0))
+        if given_up is not None:
+            log.warning("no COMMAND_ACK for the rate of message %d after %d attempts",
+                        given_up.message_id, given_up.attempts)
+            return [given_up]
+        return []
+
+    # ---- receiving -------------------------------------------------------------------
+
+    def poll(self, max_messages: int = 1000) -> list[Event]:
+        """Decode everything that has arrived (up to max_messages) and resend due requests."""
+        events: list[Event] = []
+        for msg in self._receive(max_messages):
+            event = self._handle(msg)
+            if event is not None:
+                events.append(event)
+        events.extend(self._service_intervals())
+        return events
+
+    def wait_heartbeat(self, timeout: float) -> VehicleStatus | None:
+        """Block up to `timeout` s for the vehicle autopilot's heartbeat, sending ours at 1 Hz
+        meanwhile (so that a udpin peer learns our address); other samples are dropped."""
+        deadline = self._clock() + timeout
+        next_heartbeat = self._clock()
+        while True:
+            now = self._clock()
+            if now >= next_heartbeat:
+                self.send_heartbeat()
+                next_heartbeat = now + 1.0
+            for event in self.poll():
+                if isinstance(event, VehicleStatus) and event.system_id == self._s.vehicle_system:
+                    return event
+            if now >= deadline:
+                return None
+            self._conn.select(min(0.05, max(0.0, deadline - now)))
+
+    def _receive(self, limit: int) -> list[Any]:
+        """Parsed messages from what the transport has ready, at most about `limit`."""
+        messages: list[Any] = []
+        while len(messages) < limit:
+            try:
+                data = self._conn.recv(_READ_CHUNK)
+            except OSError as exc:
+                self._errors["receive"] += 1
+                log.warning("MAVLink receive failed: %s", exc)
+                break
+            if not data:
+                break
+            messages.extend(self._parse(data))
+        return messages
+
+    def _parse(self, data: bytes) -> list[Any]:
+        """Feed bytes to pymavlink's parser; on a datagram link a leftover partial frame is
+        dropped so it cannot swallow the start of the next datagram."""
+        mav = self._conn.mav
+        try:
+            messages = mav.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises on some malformed input even when robust
+            log.debug("MAVLink parser rejected input: %s", exc)
+            self._errors["bad_data"] += 1
+            _reset_parser(mav)
+            return []
+        if self._datagram and mav.buf_len() > 0:
+            self._errors["bad_data"] += 1
+            _reset_parser(mav)
+        return messages
+
+    def _handle(self, msg: Any) -> Event | None:
+        """Count and filter one parsed message; decode it if it is ours."""
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            reason = "signing_rejected" if _SIGNATURE_REASON in str(msg.reason) else "bad_data"
+            self._errors[reason] += 1
+            return None
+        system_id = msg.get_srcSystem()
+        if system_id not in self._accepted:
+            self._foreign[system_id] += 1
+            return None
+        if msg.get_msgbuf()[0] == mavlink.PROTOCOL_MARKER_V1:
+            self._errors["mavlink1"] += 1
+            return None
+        self._received[mtype] += 1
+        if mtype.startswith("UNKNOWN_"):
+            self._errors["unknown"] += 1
+            return None
+        if mtype == "COMMAND_ACK":
+            return self._command_ack(msg)
+        try:
+            event = self._decoder.decode(msg)
+        except Exception as exc:  # a decoder bug must not take the control loop down
+            log.exception("decoding %s failed", mtype)
+            event = Invalid(mtype, system_id, f"decoder error: {exc}")
+        if isinstance(event, Invalid):
+            self._errors["invalid"] += 1
+        return event
+
+    def _command_ack(self, msg: Any) -> IntervalResult | None:
+        """Settle the rate request in flight with the vehicle's COMMAND_ACK."""
+        result = None
+        if (msg.get_srcSystem() == self._s.vehicle_system
+                and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL):
+            result = self._intervals.acknowledge(msg.result, self._clock())
+        if result is None and msg.result != mavlink.MAV_RESULT_IN_PROGRESS:
+            self._errors["stray_ack"] += 1
+        return result
+
+
+def _reset_parser(mav: Any) -> None:
+    """Empty pymavlink's parse buffer (its fields, as pymavlink 2.4 names them)."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
