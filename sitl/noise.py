@@ -27,11 +27,14 @@ class SnrNoise:
         self._ratio = 0.0 if snr_db is None else 10.0 ** (-snr_db / 20.0)
 
     def apply(self, channel: str, value: float) -> float:
-        """The measured value of `channel`: the true value plus noise at the configured SNR."""
+        """The measured value of `channel`: the true value plus noise at the configured SNR.
+
+        The reference power is the channel's mean square since the noise was switched on.
+        """
+        if self._ratio == 0.0 or not math.isfinite(value):
+            return value
         total, count = self._power.get(channel, (0.0, 0))
         total += value * value
         count += 1
         self._power[channel] = (total, count)
-        if self._ratio == 0.0 or not math.isfinite(value):
-            return value
         return value + self._rng.gauss(0.0, math.sqrt(total / count) * self._ratio)

@@ -8,13 +8,13 @@ the input and the disturbance.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from smlc_rover.settings import require
 
 State = tuple[float, ...]
-Derivative = Callable[[State, float, float], State]
+Derivative = Callable[[Sequence[float], float, float], State]
 
 
 @dataclass(frozen=True)
@@ -33,12 +33,14 @@ class VehicleParams:
 
 def rk4_step(f: Derivative, x: State, u: float, d: float, h: float) -> State:
     """One classical Runge-Kutta step of x' = f(x, u, d), u and d held over the step."""
+    half = 0.5 * h
     k1 = f(x, u, d)
-    k2 = f(tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k1)), u, d)
-    k3 = f(tuple(xi + 0.5 * h * ki for xi, ki in zip(x, k2)), u, d)
-    k4 = f(tuple(xi + h * ki for xi, ki in zip(x, k3)), u, d)
+    k2 = f([xi + half * ki for xi, ki in zip(x, k1)], u, d)
+    k3 = f([xi + half * ki for xi, ki in zip(x, k2)], u, d)
+    k4 = f([xi + h * ki for xi, ki in zip(x, k3)], u, d)
+    sixth = h / 6.0
     return tuple(
-        xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)
+        [xi + sixth * (a + 2.0 * (b + c) + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)]
     )
 
 
@@ -51,7 +53,7 @@ class Plant:
         self.initial: State = tuple(float(v) for v in initial)
         self.state: State = self.initial
 
-    def derivative(self, x: State, u: float, d: float) -> State:
+    def derivative(self, x: Sequence[float], u: float, d: float) -> State:
         """x' for state x, input u and disturbance d."""
         raise NotImplementedError
 
@@ -93,7 +95,7 @@ class LongitudinalVehicle(Plant):
         super().__init__(initial)
         self.params = params
 
-    def derivative(self, x: State, u: float, d: float) -> State:
+    def derivative(self, x: Sequence[float], u: float, d: float) -> State:
         p = self.params
         _, v, a = x
         ka_m = p.drag / p.mass
@@ -114,7 +116,7 @@ class Scenario2Plant(Plant):
     def __init__(self, initial: State = (1.0, -1.0)) -> None:
         super().__init__(initial)
 
-    def derivative(self, x: State, u: float, d: float) -> State:
+    def derivative(self, x: Sequence[float], u: float, d: float) -> State:
         x1, x2 = x
         # exp is capped so that a diverging baseline controller cannot overflow the plant.
         return (x2, -2.0 * x1 - x2 + math.exp(min(x1, 50.0)) + u + d)

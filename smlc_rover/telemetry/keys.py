@@ -55,6 +55,11 @@ def validate_vehicle_id(vehicle: str) -> str:
     return vehicle
 
 
+def _leaf(name: str, doc: str) -> property:
+    """A read-only property giving `{base}/{name}`."""
+    return property(lambda keys: f"{keys.base}/{name}", doc=doc)
+
+
 @dataclass(frozen=True, slots=True)
 class VehicleKeys:
     """The key expressions of one vehicle (or of all, when vehicle is `*`)."""
@@ -68,30 +73,11 @@ class VehicleKeys:
         """`{prefix}/{vehicle}/{version}`: the common part of every key."""
         return f"{self.prefix}/{self.vehicle}/{self.version}"
 
-    @property
-    def telemetry(self) -> str:
-        """Per-step controller samples."""
-        return f"{self.base}/telemetry"
-
-    @property
-    def event(self) -> str:
-        """State transitions and log events."""
-        return f"{self.base}/event"
-
-    @property
-    def status(self) -> str:
-        """Queryable: service state, counters, version, config summary."""
-        return f"{self.base}/status"
-
-    @property
-    def params(self) -> str:
-        """Queryable: learned controller parameters."""
-        return f"{self.base}/params"
-
-    @property
-    def alive(self) -> str:
-        """Liveliness token, present while the service runs."""
-        return f"{self.base}/alive"
+    telemetry = _leaf("telemetry", "Per-step controller samples.")
+    event = _leaf("event", "State transitions and log events.")
+    status = _leaf("status", "Queryable: service state, counters, version, config summary.")
+    params = _leaf("params", "Queryable: learned controller parameters.")
+    alive = _leaf("alive", "Liveliness token, present while the service runs.")
 
 
 def vehicle_keys(prefix: str, vehicle: str) -> VehicleKeys:

@@ -49,6 +49,7 @@ class Telemetry:
         self.published = 0
         self.dropped = 0
         self.failures = 0
+        self.matched = False
         self._config_source = zenoh_config
         self._providers: dict[str, Provider | None] = {_STATUS: status, _PARAMS: params}
         self._close_timeout = close_timeout
@@ -98,12 +99,19 @@ class Telemetry:
         self._publishers[_EVENT] = session.declare_publisher(
             self.keys.event, encoding=json_encoding, congestion_control=drop,
             priority=zenoh.Priority.DATA_HIGH, express=True)
+        matching = self._publishers[_SAMPLE].declare_matching_listener(self._on_matching)
+        self.matched = self.matched or self._publishers[_SAMPLE].matching_status.matching
         self._declared = [
             *self._publishers.values(),
+            matching,
             session.liveliness().declare_token(self.keys.alive),
             session.declare_queryable(self.keys.status, self._enqueuer(_STATUS), complete=True),
             session.declare_queryable(self.keys.params, self._enqueuer(_PARAMS), complete=True),
         ]
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        """Track whether any subscriber matches the sample key (`matched`; the loop may read it)."""
+        self.matched = status.matching
 
     def _enqueuer(self, kind: str) -> Callable[[zenoh.Query], None]:
         """A queryable callback that hands the query to the worker and returns at once."""
@@ -157,9 +165,13 @@ class Telemetry:
                     self.published += 1
                 else:
                     self._answer(kind, data)
-            except Exception as exc:  # a Zenoh or provider fault must not kill the worker
-                self.failures += 1
-                self._warn_once(kind, f"telemetry {kind} failed (counted from now on): {exc!r}")
+            except Exception as exc:  # a Zenoh fault must not kill the worker
+                self._failed(kind, exc)
+
+    def _failed(self, kind: str, exc: Exception) -> None:
+        """Count a failed put or reply; log the first one of each kind (100 Hz would flood)."""
+        self.failures += 1
+        self._warn_once(kind, f"telemetry {kind} failed (later failures are only counted): {exc!r}")
 
     def _answer(self, kind: str, query: zenoh.Query) -> None:
         """Reply to a status or params query with the provider's answer, then finalise it."""
@@ -167,9 +179,10 @@ class Telemetry:
         with query:
             try:
                 body = self._reply_body(kind)
-            except Exception as exc:
+            except Exception as exc:  # the provider is service code: report, do not die
+                self._failed(kind, exc)
                 query.reply_err(encode({"error": f"{kind} provider failed: {exc!r}"}))
-                raise
+                return
             query.reply(key, encode(body), encoding=zenoh.Encoding.APPLICATION_JSON)
 
     def _reply_body(self, kind: str) -> dict[str, Any]:
@@ -182,7 +195,7 @@ class Telemetry:
         return body
 
     def _warn_once(self, kind: str, message: str) -> None:
-        """Log the first failure of each kind; later ones are only counted (100 Hz would flood)."""
+        """Log `message` only the first time something of `kind` goes wrong."""
         if kind not in self._warned:
             self._warned.add(kind)
             log.warning(message)
@@ -193,6 +206,7 @@ class Telemetry:
             return
         self._closed = True
         self.available = False
+        self.matched = False
         deadline = time.monotonic() + self._close_timeout
         if self._worker is not None:
             try:

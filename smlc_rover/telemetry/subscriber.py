@@ -26,6 +26,8 @@ from smlc_rover.telemetry.keys import (
 from smlc_rover.telemetry.schema import SchemaError, decode_event, decode_reply, decode_sample
 from smlc_rover.telemetry.zconfig import ConfigSource, consumer_config, load_config
 
+_POLL_S = 0.05
+
 Decoder = Callable[[bytes], dict[str, Any]]
 
 
@@ -123,14 +125,18 @@ class TelemetrySubscriber:
             return set(self._alive)
 
     def wait_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        """Wait up to `timeout` s for `condition()` (evaluated under the lock); True if it held."""
+        """Wait up to `timeout` s for `condition()`; True if it held.
+
+        It is evaluated under the lock on every arrival and at least every 50 ms, so it
+        may also look at state outside this object.
+        """
         deadline = time.monotonic() + timeout
         with self._cond:
             while not condition():
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return False
-                self._cond.wait(remaining)
+                self._cond.wait(min(remaining, _POLL_S))
             return True
 
     def wait_samples(self, count: int, timeout: float) -> bool:

@@ -1,0 +1,213 @@
+"""The emulator's typed configuration: embedded defaults, `config/sitl.toml`, `--set key=value`.
+
+Every field is reachable with `--set section.key=value`; every error names its key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+from sitl.disturbance import Disturbance
+from sitl.plant import VehicleParams
+from smlc_rover.settings import (
+    ConfigError,
+    from_mapping,
+    load_toml_text,
+    merge_overrides,
+    require,
+)
+
+Window = tuple[float, float]
+NanSensor = Literal["none", "position", "speed", "accel", "range"]
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The rover: paper Scenario 1 dynamics, full-scale force u_max [N], HOLD brake gain [N s/m]."""
+
+    mass: float = 9.0
+    drag: float = 0.26
+    tau: float = 0.1
+    u_max: float = 18.0
+    brake_gain: float = 22.5
+    substeps: int = 2
+
+    def __post_init__(self) -> None:
+        self.params()
+        require(self.u_max > 0, "u_max", "must be > 0 N")
+        require(self.brake_gain >= 0, "brake_gain", "must be >= 0")
+        require(self.substeps >= 1, "substeps", "must be >= 1")
+
+    def params(self) -> VehicleParams:
+        """The plant's parameters (validated)."""
+        return VehicleParams(self.mass, self.drag, self.tau)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Measurement noise (SNR in dB, inf: none) and the forward range sensor's limits [m]."""
+
+    snr_db: float = math.inf
+    range_min: float = 0.0
+    range_max: float = 40.0
+
+    def __post_init__(self) -> None:
+        require(0.0 <= self.range_min < self.range_max <= 655.0, "range_max",
+                "need 0 <= range_min < range_max <= 655 m (DISTANCE_SENSOR is uint16 cm)")
+
+
+@dataclass(frozen=True)
+class HomeConfig:
+    """Where the straight track starts (deg, deg, m AMSL) and its heading (deg from north)."""
+
+    lat: float = -35.363262
+    lon: float = 149.165237
+    alt: float = 584.0
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(abs(self.lat) < 89.0, "lat", "must be within -89..89 deg")
+        require(abs(self.lon) <= 180.0, "lon", "must be within -180..180 deg")
+
+
+def _check_rates(obj: Any) -> None:
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        require(math.isfinite(value) and value >= 0, f.name, "must be a rate >= 0 Hz (0: off)")
+
+
+@dataclass(frozen=True)
+class VehicleRates:
+    """Stream rates [Hz] of the vehicle's messages, in emission order (0: off)."""
+
+    heartbeat: float = 1.0
+    sys_status: float = 1.0
+    system_time: float = 1.0
+    gps_global_origin: float = 1.0
+    home_position: float = 0.0
+    attitude: float = 100.0
+    highres_imu: float = 100.0
+    global_position_int: float = 100.0
+    vfr_hud: float = 10.0
+    distance_sensor: float = 100.0
+    local_position_ned: float = 100.0
+
+    def __post_init__(self) -> None:
+        _check_rates(self)
+
+
+@dataclass(frozen=True)
+class LeadRates:
+    """Stream rates [Hz] of the lead's messages, in emission order (0: off)."""
+
+    heartbeat: float = 1.0
+    global_position_int: float = 100.0
+    follow_target: float = 0.0
+    local_position_ned: float = 100.0
+
+    def __post_init__(self) -> None:
+        _check_rates(self)
+
+
+@dataclass(frozen=True)
+class LeadConfig:
+    """The lead vehicle's MAVLink identity and stream rates."""
+
+    sysid: int = 2
+    compid: int = 1
+    rates: LeadRates = field(default_factory=LeadRates)
+
+    def __post_init__(self) -> None:
+        require(2 <= self.sysid <= 254, "sysid", "must be in 2..254 (1 is the vehicle)")
+        require(0 <= self.compid <= 255, "compid", "must be in 0..255")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """MAVLink links (pymavlink connection strings) and who may drive the vehicle."""
+
+    mavlink: tuple[str, ...] = ("udpin:127.0.0.1:14550", "udpout:127.0.0.1:14551")
+    gcs_sysid: int = 255
+    sysid_enforce: bool = True
+    throttle_channel: int = 3
+    override_timeout: float = 3.0
+    signing_key: str = ""
+
+    def __post_init__(self) -> None:
+        require(len(self.mavlink) >= 1, "mavlink", "needs at least one connection string")
+        require(1 <= self.gcs_sysid <= 255, "gcs_sysid", "must be in 1..255")
+        require(1 <= self.throttle_channel <= 18, "throttle_channel", "must be in 1..18")
+        require(self.override_timeout > 0, "override_timeout", "must be > 0 s")
+
+
+@dataclass(frozen=True)
+class ClockConfig:
+    """Control period [s], real-time speed-up, lockstep and its wall timeout [s], duration [s]."""
+
+    dt: float = 0.01
+    speedup: float = 1.0
+    lockstep: bool = False
+    lockstep_timeout: float = 1.0
+    duration: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(0 < self.dt <= 1.0, "dt", "must be in (0, 1] s")
+        require(self.speedup > 0 and math.isfinite(self.speedup), "speedup", "must be > 0")
+        require(self.lockstep_timeout >= 0, "lockstep_timeout", "must be >= 0 s (0: wait forever)")
+        require(self.duration >= 0, "duration", "must be >= 0 s (0: run until stopped)")
+
+
+def _check_windows(key: str, windows: tuple[Window, ...]) -> None:
+    for start, end in windows:
+        require(0 <= start < end, key, f"window [{start}, {end}] needs 0 <= start < end")
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Injected faults; windows are [start, end) in simulation seconds."""
+
+    drop_probability: float = 0.0
+    latency: float = 0.0
+    outages: tuple[Window, ...] = ()
+    lead_dropouts: tuple[Window, ...] = ()
+    nan_sensor: NanSensor = "none"
+    nan_windows: tuple[Window, ...] = ()
+
+    def __post_init__(self) -> None:
+        require(0.0 <= self.drop_probability <= 1.0, "drop_probability", "must be in [0, 1]")
+        require(0.0 <= self.latency <= 10.0, "latency", "must be in [0, 10] s")
+        for key in ("outages", "lead_dropouts", "nan_windows"):
+            _check_windows(key, getattr(self, key))
+
+
+@dataclass(frozen=True)
+class SitlConfig:
+    """Everything `smlc-sitl` runs with; `config/sitl.toml` ships these defaults."""
+
+    scenario: str = "paper-acc"
+    lead_csv: str = ""
+    seed: int = 0
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    home: HomeConfig = field(default_factory=HomeConfig)
+    rates: VehicleRates = field(default_factory=VehicleRates)
+    lead: LeadConfig = field(default_factory=LeadConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
+
+
+def load_config(path: Path | None = None, overrides: list[str] | None = None) -> SitlConfig:
+    """The embedded defaults, updated from a TOML file and then from `key=value` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"config file {path}: {exc.strerror}") from exc
+        data = load_toml_text(text, str(path))
+    return from_mapping(SitlConfig, merge_overrides(data, overrides or []))

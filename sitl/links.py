@@ -1,0 +1,146 @@
+"""MAVLink links: a pymavlink connection that parses input and sends as each emulated system.
+
+Each emulated system (vehicle, lead) has its own encoder, so sequence numbers and
+signing streams are per system as on a real network. Output frames are queued with
+a release time (added latency) and written in batches: several frames per UDP
+datagram, as ArduPilot does. On UDP a datagram carries whole frames, so a partial
+frame left at its end is reported as truncated and discarded.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from smlc_rover.settings import ConfigError
+
+mavlink = mavutil.mavlink
+MAX_DATAGRAM = 1400
+SIGNING_EPOCH = 1420070400
+"""MAVLink signing timestamps count 10 us units since 2015-01-01."""
+
+
+def load_signing_key(path: str) -> bytes:
+    """A 32-byte signing key from a file: 32 raw bytes, or 64 hex digits."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"link.signing_key: {path}: {exc.strerror}") from exc
+    if len(data) == 32:
+        return data
+    try:
+        key = bytes.fromhex(data.decode("ascii").strip())
+    except (UnicodeDecodeError, ValueError):
+        key = b""
+    if len(key) != 32:
+        raise ConfigError(f"link.signing_key: {path} must hold 32 raw bytes or 64 hex digits")
+    return key
+
+
+class Link:
+    """One connection string's link: input parsing, per-system encoders, a timed output queue."""
+
+    def __init__(
+        self, url: str, systems: list[tuple[int, int]], key: bytes | None, link_id: int
+    ) -> None:
+        self.url = url
+        sysid, compid = systems[0]
+        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+        self.conn.mav.robust_parsing = True
+        self.datagram = isinstance(self.conn, mavutil.mavudp)
+        self.encoders = {s: mavlink.MAVLink(self.conn, s, c) for s, c in systems}
+        self.heard = False
+        self._pending: list[tuple[float, bytes]] = []
+        if key is not None:
+            self._setup_signing(key, link_id)
+
+    def _setup_signing(self, key: bytes, link_id: int) -> None:
+        """Require signed input with `key` and sign every output frame."""
+        stamp = int((max(time.time(), SIGNING_EPOCH) - SIGNING_EPOCH) * 100_000)
+        for mav, outgoing in [(self.conn.mav, False)] + [(e, True) for e in self.encoders.values()]:
+            mav.signing.secret_key = key
+            mav.signing.sign_outgoing = outgoing
+            mav.signing.allow_unsigned_callback = None
+            mav.signing.link_id = link_id
+            mav.signing.timestamp = stamp
+
+    @property
+    def local_port(self) -> int:
+        """The local port of a socket link (the one the OS chose for port 0)."""
+        sock = getattr(self.conn, "listen", None) or self.conn.port
+        return sock.getsockname()[1]
+
+    def fileno(self) -> int | None:
+        """The descriptor to wait on for input."""
+        return self.conn.fd
+
+    def read(self) -> list[mavlink.MAVLink_message]:
+        """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n."""
+        out: list[mavlink.MAVLink_message] = []
+        for _ in range(256):
+            accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None
+            try:
+                data = self.conn.recv(65536)
+            except OSError:
+                break
+            if not data:
+                if not out and not accepting:
+                    self._drop_closed_tcp_peer()
+                break
+            out.extend(self.conn.mav.parse_buffer(data) or [])
+            if self.datagram and self.conn.mav.buf_len() > 0:
+                out.append(self._discard_partial())
+            if self.datagram is False:
+                break
+        self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
+        return out
+
+    def _discard_partial(self) -> mavlink.MAVLink_message:
+        """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""
+        mav = self.conn.mav
+        rest = bytes(mav.buf[mav.buf_index:])
+        mav.buf, mav.buf_index = bytearray(), 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        return mavlink.MAVLink_bad_data(rest, "Truncated frame")
+
+    def _drop_closed_tcp_peer(self) -> None:
+        """A readable TCP socket that returns no data was closed by the peer: listen again."""
+        listen = getattr(self.conn, "listen", None)
+        if listen is not None and self.conn.port is not None:
+            self.conn.port.close()
+            self.conn.port = None
+            self.conn.fd = listen.fileno()
+
+    def queue(self, sysid: int, msg: mavlink.MAVLink_message, release: float) -> None:
+        """Encode `msg` as system `sysid` now; write it at simulation time `release`."""
+        encoder = self.encoders[sysid]
+        frame = msg.pack(encoder)
+        encoder.seq = (encoder.seq + 1) % 256
+        self._pending.append((release, frame))
+
+    def flush(self, now: float) -> None:
+        """Write every queued frame released by `now`, several frames per write."""
+        if not self._pending:
+            return
+        due = [f for r, f in self._pending if r <= now + 1e-9]
+        self._pending = [(r, f) for r, f in self._pending if r > now + 1e-9]
+        chunk = bytearray()
+        for frame in due:
+            if len(chunk) + len(frame) > MAX_DATAGRAM:
+                self._write(bytes(chunk))
+                chunk = bytearray()
+            chunk += frame
+        if chunk:
+            self._write(bytes(chunk))
+
+    def _write(self, data: bytes) -> None:
+        try:
+            self.conn.write(data)
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        """Close the connection."""
+        self.conn.close()

@@ -1,0 +1,65 @@
+"""A MAVLink parameter table: named values bound to live state, read-only or settable.
+
+A setter raises ConfigError when it refuses a value; the table never holds copies,
+so a changed parameter takes effect at once wherever the bound state is used.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+
+from smlc_rover.settings import ConfigError
+
+MAX_NAME = 16
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: its name (<= 16 chars), a getter, an optional setter, int or float."""
+
+    name: str
+    get: Callable[[], float]
+    set: Callable[[float], None] | None = None
+    integer: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= MAX_NAME or not self.name.isascii():
+            raise ValueError(f"parameter name {self.name!r} must be 1..{MAX_NAME} ASCII chars")
+
+
+class ParamTable:
+    """Parameters in a fixed order, found by name or index."""
+
+    def __init__(self, params: Iterable[Param]) -> None:
+        self._params = list(params)
+        self._index = {p.name: i for i, p in enumerate(self._params)}
+        if len(self._index) != len(self._params):
+            raise ValueError("duplicate parameter names")
+
+    def __len__(self) -> int:
+        return len(self._params)
+
+    def __iter__(self) -> Iterator[Param]:
+        return iter(self._params)
+
+    def index(self, name: str) -> int | None:
+        """The position of `name`, or None when there is no such parameter."""
+        return self._index.get(name)
+
+    def at(self, index: int) -> Param:
+        """The parameter at `index`."""
+        return self._params[index]
+
+    def set(self, name: str, value: float) -> None:
+        """Set `name` (rounded for integers); ConfigError if unknown, read-only or refused."""
+        i = self.index(name)
+        if i is None:
+            raise ConfigError(f"{name}: no such parameter")
+        param = self._params[i]
+        if param.set is None:
+            raise ConfigError(f"{name}: read-only")
+        if math.isnan(value) or (param.integer and math.isinf(value)):
+            raise ConfigError(f"{name}: {value} is not a valid value")
+        param.set(float(round(value)) if param.integer else float(value))

@@ -1,0 +1,120 @@
+"""The simulated world: the rover's plant, the lead, disturbance, sensor noise and sensor faults.
+
+Pure (no sockets, no clocks): `step` advances one control period under a throttle
+held constant, then measures once, so the noise sequence depends only on the seed
+and the number of periods. The MAVLink endpoint and the ArduPilot JSON backend
+both drive this object.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl.config import VehicleConfig
+from sitl.disturbance import Disturbance
+from sitl.faults import SensorFaults
+from sitl.noise import SnrNoise
+from sitl.plant import LongitudinalVehicle
+from sitl.scenarios import LeadState, LeadTrajectory
+
+STOP_SPEED = 0.01
+"""Below this speed [m/s] a braking vehicle is held at a standstill, as a real brake does."""
+
+Triple = tuple[float, float, float]
+_EGO_CHANNELS = ("position", "speed", "accel")
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """True and measured states at time t; NaN marks a failed sensor, lead_visible a dropout."""
+
+    t: float
+    ego: Triple
+    lead: LeadState
+    ego_measured: Triple
+    lead_measured: tuple[float, float]
+    range_measured: float
+    lead_visible: bool
+    throttle: float
+    braking: bool
+
+    @property
+    def gap(self) -> float:
+        """True bumper-to-bumper distance to the lead [m]."""
+        return self.lead[0] - self.ego[0]
+
+
+class World:
+    """Plant + lead + disturbance + noise + sensor faults, stepped one control period at a time."""
+
+    def __init__(
+        self,
+        vehicle: VehicleConfig,
+        disturbance: Disturbance,
+        lead: LeadTrajectory,
+        ego_initial: tuple[float, ...],
+        noise: SnrNoise,
+        faults: SensorFaults,
+        dt: float,
+    ) -> None:
+        self.vehicle = vehicle
+        self.disturbance = disturbance
+        self.lead = lead
+        self.noise = noise
+        self.faults = faults
+        self.dt = dt
+        self.plant = LongitudinalVehicle(vehicle.params(), ego_initial)
+        self.periods = 0
+        self.sample = self._measure(0.0, 0.0, False)
+
+    @property
+    def t(self) -> float:
+        """Simulation time [s] of the current period (periods * dt, no accumulated rounding)."""
+        return self.periods * self.dt
+
+    def set_vehicle(self, vehicle: VehicleConfig) -> None:
+        """Change the vehicle's parameters from the next step on (mass, drag, tau, u_max...)."""
+        self.plant.params = vehicle.params()
+        self.vehicle = vehicle
+
+    def force(self, throttle: float, braking: bool) -> float:
+        """The plant input [N]: throttle * u_max, or the brake's force opposing the speed."""
+        u_max = self.vehicle.u_max
+        if braking:
+            return max(-u_max, min(u_max, -self.vehicle.brake_gain * self.plant.state[1]))
+        return max(-1.0, min(1.0, throttle)) * u_max
+
+    def step(self, throttle: float, braking: bool = False) -> Sample:
+        """Advance one period with throttle in [-1, 1] (or the brake) held, and measure."""
+        u = self.force(throttle, braking)
+        self.plant.advance(u, self.t, self.dt, self.disturbance, self.vehicle.substeps)
+        x, v, _ = self.plant.state
+        if braking and abs(v) < STOP_SPEED:
+            self.plant.state = (x, 0.0, 0.0)
+        self.periods += 1
+        self.sample = self._measure(self.t, throttle, braking)
+        return self.sample
+
+    def _measure(self, t: float, throttle: float, braking: bool) -> Sample:
+        """Sample the sensors once at time t, in a fixed channel order."""
+        ego = tuple(self.plant.state)
+        lead = self.lead.state(t)
+        noise, faults = self.noise, self.faults
+        noisy = [noise.apply(name, value) for name, value in zip(_EGO_CHANNELS, ego)]
+        measured = tuple(
+            math.nan if faults.is_nan(name, t) else value for name, value in zip(_EGO_CHANNELS, noisy)
+        )
+        rng = noise.apply("range", lead[0] - ego[0])
+        lead_measured = (noise.apply("lead_position", lead[0]), noise.apply("lead_speed", lead[1]))
+        return Sample(
+            t=t,
+            ego=ego,
+            lead=lead,
+            ego_measured=measured,
+            lead_measured=lead_measured,
+            range_measured=math.nan if faults.is_nan("range", t) else rng,
+            lead_visible=faults.lead_visible(t),
+            throttle=0.0 if braking else throttle,
+            braking=braking,
+        )

@@ -1,0 +1,113 @@
+"""Baseline controllers behind the same interface as SMLC: a PID and the conventional SMC term."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
+from smlc_rover.core.types import ControlOutput, saturate
+from smlc_rover.settings import require
+
+
+@dataclass(frozen=True)
+class PIDConfig:
+    """PID on the error e with derivative e' (no derivative kick: e' comes from the estimator).
+
+    Gains are tuned by `smlc-rover tune-pid` on the nominal paper-acc run (README).
+    """
+
+    kp: float = 40.0
+    ki: float = 8.0
+    kd: float = 30.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            require(getattr(self, name) >= 0, name, "must be >= 0")
+
+
+class PID:
+    """u = kp e + ki int(e) + kd e', with conditional integration while saturated."""
+
+    def __init__(self, config: PIDConfig, u_max: float) -> None:
+        self.config = config
+        self.u_max = u_max
+        self.integral = 0.0
+
+    def reset(self) -> None:
+        """Clear the integral."""
+        self.integral = 0.0
+
+    def step(self, derivatives: Sequence[float], dt: float) -> ControlOutput:
+        """One control period on (e, e', ...)."""
+        e, de = derivatives[0], derivatives[1]
+        if not (math.isfinite(e) and math.isfinite(de)):
+            raise ValueError(f"PID needs finite e and e', got {e}, {de}")
+        c = self.config
+        u = c.kp * e + c.ki * self.integral + c.kd * de
+        throttle, saturated = saturate(u, self.u_max)
+        if not (saturated and u * e > 0):
+            self.integral += e * dt
+        return ControlOutput(e, u, u, 0.0, throttle, saturated)
+
+    def shift_output(self, delta: float) -> None:
+        """Bumpless transfer: move the integral so that u changes by delta."""
+        if self.config.ki > 0:
+            self.integral += delta / self.config.ki
+
+    def state_dict(self) -> dict[str, Any]:
+        """The learned (integrated) state as plain data."""
+        return {"integral": self.integral}
+
+
+@dataclass(frozen=True)
+class SMCConfig:
+    """The conventional term alone: u = k sgn(s) with k' = gamma_k |s| / 2 (eqs. 2-3, 12, 41)."""
+
+    order: int = 3
+    lam: float = 1.0
+    gamma_k: float = 0.1
+    k0: float = 1.0
+    chi: float = 0.05
+    dead_zone: float = 0.001
+    k_max: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("lam", "gamma_k", "k0", "chi", "dead_zone"):
+            require(getattr(self, name) > 0, name, "must be > 0")
+        require(self.k_max >= self.k0, "k_max", "must be >= k0")
+
+
+class SMC:
+    """Adaptive-gain sliding mode control without learning: the SMLC minus the T2NFC."""
+
+    def __init__(self, config: SMCConfig, u_max: float) -> None:
+        self.config = config
+        self.u_max = u_max
+        self.k = config.k0
+        self._coefficients = surface_coefficients(config.order, config.lam)
+
+    def reset(self) -> None:
+        """Back to the initial gain."""
+        self.k = self.config.k0
+
+    def step(self, derivatives: Sequence[float], dt: float) -> ControlOutput:
+        """One control period on (e, e', e'', ...)."""
+        if not all(map(math.isfinite, derivatives)):
+            raise ValueError(f"SMC needs finite error derivatives, got {derivatives}")
+        c = self.config
+        s = sliding_surface(derivatives, self._coefficients)
+        u = self.k * smooth_sign(s, c.chi)
+        throttle, saturated = saturate(u, self.u_max)
+        if abs(s) >= c.dead_zone and not saturated:
+            self.k = min(c.k_max, self.k + dt * c.gamma_k * abs(s) / 2.0)
+        return ControlOutput(s, u, u, 0.0, throttle, saturated, k=self.k)
+
+    def shift_output(self, delta: float) -> None:
+        """SMC has no state to shift: its output is k sgn(s) alone."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """The adapted gain as plain data."""
+        return {"k": self.k}

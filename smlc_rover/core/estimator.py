@@ -1,0 +1,149 @@
+"""Kinematic state estimation: position, speed, acceleration (and jerk) from noisy samples.
+
+The paper assumes e, e' and e'' are available; a vehicle measures position, speed
+and perhaps acceleration, never jerk, and the lead's acceleration only indirectly.
+Each vehicle gets a steady-state Kalman filter on a chain of integrators driven by
+white noise on its highest derivative. Gains are computed once per (dt, set of
+measured channels) and cached, so a step is a few small matrix products.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from smlc_rover.core.types import Kinematics, Measurement
+from smlc_rover.settings import require
+
+_CHANNELS = ("position", "speed", "accel")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Noise model of one vehicle's filter.
+
+    order: 3 estimates (x, v, a), 4 also the jerk. process_psd: spectral density of the
+    white noise on the highest derivative (how fast it may change). *_std: measurement
+    noise standard deviations.
+    """
+
+    order: int = 4
+    process_psd: float = 100.0
+    position_std: float = 0.01
+    speed_std: float = 0.01
+    accel_std: float = 0.02
+
+    def __post_init__(self) -> None:
+        require(self.order in (3, 4), "order", "must be 3 (x, v, a) or 4 (x, v, a, jerk)")
+        for name in ("process_psd", "position_std", "speed_std", "accel_std"):
+            require(getattr(self, name) > 0, name, "must be > 0")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Filters for the ego vehicle (with jerk: e'' needs it when h > 0) and for the lead."""
+
+    ego: FilterConfig = FilterConfig(order=4, process_psd=100.0)
+    lead: FilterConfig = FilterConfig(order=3, process_psd=1.0)
+
+
+def _transition(order: int, dt: float) -> np.ndarray:
+    """Exact discrete transition of a chain of `order` integrators over dt."""
+    a = np.eye(order)
+    for i in range(order):
+        for j in range(i + 1, order):
+            a[i, j] = dt ** (j - i) / math.factorial(j - i)
+    return a
+
+
+def _process_noise(order: int, dt: float, psd: float) -> np.ndarray:
+    """Discretised covariance of white noise of density psd on the last integrator."""
+    q = np.empty((order, order))
+    n = order - 1
+    for i in range(order):
+        for j in range(order):
+            p = 2 * n - i - j + 1
+            q[i, j] = psd * dt**p / (math.factorial(n - i) * math.factorial(n - j) * p)
+    return q
+
+
+def steady_state_gain(
+    a: np.ndarray, q: np.ndarray, h: np.ndarray, r: np.ndarray, iterations: int = 10000
+) -> np.ndarray:
+    """The Kalman gain the filter converges to, by iterating the Riccati recursion."""
+    p = np.eye(a.shape[0])
+    gain = np.zeros((a.shape[0], h.shape[0]))
+    identity = np.eye(a.shape[0])
+    for _ in range(iterations):
+        p_prior = a @ p @ a.T + q
+        new_gain = p_prior @ h.T @ np.linalg.inv(h @ p_prior @ h.T + r)
+        p = (identity - new_gain @ h) @ p_prior
+        if np.max(np.abs(new_gain - gain)) <= 1e-12 * np.max(np.abs(new_gain)):
+            return new_gain
+        gain = new_gain
+    return gain
+
+
+class KinematicFilter:
+    """Steady-state Kalman filter of one vehicle's longitudinal kinematics."""
+
+    def __init__(self, config: FilterConfig) -> None:
+        self.config = config
+        n = config.order
+        self._n_meas = min(n, len(_CHANNELS))
+        self._std = np.array([config.position_std, config.speed_std, config.accel_std])
+        self._x: np.ndarray | None = None
+        self._cache: dict[tuple[int, tuple[int, ...]], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    @property
+    def initialised(self) -> bool:
+        """Whether a first measurement has been taken."""
+        return self._x is not None
+
+    def reset(self) -> None:
+        """Forget the state; the next measurement re-initialises it."""
+        self._x = None
+
+    def _model(self, dt: float, measured: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(M, K) with x+ = M x + K z, M = (I - K H) A, for this dt and set of measured channels.
+
+        Computed once per (dt to the microsecond, channels) and cached.
+        """
+        key = (round(dt * 1e6), measured)
+        model = self._cache.get(key)
+        if model is None:
+            cfg = self.config
+            a = _transition(cfg.order, dt)
+            h = np.zeros((len(measured), cfg.order))
+            h[np.arange(len(measured)), list(measured)] = 1.0
+            r = np.diag(self._std[list(measured)] ** 2)
+            gain = steady_state_gain(a, _process_noise(cfg.order, dt, cfg.process_psd), h, r)
+            model = self._cache[key] = ((np.eye(cfg.order) - gain @ h) @ a, gain)
+        return model
+
+    def update(self, measurement: Measurement, dt: float) -> Kinematics:
+        """Predict over dt, correct with the finite channels of `measurement`, return the estimate."""
+        z_all = (measurement.position, measurement.speed, measurement.accel)[: self._n_meas]
+        measured = tuple(i for i, z in enumerate(z_all) if math.isfinite(z))
+        if self._x is None:
+            if not measured:
+                raise ValueError("the first measurement of a filter needs at least one channel")
+            self._x = np.zeros(self.config.order)
+            self._x[list(measured)] = [z_all[i] for i in measured]
+            return self.estimate()
+        if not dt > 0:
+            raise ValueError(f"estimator dt must be > 0, got {dt}")
+        if not measured:
+            self._x = _transition(self.config.order, dt) @ self._x
+            return self.estimate()
+        propagate, gain = self._model(dt, measured)
+        self._x = propagate @ self._x + gain @ np.array([z_all[i] for i in measured])
+        return self.estimate()
+
+    def estimate(self) -> Kinematics:
+        """The current estimate (jerk 0 for an order-3 filter)."""
+        if self._x is None:
+            raise ValueError("the filter has no measurement yet")
+        return Kinematics(*self._x.tolist())

@@ -1,0 +1,210 @@
+"""Sliding Mode Learning Control: u = u_c + u_n (paper eq. 1), the conventional term with
+adaptive gain (eqs. 2-3) plus the T2NFC trained online by the sliding-mode learning laws
+(eqs. 13-23). Pure: error signals and dt in, control out; no clocks, sockets or globals.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from smlc_rover.core import t2nfc
+from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
+from smlc_rover.core.types import ControlOutput, saturate
+from smlc_rover.settings import require
+
+Triple = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SMLCConfig:
+    """SMLC parameters. Paper values are the defaults; the rest are our documented guards.
+
+    Paper (Scenario 1): order n = 3, lam = 1, gamma_k = gamma_alpha = 0.1, k(0) = 1,
+    alpha(0) = 3, q(0) = 0.5, chi = 0.05 (eq. 41), dead-zone 0.001, floor 0.001.
+    Not in the paper (chosen here, see README "Controller parameters"): MF centres and
+    widths, width bounds, the bound on |x - c| (eqs. 13-16 grow it exponentially while
+    sgn(s) < 0), caps on k and alpha, initial consequents, anti-windup.
+    """
+
+    order: int = 3
+    lam: float = 1.0
+    gamma_k: float = 0.1
+    gamma_alpha: float = 0.1
+    k0: float = 1.0
+    alpha0: float = 3.0
+    q0: float = 0.5
+    chi: float = 0.05
+    dead_zone: float = 0.001
+    denominator_floor: float = 0.001
+    k_max: float = 20.0
+    alpha_max: float = 20.0
+    sigma_min: float = 1e-6
+    sigma_max: float = 20.0
+    centre_offset_max: float = 20.0
+    e_centres: Triple = (-1.0, 0.0, 1.0)
+    e_sigma_lower: float = 0.5
+    e_sigma_upper: float = 1.0
+    de_centres: Triple = (-1.0, 0.0, 1.0)
+    de_sigma_lower: float = 0.5
+    de_sigma_upper: float = 1.0
+    f0: float = 0.0
+    freeze_when_saturated: bool = True
+
+    def __post_init__(self) -> None:
+        require(self.order >= 2, "order", "the T2NFC needs e and e', so n >= 2")
+        for name in ("lam", "gamma_k", "gamma_alpha", "k0", "alpha0", "chi", "dead_zone",
+                     "denominator_floor", "sigma_min", "centre_offset_max"):
+            require(getattr(self, name) > 0, name, "must be > 0")
+        require(0.0 <= self.q0 <= 1.0, "q0", "must be in [0, 1]")
+        require(self.k_max >= self.k0, "k_max", "must be >= k0")
+        require(self.alpha_max >= self.alpha0, "alpha_max", "must be >= alpha0")
+        require(self.sigma_max > self.sigma_min, "sigma_max", "must be > sigma_min")
+        for inp in ("e", "de"):
+            lo, up = getattr(self, f"{inp}_sigma_lower"), getattr(self, f"{inp}_sigma_upper")
+            require(self.sigma_min <= lo <= self.sigma_max, f"{inp}_sigma_lower",
+                    "must lie in [sigma_min, sigma_max]")
+            require(lo < up <= self.sigma_max, f"{inp}_sigma_upper",
+                    "must be > the lower width (the q law needs lower and upper MFs to differ)"
+                    " and <= sigma_max")
+            centres = getattr(self, f"{inp}_centres")
+            require(all(a < b for a, b in zip(centres, centres[1:])), f"{inp}_centres",
+                    "must be strictly increasing")
+
+
+@dataclass
+class SMLCState:
+    """Everything SMLC learns: gain k, learning rate alpha and the network parameters."""
+
+    k: float
+    alpha: float
+    net: t2nfc.NetworkParams
+    steps: int = 0
+    frozen_steps: int = 0
+
+    @classmethod
+    def initial(cls, cfg: SMLCConfig) -> SMLCState:
+        """The state at t = 0 from the configured initial values."""
+        centres, sigmas = [], []
+        for centre_list, lower, upper in (
+            (cfg.e_centres, cfg.e_sigma_lower, cfg.e_sigma_upper),
+            (cfg.de_centres, cfg.de_sigma_lower, cfg.de_sigma_upper),
+        ):
+            for width in (lower, upper):
+                centres += list(centre_list)
+                sigmas += [width] * t2nfc.M
+        net = t2nfc.NetworkParams(centres, sigmas, [cfg.f0] * t2nfc.M**2, cfg.q0)
+        return cls(cfg.k0, cfg.alpha0, net)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain-JSON view, for checkpoints and telemetry.
+
+        centres and sigmas are nested [input][bound][mf] (input 0: e, 1: e'; bound 0:
+        lower, 1: upper); f is nested [i][j], the consequent of rule R_ij.
+        """
+        m = t2nfc.M
+        return {
+            "k": self.k,
+            "alpha": self.alpha,
+            "q": self.net.q,
+            "centres": _nest(self.net.centres, (2, 2, m)),
+            "sigmas": _nest(self.net.sigmas, (2, 2, m)),
+            "f": _nest(self.net.f, (m, m)),
+            "steps": self.steps,
+            "frozen_steps": self.frozen_steps,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SMLCState:
+        """Rebuild from `to_dict` output, checking shapes and values (ValueError otherwise)."""
+        m = t2nfc.M
+        try:
+            centres = np.asarray(data["centres"], dtype=float)
+            sigmas = np.asarray(data["sigmas"], dtype=float)
+            f = np.asarray(data["f"], dtype=float)
+            k, alpha, q = float(data["k"]), float(data["alpha"]), float(data["q"])
+            steps, frozen = int(data.get("steps", 0)), int(data.get("frozen_steps", 0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"SMLC state: missing or malformed field ({exc})") from exc
+        if centres.shape != (2, 2, m) or sigmas.shape != (2, 2, m) or f.shape != (m, m):
+            raise ValueError(f"SMLC state: centres/sigmas must be 2x2x{m} and f {m}x{m}")
+        values = np.concatenate([centres.ravel(), sigmas.ravel(), f.ravel(), [k, alpha, q]])
+        if not np.all(np.isfinite(values)) or np.any(sigmas <= 0) or not 0 <= q <= 1:
+            raise ValueError("SMLC state: non-finite values, non-positive widths or q outside [0, 1]")
+        net = t2nfc.NetworkParams(
+            centres.ravel().tolist(), sigmas.ravel().tolist(), f.ravel().tolist(), q
+        )
+        return cls(k, alpha, net, steps, frozen)
+
+
+def _nest(flat: list[float], shape: tuple[int, ...]) -> list:
+    """A flat list as nested lists of `shape`."""
+    return np.asarray(flat).reshape(shape).tolist()
+
+
+class SMLC:
+    """The paper's controller for an n-th order plant, with saturation and anti-windup."""
+
+    def __init__(self, config: SMLCConfig, u_max: float, state: SMLCState | None = None) -> None:
+        require(u_max > 0, "u_max", "must be > 0")
+        self.config = config
+        self.u_max = u_max
+        self.state = state if state is not None else SMLCState.initial(config)
+        self._coefficients = surface_coefficients(config.order, config.lam)
+        self._needed = max(config.order, 3)
+        self._guards = t2nfc.Guards(config.denominator_floor, config.sigma_min, config.sigma_max,
+                                    config.centre_offset_max)
+
+    def reset(self) -> None:
+        """Forget everything learned."""
+        self.state = SMLCState.initial(self.config)
+
+    def step(self, derivatives: Sequence[float], dt: float) -> ControlOutput:
+        """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long."""
+        cfg, st = self.config, self.state
+        values = list(map(float, derivatives))  # plain floats: numpy scalars are slow here
+        if len(values) < self._needed or not all(map(math.isfinite, values)):
+            raise ValueError(f"SMLC needs {self._needed} finite error derivatives, got {values}")
+        e, de, dde = values[0], values[1], values[2]
+        s = sliding_surface(values, self._coefficients)  # eq. 12
+        sgn = smooth_sign(s, cfg.chi)  # eq. 41
+        offsets = t2nfc.input_offsets(st.net, e, de)
+        w_lower, w_upper = t2nfc.normalised_firing(offsets, st.net.sigmas)  # eqs. 5-9, 11
+        u_n = t2nfc.network_output(st.net, w_lower, w_upper)  # eq. 10
+        u_c = st.k * sgn  # eq. 2
+        u = u_c + u_n  # eq. 1
+        throttle, saturated = saturate(u, self.u_max)
+        out = ControlOutput(s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
+        st.steps += 1
+        if cfg.freeze_when_saturated and saturated and u * sgn > 0:
+            # Anti-windup: learning would push u further into saturation; hold everything.
+            st.frozen_steps += 1
+            return out
+        self._learn((e, de), offsets, (de, dde), w_lower, w_upper, s, sgn, dt)
+        return out
+
+    def _learn(self, inputs: tuple[float, float], offsets: list[float],
+               input_rates: tuple[float, float], w_lower: list[float], w_upper: list[float],
+               s: float, sgn: float, dt: float) -> None:
+        """Euler step of the laws (eqs. 13-22), then of k (eq. 3) and alpha (eq. 23)."""
+        cfg, st = self.config, self.state
+        t2nfc.learn(st.net, inputs, input_rates, offsets, w_lower, w_upper, st.alpha * sgn, dt,
+                    self._guards)
+        if abs(s) >= cfg.dead_zone:  # the dead-zone freezes k and alpha
+            st.k = min(cfg.k_max, st.k + dt * cfg.gamma_k * abs(s) / 2.0)  # eq. 3
+            st.alpha = min(cfg.alpha_max, st.alpha + dt * cfg.gamma_alpha * abs(s))  # eq. 23
+
+    def shift_output(self, delta: float) -> None:
+        """Add delta to u_n by shifting every consequent (normalised firings sum to 1).
+
+        Used for bumpless transfer when the service hands control between regimes.
+        """
+        self.state.net.f = [f + delta for f in self.state.net.f]
+
+    def state_dict(self) -> dict[str, Any]:
+        """The learned state as plain data (checkpoints, telemetry)."""
+        return self.state.to_dict()

@@ -1,0 +1,33 @@
+"""Constant time-headway spacing policy (paper eqs. 43-44) and the cruise speed error."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from smlc_rover.core.types import Kinematics
+from smlc_rover.settings import require
+
+
+@dataclass(frozen=True)
+class SpacingPolicy:
+    """Desired gap z = d0 + h v (eq. 43 with a standstill distance d0; the paper has d0 = 0)."""
+
+    headway: float = 1.0
+    standstill: float = 1.0
+
+    def __post_init__(self) -> None:
+        require(self.headway >= 0, "headway", "must be >= 0 s")
+        require(self.standstill >= 0, "standstill", "must be >= 0 m")
+
+    def errors(self, lead: Kinematics, ego: Kinematics) -> tuple[float, float, float]:
+        """(e, e', e'') with e = (x_lead - x) - d0 - h v (eq. 44 generalised by d0)."""
+        h = self.headway
+        e = (lead.position - ego.position) - self.standstill - h * ego.speed
+        de = (lead.speed - ego.speed) - h * ego.accel
+        dde = (lead.accel - ego.accel) - h * ego.jerk
+        return (e, de, dde)
+
+
+def speed_errors(set_speed: float, ego: Kinematics) -> tuple[float, float, float]:
+    """(e, e', e'') for cruise: e = v_set - v, a second-order error for the same SMLC machinery."""
+    return (set_speed - ego.speed, -ego.accel, -ego.jerk)

@@ -1,0 +1,93 @@
+"""Configuration of an offline closed-loop run, with per-scenario paper defaults and overrides."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from sitl.disturbance import Disturbance
+from sitl.plant import VehicleParams
+from sitl.scenarios import Scenario, get_scenario
+from smlc_rover.core.controller import ControllerConfig
+from smlc_rover.core.estimator import EstimatorConfig
+from smlc_rover.core.spacing import SpacingPolicy
+from smlc_rover.settings import from_mapping, merge_overrides, require, to_mapping
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Full-scale command u_max [plant units, N for the vehicle]: throttle = u / u_max in [-1, 1]."""
+
+    u_max: float = 18.0
+
+    def __post_init__(self) -> None:
+        require(self.u_max > 0, "u_max", "must be > 0")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Sensor noise as SNR in dB (the paper's measure); inf means no noise."""
+
+    snr_db: float = math.inf
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that defines one offline run; every field is reachable with --set."""
+
+    scenario: str = "paper-acc"
+    duration: float = 60.0
+    seed: int = 0
+    control_period: float = 0.01
+    plant_substeps: int = 2
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    spacing: SpacingPolicy = field(default_factory=SpacingPolicy)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self) -> None:
+        require(self.duration > 0, "duration", "must be > 0 s")
+        require(self.control_period > 0, "control_period", "must be > 0 s")
+        require(self.plant_substeps >= 1, "plant_substeps", "must be >= 1")
+
+
+_SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}
+
+
+def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
+    """The paper's settings for a scenario, as overrides of the embedded defaults."""
+    preset: dict[str, Any] = {
+        "scenario": scenario.name,
+        "duration": scenario.duration,
+        "spacing": {"headway": scenario.headway, "standstill": scenario.standstill},
+        "noise": {"snr_db": scenario.snr_db if scenario.snr_db is not None else math.inf},
+    }
+    if not scenario.disturbance:
+        preset["disturbance"] = {"offset": 0.0, "amplitude": 0.0}
+    if scenario.plant == "scenario2":
+        # Paper Scenario 2: lambda = 2, gamma_k = 1, gamma_alpha = 0.1, alpha(0) = 0.03.
+        preset["controller"] = {
+            "smlc": {**_SCENARIO2_LAW, "gamma_alpha": 0.1, "alpha0": 0.03},
+            "smc": dict(_SCENARIO2_LAW),
+        }
+        preset["estimator"] = {"ego": {"order": 3}}
+    return preset
+
+
+def build_run_config(scenario_name: str, overrides: list[str]) -> RunConfig:
+    """Embedded defaults, then the scenario's paper settings, then `key=value` overrides."""
+    scenario = get_scenario(scenario_name)
+    data = _merge(to_mapping(RunConfig()), scenario_defaults(scenario))
+    return from_mapping(RunConfig, merge_overrides(data, overrides))
+
+
+def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    """Recursive dict merge: values of `top` win."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and key in out else value
+    return out
