@@ -76,10 +76,6 @@ class Plant:
             x = rk4_step(self.derivative, x, u, disturbance(t + (i + 0.5) * h), h)
         self.state = x
 
-    def highest_derivative(self, u: float, d: float) -> float:
-        """The rate of the last state (jerk for the vehicle), for metrics."""
-        return self.derivative(self.state, u, d)[-1]
-
 
 class LongitudinalVehicle(Plant):
     """Paper Scenario 1: position, speed, acceleration of a vehicle with engine lag and drag.

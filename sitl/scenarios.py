@@ -64,6 +64,11 @@ class TableLead:
             raise ValueError("a lead table needs at least two samples with increasing time")
         self._t, self._x, self._v, self._a = (np.asarray(c, dtype=float) for c in (t, x, v, a))
 
+    @property
+    def duration(self) -> float:
+        """Time of the last sample."""
+        return float(self._t[-1])
+
     def state(self, t: float) -> LeadState:
         ts = self._t
         if t >= ts[-1]:
@@ -165,6 +170,7 @@ class Scenario:
     make_lead: Callable[[], LeadTrajectory]
     snr_db: float | None = None
     disturbance: bool = True
+    paper: bool = False
 
 
 REALISTIC_HEADWAY = 1.0
@@ -177,13 +183,13 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "paper-acc",
             "Paper Scenario 1: ramp-then-accelerate lead, eq. 46; h = 0, d0 = 0",
-            "vehicle", 60.0, (0.0, 0.0, 0.0), 0.0, 0.0, PaperLead,
+            "vehicle", 60.0, (0.0, 0.0, 0.0), 0.0, 0.0, PaperLead, paper=True,
         ),
         Scenario(
             "paper-noise",
             "Paper Scenario 2: regulation of x1' = x2, x2' = -2x1 - x2 + e^x1 + u, 50 dB noise",
             "scenario2", 30.0, (1.0, -1.0), 0.0, 0.0, ConstantLead, snr_db=50.0,
-            disturbance=False,
+            disturbance=False, paper=True,
         ),
         Scenario(
             "stop-and-go",
@@ -205,6 +211,18 @@ SCENARIOS: dict[str, Scenario] = {
         ),
     )
 }
+
+
+def csv_scenario(path: str | Path) -> Scenario:
+    """A vehicle scenario whose lead follows a CSV trajectory, with the realistic headway.
+
+    The ego starts at rest at x = 0; the run lasts as long as the file.
+    """
+    table = load_lead_csv(path)
+    return Scenario(
+        f"csv:{Path(path).name}", f"Lead from {path}", "vehicle", float(table.duration),
+        (0.0, 0.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL, lambda: table,
+    )
 
 
 def get_scenario(name: str) -> Scenario:

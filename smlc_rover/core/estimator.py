@@ -126,7 +126,7 @@ class KinematicFilter:
     def update(self, measurement: Measurement, dt: float) -> Kinematics:
         """Predict over dt, correct with the finite channels of `measurement`, return the estimate."""
         z_all = (measurement.position, measurement.speed, measurement.accel)[: self._n_meas]
-        measured = tuple(i for i, z in enumerate(z_all) if math.isfinite(z))
+        measured = tuple(i for i, finite in enumerate(map(math.isfinite, z_all)) if finite)
         if self._x is None:
             if not measured:
                 raise ValueError("the first measurement of a filter needs at least one channel")
@@ -139,7 +139,7 @@ class KinematicFilter:
             self._x = _transition(self.config.order, dt) @ self._x
             return self.estimate()
         propagate, gain = self._model(dt, measured)
-        self._x = propagate @ self._x + gain @ np.array([z_all[i] for i in measured])
+        self._x = propagate @ self._x + gain @ [z_all[i] for i in measured]
         return self.estimate()
 
     def estimate(self) -> Kinematics:

@@ -19,10 +19,14 @@ class SpacingPolicy:
         require(self.headway >= 0, "headway", "must be >= 0 s")
         require(self.standstill >= 0, "standstill", "must be >= 0 m")
 
+    def error(self, gap: float, speed: float) -> float:
+        """e = gap - d0 - h v (eq. 44 generalised by d0), gap = x_lead - x."""
+        return gap - self.standstill - self.headway * speed
+
     def errors(self, lead: Kinematics, ego: Kinematics) -> tuple[float, float, float]:
-        """(e, e', e'') with e = (x_lead - x) - d0 - h v (eq. 44 generalised by d0)."""
+        """(e, e', e'') of eq. 44 and its first two derivatives."""
         h = self.headway
-        e = (lead.position - ego.position) - self.standstill - h * ego.speed
+        e = self.error(lead.position - ego.position, ego.speed)
         de = (lead.speed - ego.speed) - h * ego.accel
         dde = (lead.accel - ego.accel) - h * ego.jerk
         return (e, de, dde)

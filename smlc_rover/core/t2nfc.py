@@ -130,17 +130,18 @@ def learn(
         sum(f * (a - b) for f, a, b in zip(params.f, w_lower, w_upper)), floor
     )
     centres, sigmas = params.centres, params.sigmas
+    reach, lo, hi = guards.reach, guards.sigma_min, guards.sigma_max
     half = MF_COUNT // 2
     for i in range(MF_COUNT):
         x, x_dot = (inputs[0], input_rates[0]) if i < half else (inputs[1], input_rates[1])
         o, sigma = offsets[i], sigmas[i]
         # eqs. 13-16: c' = x' + (x - c) alpha sgn(s); |x - c| kept within reach
         new_offset = o - dt * (x_dot + o * alpha_sgn)
-        centres[i] = x - min(guards.reach, max(-guards.reach, new_offset))
+        centres[i] = x - (reach if new_offset > reach else max(-reach, new_offset))
         # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
-        r = sigma / floor_magnitude(o, floor)
+        r = sigma / (o if abs(o) >= floor else (-floor if o < 0 else floor))  # floor_magnitude
         sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
-        sigmas[i] = min(guards.sigma_max, max(guards.sigma_min, sigma))
+        sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
     scale = dt * alpha_sgn / max(sum(b * b for b in blend), floor)
     params.f = [f + b * scale for f, b in zip(params.f, blend)]

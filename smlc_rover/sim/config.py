@@ -50,12 +50,17 @@ class RunConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
 
     def __post_init__(self) -> None:
+        require(self.scenario != "", "scenario", "must name the scenario")
         require(self.duration > 0, "duration", "must be > 0 s")
         require(self.control_period > 0, "control_period", "must be > 0 s")
         require(self.plant_substeps >= 1, "plant_substeps", "must be >= 1")
 
 
 _SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}
+
+# Gains for the non-paper vehicle scenarios and the service: the paper's k(0) = 1 and
+# alpha(0) = 3 suit its gentle Scenario 1 but cannot brake for a lead that stops hard.
+REALISTIC_SMLC = {"k0": 5.0, "alpha0": 10.0}
 
 
 def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
@@ -68,6 +73,8 @@ def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
     }
     if not scenario.disturbance:
         preset["disturbance"] = {"offset": 0.0, "amplitude": 0.0}
+    if not scenario.paper:
+        preset["controller"] = {"smlc": dict(REALISTIC_SMLC)}
     if scenario.plant == "scenario2":
         # Paper Scenario 2: lambda = 2, gamma_k = 1, gamma_alpha = 0.1, alpha(0) = 0.03.
         preset["controller"] = {
@@ -78,9 +85,10 @@ def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
     return preset
 
 
-def build_run_config(scenario_name: str, overrides: list[str]) -> RunConfig:
-    """Embedded defaults, then the scenario's paper settings, then `key=value` overrides."""
-    scenario = get_scenario(scenario_name)
+def build_run_config(scenario: Scenario | str, overrides: list[str]) -> RunConfig:
+    """Embedded defaults, then the scenario's settings, then `key=value` overrides."""
+    if isinstance(scenario, str):
+        scenario = get_scenario(scenario)
     data = _merge(to_mapping(RunConfig()), scenario_defaults(scenario))
     return from_mapping(RunConfig, merge_overrides(data, overrides))
 

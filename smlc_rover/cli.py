@@ -1,0 +1,162 @@
+"""`smlc-rover`: the command line. Thin: parse arguments, call the library, print results."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from smlc_rover.settings import ConfigError, to_mapping
+
+
+def _json_safe(value: Any) -> Any:
+    """JSON has no NaN or infinity: write them as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def print_json(value: Any) -> None:
+    """One JSON document on stdout."""
+    print(json.dumps(_json_safe(value), indent=2))
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Offline closed loop: plant, lead and controller in-process."""
+    from sitl.scenarios import csv_scenario, get_scenario
+    from smlc_rover.sim.closed_loop import simulate
+    from smlc_rover.sim.config import build_run_config
+    from smlc_rover.sim.metrics import compute_metrics
+
+    scenario = csv_scenario(args.lead_csv) if args.lead_csv else get_scenario(args.scenario)
+    overrides = list(args.set)
+    if args.controller:
+        overrides.append(f"controller.kind={args.controller}")
+    if args.duration is not None:
+        overrides.append(f"duration={args.duration}")
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    config = build_run_config(scenario, overrides)
+    if args.print_config:
+        print_json(to_mapping(config))
+        return 0
+    record = simulate(config, scenario)
+    metrics = compute_metrics(record.columns, config.duration, record.wall_s)
+    if args.csv:
+        from smlc_rover.sim.record_io import write_csv
+
+        write_csv(record.columns, args.csv)
+    if args.plot:
+        from smlc_rover.sim.plots import plot_run
+
+        plot_run(record.columns, args.plot, f"{scenario.name}: {config.controller.kind}")
+    if args.json:
+        print_json(metrics)
+    else:
+        print(f"{scenario.name} with {config.controller.kind}: {scenario.description}")
+        for key in ("rms_error_late", "max_abs_error_late", "uc_share_late", "min_gap_m",
+                    "collided", "k_final", "alpha_final", "q_final", "realtime_factor"):
+            print(f"  {key:20s} {metrics[key]}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Speed figures: controller step time and simulator speed."""
+    from smlc_rover.sim.bench import run_benchmarks
+
+    results = run_benchmarks()
+    if args.json:
+        print_json(results)
+        return 0
+    for name, figures in results.items():
+        line = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                         for k, v in figures.items())
+        print(f"{name:22s} {line}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """The README's table: every controller on the nominal and perturbed runs."""
+    from smlc_rover.sim.compare import markdown_table, run_matrix
+
+    rows = run_matrix()
+    if args.json:
+        print_json(rows)
+    else:
+        print(markdown_table(rows))
+    return 0
+
+
+def cmd_tune_pid(args: argparse.Namespace) -> int:
+    """Reproduce the committed PID gains (grid search + refinement on paper-acc)."""
+    from smlc_rover.sim.tune import tune_pid
+
+    gains = tune_pid()
+    if args.json:
+        print_json(gains)
+    else:
+        print("[controller.pid]")
+        for key in ("kp", "ki", "kd"):
+            print(f"{key} = {gains[key]}")
+        print(f"# rms_error on paper-acc: {gains['rms_error']:.5f} m")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="smlc-rover",
+        description="Sliding Mode Learning Control for lead-vehicle following on a rover.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="offline closed loop with a plot, CSV or JSON metrics")
+    source = sim.add_mutually_exclusive_group()
+    source.add_argument("--scenario", default="paper-acc",
+                        help="paper-acc, paper-noise, stop-and-go, lead-braking, cut-in")
+    source.add_argument("--lead-csv", metavar="FILE", help="lead trajectory with columns t,x[,v,a]")
+    sim.add_argument("--controller", choices=("smlc", "pid", "smc"))
+    sim.add_argument("--duration", type=float, metavar="S")
+    sim.add_argument("--seed", type=int)
+    sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override any parameter, e.g. vehicle.mass=18 (repeatable)")
+    sim.add_argument("--print-config", action="store_true", help="print the run's config and exit")
+    sim.add_argument("--csv", metavar="FILE", help="write every step to a CSV file")
+    sim.add_argument("--plot", metavar="FILE.png", help="write the paper's figure panels")
+    sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    sim.set_defaults(func=cmd_simulate)
+
+    bench = sub.add_parser("bench", help="print speed figures (controller step, simulator)")
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=cmd_bench)
+
+    compare = sub.add_parser("compare", help="smlc vs pid vs smc on nominal and perturbed runs")
+    compare.add_argument("--json", action="store_true")
+    compare.set_defaults(func=cmd_compare)
+
+    tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")
+    tune.add_argument("--json", action="store_true")
+    tune.set_defaults(func=cmd_tune_pid)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `smlc-rover` console script."""
+    args = build_parser().parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except ConfigError as exc:
+        print(f"smlc-rover: configuration error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
