@@ -214,16 +214,15 @@ class VehicleLink:
         deadline = self._clock() + timeout
         next_heartbeat = self._clock()
         while True:
+            status = next((e for e in self.poll() if isinstance(e, VehicleStatus)
+                           and e.system_id == self._s.vehicle_system), None)
             now = self._clock()
-            if now >= next_heartbeat:
-                self.send_heartbeat()
+            if status is not None or now >= next_heartbeat:
+                self.send_heartbeat()  # after the poll: a udpin link now knows the sender
                 next_heartbeat = now + 1.0
-            for event in self.poll():
-                if isinstance(event, VehicleStatus) and event.system_id == self._s.vehicle_system:
-                    return event
-            if now >= deadline:
-                return None
-            self._conn.select(min(0.05, max(0.0, deadline - now)))
+            if status is not None or now >= deadline:
+                return status
+            self._conn.select(min(0.05, deadline - now))
 
     def _receive(self, limit: int) -> list[Any]:
         """Parsed messages from what the transport has ready, at most about `limit`."""
@@ -263,6 +262,9 @@ class VehicleLink:
             reason = "signing_rejected" if _SIGNATURE_REASON in str(msg.reason) else "bad_data"
             self._errors[reason] += 1
             return None
+        if mtype.startswith("UNKNOWN_"):  # pymavlink gives these no header (no system id)
+            self._errors["unknown"] += 1
+            return None
         system_id = msg.get_srcSystem()
         if system_id not in self._accepted:
             self._foreign[system_id] += 1
@@ -271,9 +273,6 @@ class VehicleLink:
             self._errors["mavlink1"] += 1
             return None
         self._received[mtype] += 1
-        if mtype.startswith("UNKNOWN_"):
-            self._errors["unknown"] += 1
-            return None
         if mtype == "COMMAND_ACK":
             return self._command_ack(msg)
         try:

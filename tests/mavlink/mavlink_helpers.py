@@ -1,0 +1,69 @@
+"""Helpers of the MAVLink tests: free loopback ports, plain pymavlink peers, polling."""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Callable
+from typing import Any
+
+import smlc_rover  # noqa: F401  (first: sets MAVLINK20=1 before pymavlink.mavutil is imported)
+
+# isort: split
+from pymavlink import mavutil
+
+from smlc_rover.mavlink import VehicleLink
+
+mavlink = mavutil.mavlink
+VEHICLE, LEAD = 1, 2
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Peer:
+    """A plain pymavlink connection sending to the link under test, as `system`/`component`."""
+
+    def __init__(self, port: int, system: int, component: int = 1) -> None:
+        self.port = port
+        self.conn = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=system, source_component=component)
+        self.mav = self.conn.mav
+
+    def send(self, msg: Any) -> None:
+        """Send one message (built with self.mav.<name>_encode)."""
+        self.mav.send(msg)
+
+    def raw(self, data: bytes) -> None:
+        """Send raw bytes as one datagram from this peer's socket."""
+        self.conn.port.sendto(data, ("127.0.0.1", self.port))
+
+    def collect(self, mtype: str, count: int = 1, timeout: float = 2.0) -> list[Any]:
+        """Messages of `mtype` received until `count` arrived or `timeout` passed."""
+        found: list[Any] = []
+        deadline = time.monotonic() + timeout
+        while len(found) < count and time.monotonic() < deadline:
+            msg = self.conn.recv_match(type=mtype, blocking=True, timeout=0.05)
+            if msg is not None:
+                found.append(msg)
+        return found
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+def poll_until(link: VehicleLink, predicate: Callable[[list[Any]], bool],
+               timeout: float = 2.0) -> list[Any]:
+    """Poll `link` until the events gathered so far satisfy `predicate` (or time runs out)."""
+    events: list[Any] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        events.extend(link.poll())
+        if predicate(events):
+            break
+        time.sleep(0.002)
+    return events
