@@ -60,7 +60,7 @@ class Autopilot:
         return True
 
     def throttle_input(self, throttle: float | None, now: float) -> bool:
-        """Apply a throttle override (None releases it); False when refused (disarmed, not MANUAL)."""
+        """Apply a throttle override (None releases it); False if refused (disarmed, not MANUAL)."""
         if not self.armed or self.mode != MANUAL:
             return False
         self._override = throttle

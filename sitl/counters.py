@@ -47,7 +47,8 @@ class InputCounters:
 
     def summary(self) -> str:
         """The non-zero counters as `name=count` words."""
-        return " ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self) if getattr(self, f.name))
+        counts = ((f.name, getattr(self, f.name)) for f in fields(self))
+        return " ".join(f"{name}={count}" for name, count in counts if count)
 
 
 def classify_bad(msg: mavutil.mavlink.MAVLink_message) -> str:

@@ -92,8 +92,6 @@ class Link:
             out.extend(self.conn.mav.parse_buffer(data) or [])
             if self.datagram and self.conn.mav.buf_len() > 0:
                 out.append(self._discard_partial())
-            if self.datagram is False:
-                break
         self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
         return out
 

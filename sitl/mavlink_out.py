@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 import re
-from importlib.metadata import version as package_version
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib.metadata import version as package_version
 
 from pymavlink import mavutil
 
@@ -118,7 +118,8 @@ def sys_status(view: View) -> Message:
 
 def system_time(view: View) -> Message:
     """SYSTEM_TIME: boot time is simulation time; Unix time is the start's wall clock plus it."""
-    return mavlink.MAVLink_system_time_message(view.epoch_us + round(view.sample.t * 1e6), _ms(view))
+    unix_us = view.epoch_us + round(view.sample.t * 1e6)
+    return mavlink.MAVLink_system_time_message(unix_us, _ms(view))
 
 
 def gps_global_origin(view: View) -> Message:

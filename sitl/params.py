@@ -17,12 +17,13 @@ MAX_NAME = 16
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: its name (<= 16 chars), a getter, an optional setter, int or float."""
+    """One parameter: name (<= 16 chars), getter, optional setter, int or float, inf allowed."""
 
     name: str
     get: Callable[[], float]
     set: Callable[[float], None] | None = None
     integer: bool = False
+    allow_inf: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < len(self.name) <= MAX_NAME or not self.name.isascii():
@@ -60,6 +61,6 @@ class ParamTable:
         param = self._params[i]
         if param.set is None:
             raise ConfigError(f"{name}: read-only")
-        if math.isnan(value) or (param.integer and math.isinf(value)):
+        if math.isnan(value) or (math.isinf(value) and not param.allow_inf):
             raise ConfigError(f"{name}: {value} is not a valid value")
         param.set(float(round(value)) if param.integer else float(value))

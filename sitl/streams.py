@@ -26,9 +26,8 @@ class StreamSet:
 
     def __init__(self, rates_hz: dict[str, float], dt: float) -> None:
         self.dt = dt
-        self._streams = {
-            name: Stream(self._interval(rate), self._interval(rate)) for name, rate in rates_hz.items()
-        }
+        intervals = {name: self._interval(rate) for name, rate in rates_hz.items()}
+        self._streams = {name: Stream(i, i) for name, i in intervals.items()}
 
     def _interval(self, rate_hz: float) -> float:
         """The interval of a rate, at least one control period (inf for rate 0)."""

@@ -101,9 +101,10 @@ class World:
         ego = tuple(self.plant.state)
         lead = self.lead.state(t)
         noise, faults = self.noise, self.faults
-        noisy = [noise.apply(name, value) for name, value in zip(_EGO_CHANNELS, ego)]
+        noisy = [noise.apply(name, value) for name, value in zip(_EGO_CHANNELS, ego, strict=True)]
         measured = tuple(
-            math.nan if faults.is_nan(name, t) else value for name, value in zip(_EGO_CHANNELS, noisy)
+            math.nan if faults.is_nan(name, t) else value
+            for name, value in zip(_EGO_CHANNELS, noisy, strict=True)
         )
         rng = noise.apply("range", lead[0] - ego[0])
         lead_measured = (noise.apply("lead_position", lead[0]), noise.apply("lead_speed", lead[1]))

@@ -1,0 +1,247 @@
+"""The MAVLink endpoint: the world and its autopilot behind one or more links, paced by a clock.
+
+Each control period: emit the messages due (lead first, then the vehicle, whose
+LOCAL_POSITION_NED ends the batch), handle input until the period ends (wall time,
+or in lockstep the period's throttle command or the timeout), then step the world
+with the autopilot's output. Single-threaded: `run` owns everything but `stop`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import threading
+import time
+from collections import deque
+from dataclasses import fields
+
+from sitl.autopilot import Autopilot
+from sitl.clock import make_clock
+from sitl.commands import COMMON_COMMANDS, VEHICLE_COMMANDS
+from sitl.config import SitlConfig
+from sitl.counters import InputCounters
+from sitl.faults import LinkFaults, SensorFaults
+from sitl.handlers import Handlers, InputPolicy
+from sitl.links import Link, load_signing_key
+from sitl.mavlink_out import (
+    LEAD_SENSED,
+    LEAD_STREAMS,
+    VEHICLE_ON_REQUEST,
+    VEHICLE_STREAMS,
+    Message,
+    View,
+    mavlink,
+)
+from sitl.noise import SnrNoise
+from sitl.param_bindings import lead_params, vehicle_params
+from sitl.scenarios import LeadTrajectory, get_scenario, load_lead_csv
+from sitl.streams import StreamSet
+from sitl.system import EmulatedSystem
+from sitl.world import World
+from smlc_rover.settings import ConfigError
+
+log = logging.getLogger("sitl")
+
+VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
+STATUSTEXT_LEN = 50
+POLL_MAX = 0.1
+"""The longest the loop blocks [s], so that `stop` is noticed promptly."""
+
+
+def _rates(rates: object) -> dict[str, float]:
+    """Rates by message name from a rates dataclass (field order is emission order)."""
+    return {f.name.upper(): getattr(rates, f.name) for f in fields(rates)}
+
+
+def make_lead(config: SitlConfig) -> tuple[LeadTrajectory, tuple[float, ...]]:
+    """The lead trajectory (scenario's or CSV) and the ego's initial state."""
+    scenario = get_scenario(config.scenario)
+    if scenario.plant != "vehicle":
+        raise ConfigError(f"scenario: {scenario.name!r} is not a vehicle scenario")
+    lead = load_lead_csv(config.lead_csv) if config.lead_csv else scenario.make_lead()
+    return lead, scenario.ego_initial
+
+
+class Endpoint:
+    """The emulated rover and its lead as MAVLink systems on the configured links."""
+
+    vehicle_sysid = VEHICLE_SYSID
+
+    def __init__(self, config: SitlConfig) -> None:
+        self.config = config
+        dt = config.clock.dt
+        lead, ego_initial = make_lead(config)
+        snr = config.sensor.snr_db
+        noise = SnrNoise(None if math.isinf(snr) else snr, config.seed)
+        self.world = World(
+            config.vehicle, config.disturbance, lead, ego_initial, noise,
+            SensorFaults(config.faults), dt,
+        )
+        self.link_faults = LinkFaults(config.faults, config.seed + 1)
+        self.autopilot = Autopilot(config.link.override_timeout)
+        self.counters = InputCounters()
+        link = config.link
+        self.handlers = Handlers(
+            self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel)
+        )
+        self.vehicle = EmulatedSystem(
+            VEHICLE_SYSID, VEHICLE_COMPID, StreamSet(_rates(config.rates), dt),
+            {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST}, vehicle_params(self), VEHICLE_COMMANDS,
+            frozenset({"DISTANCE_SENSOR"}),
+        )
+        self.lead = EmulatedSystem(
+            config.lead.sysid, config.lead.compid, StreamSet(_rates(config.lead.rates), dt),
+            dict(LEAD_STREAMS), lead_params(config.lead.sysid), COMMON_COMMANDS,
+            frozenset(LEAD_SENSED),
+        )
+        self.clock = make_clock(config.clock)
+        key = load_signing_key(link.signing_key) if link.signing_key else None
+        identities = [(VEHICLE_SYSID, VEHICLE_COMPID), (config.lead.sysid, config.lead.compid)]
+        self.links: list[Link] = []
+        try:
+            for i, url in enumerate(link.mavlink):
+                self.links.append(Link(url, identities, key, i + 1))
+        except OSError as exc:
+            self.close()
+            raise ConfigError(f"link.mavlink: cannot open {url}: {exc.strerror or exc}") from exc
+        self.epoch_us = round(time.time() * 1e6)
+        self._inbox: deque[tuple[Link, Message]] = deque()
+        self._commanded = False
+        self._stop = threading.Event()
+        self._reported = (0, -math.inf)
+        self._statustext_id = 0
+
+    @property
+    def t(self) -> float:
+        """Simulation time [s]."""
+        return self.world.t
+
+    def view(self) -> View:
+        """The current period as the message builders see it."""
+        ap = self.autopilot
+        return View(
+            self.world.sample, ap.armed, ap.mode, self.counters.bad_total(), self.epoch_us,
+            self.config.home, self.config.sensor,
+        )
+
+    # -- output ---------------------------------------------------------------------------
+
+    def send(self, system: EmulatedSystem, msg: Message, link: Link | None = None) -> None:
+        """Queue `msg` from `system` on one link (or all), through the link faults."""
+        t = self.t
+        for target in (link,) if link is not None else self.links:
+            if self.link_faults.passes(t):
+                target.queue(system.sysid, msg, t + self.link_faults.latency)
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
+        """Send STATUSTEXT from the vehicle, in MAVLink 2 chunks when longer than 50 chars."""
+        log.info("%s", text)
+        chunks = [text[i:i + STATUSTEXT_LEN] for i in range(0, len(text), STATUSTEXT_LEN)]
+        if len(chunks) > 1:
+            self._statustext_id = self._statustext_id % 65535 + 1
+        ident = self._statustext_id if len(chunks) > 1 else 0
+        for seq, chunk in enumerate(chunks):
+            msg = mavlink.MAVLink_statustext_message(severity, chunk.encode(), ident, seq)
+            self.send(self.vehicle, msg)
+
+    def flush(self) -> None:
+        """Write what the links have released by now (simulation time)."""
+        for link in self.links:
+            link.flush(self.t)
+
+    def _emit_period(self) -> None:
+        """Send the messages due this period; withhold sensed lead data during a dropout."""
+        view = self.view()
+        visible = view.sample.lead_visible
+        for system in (self.lead, self.vehicle):
+            for name in system.streams.due(self.t):
+                if visible or name not in system.sensed:
+                    self.send(system, system.builders[name](view))
+        self._report_counters()
+        self.flush()
+
+    def _report_counters(self) -> None:
+        """A STATUSTEXT with the counters of ignored input, at most once a simulated second."""
+        total = self.counters.bad_total() + self.counters.refused
+        last_total, last_t = self._reported
+        if total != last_total and self.t - last_t >= 1.0:
+            self._reported = (total, self.t)
+            summary = self.counters.summary()
+            self.statustext(f"Ignored input: {summary}", mavlink.MAV_SEVERITY_WARNING)
+
+    def _drain_events(self) -> None:
+        events, self.autopilot.events = self.autopilot.events, []
+        for text in events:
+            self.statustext(text)
+
+    # -- input ----------------------------------------------------------------------------
+
+    def command_arrived(self) -> None:
+        """A throttle command from the GCS arrived: in lockstep it ends the period."""
+        self._commanded = self.clock.lockstep
+
+    def poll(self, timeout: float) -> None:
+        """Read what has arrived (waiting up to `timeout` s) and handle it.
+
+        In lockstep, handling stops at the period's throttle command; later input waits
+        in the inbox for the next period.
+        """
+        if not self._inbox:
+            by_fd = {link.fileno(): link for link in self.links if link.fileno() is not None}
+            ready, _, _ = select.select(list(by_fd), [], [], max(0.0, timeout))
+            for fd in ready:
+                link = by_fd[fd]
+                self._inbox.extend((link, msg) for msg in link.read())
+        while self._inbox and not self._commanded:
+            link, msg = self._inbox.popleft()
+            if self.link_faults.passes(self.t):
+                self.handlers.handle(link, msg)
+            else:
+                self.counters.fault_dropped += 1
+        self._drain_events()
+        self.flush()
+
+    # -- the loop -------------------------------------------------------------------------
+
+    def step(self) -> None:
+        """Advance the world one period with the autopilot's output."""
+        throttle, braking = self.autopilot.output(self.t)
+        self.world.step(throttle, braking)
+        self._commanded = False
+        self._drain_events()
+
+    def _finished(self) -> bool:
+        duration = self.config.clock.duration
+        return duration > 0 and self.t >= duration - 1e-9
+
+    def run(self) -> None:
+        """Run until `stop` or the configured duration (lockstep: from the first peer heard)."""
+        clock = self.clock
+        if clock.lockstep:
+            while not self._stop.is_set() and not any(link.heard for link in self.links):
+                self.poll(POLL_MAX)
+        clock.start()
+        while not self._stop.is_set():
+            self._emit_period()
+            if self._finished():
+                break
+            clock.begin_period()
+            while not self._stop.is_set() and not clock.period_over(self._commanded):
+                self.poll(min(POLL_MAX, clock.remaining()))
+            self.step()
+
+    def stop(self) -> None:
+        """Ask `run` to return (safe from another thread)."""
+        self._stop.set()
+
+    def close(self) -> None:
+        """Close every link."""
+        for link in self.links:
+            link.close()
+
+    def __enter__(self) -> Endpoint:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

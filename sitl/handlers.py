@@ -1,0 +1,221 @@
+"""Incoming MAVLink: screening (bad frames, foreign senders, wrong targets) and the handlers.
+
+Screening, in order: parser rejects and unknown ids are counted by cause; with
+SYSID_ENFORCE, anything not from SYSID_MYGCS is counted `foreign`; a message for
+another system is counted `not_for_us`. Throttle (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE)
+is taken only from SYSID_MYGCS whatever SYSID_ENFORCE says, as ArduPilot does.
+Broadcast (target 0) messages are answered by the vehicle only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from sitl.autopilot import manual_z_to_throttle, pwm_to_throttle
+from sitl.counters import classify_bad
+from sitl.links import Link
+from sitl.mavlink_out import Message, mavlink
+from sitl.system import EmulatedSystem
+from smlc_rover.settings import ConfigError
+
+if TYPE_CHECKING:
+    from sitl.endpoint import Endpoint
+
+INT16_MAX, UINT16_MAX = 2**15 - 1, 2**16 - 1
+Handler = Callable[[Link, EmulatedSystem, Message], None]
+
+
+@dataclass
+class InputPolicy:
+    """Who may command the vehicle and where the throttle is: live, bound to parameters."""
+
+    gcs_sysid: int
+    sysid_enforce: bool
+    throttle_channel: int
+
+
+def rc_throttle(msg: Message, channel: int) -> tuple[bool, float | None]:
+    """(present, throttle) of RC_CHANNELS_OVERRIDE's throttle channel; throttle None: released.
+
+    Channels 1-8: UINT16_MAX ignores the field, 0 releases it. Channels 9-18: 0 and
+    UINT16_MAX ignore it, UINT16_MAX - 1 releases it (MAVLink spec, ArduPilot).
+    """
+    raw = getattr(msg, f"chan{channel}_raw")
+    if raw == UINT16_MAX or (channel > 8 and raw == 0):
+        return False, None
+    if raw == 0 or (channel > 8 and raw == UINT16_MAX - 1):
+        return True, None
+    return True, pwm_to_throttle(raw)
+
+
+class Handlers:
+    """Screens every incoming message and runs its handler on the addressed system."""
+
+    def __init__(self, ep: Endpoint, policy: InputPolicy) -> None:
+        self.ep = ep
+        self.policy = policy
+        self._table: dict[str, Handler] = {
+            "PARAM_REQUEST_LIST": self._param_list,
+            "PARAM_REQUEST_READ": self._param_read,
+            "PARAM_SET": self._param_set,
+            "COMMAND_LONG": self._command_long,
+            "COMMAND_INT": self._command_int,
+            "SET_MODE": self._set_mode,
+            "MISSION_REQUEST_LIST": self._mission_request_list,
+            "MISSION_COUNT": self._mission_upload,
+            "MISSION_CLEAR_ALL": self._mission_clear,
+            "TIMESYNC": self._timesync,
+            "MANUAL_CONTROL": self._manual_control,
+            "RC_CHANNELS_OVERRIDE": self._rc_override,
+        }
+
+    def _count(self, cause: str) -> None:
+        setattr(self.ep.counters, cause, getattr(self.ep.counters, cause) + 1)
+
+    def _addressee(self, msg: Message) -> EmulatedSystem | None:
+        """The system a message is for: its target_system, the vehicle for broadcast or none."""
+        target = getattr(msg, "target_system", getattr(msg, "target", 0))
+        for system in (self.ep.vehicle, self.ep.lead):
+            if target == system.sysid:
+                return system
+        return self.ep.vehicle if target == 0 else None
+
+    def handle(self, link: Link, msg: Message) -> None:
+        """Screen one message and handle it; nothing here raises on bad input."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
+            self._count(classify_bad(msg))
+            return
+        if self.policy.sysid_enforce and msg.get_srcSystem() != self.policy.gcs_sysid:
+            self._count("foreign")
+            return
+        system = self._addressee(msg)
+        if system is None:
+            self._count("not_for_us")
+            return
+        handler = self._table.get(kind)
+        if handler is not None:
+            handler(link, system, msg)
+
+    def _reply(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        self.ep.send(system, msg, link)
+
+    def _param_value(self, system: EmulatedSystem, index: int) -> Message:
+        param = system.params.at(index)
+        kind = mavlink.MAV_PARAM_TYPE_INT32 if param.integer else mavlink.MAV_PARAM_TYPE_REAL32
+        return mavlink.MAVLink_param_value_message(
+            param.name.encode(), param.get(), kind, len(system.params), index
+        )
+
+    def _param_list(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        for i in range(len(system.params)):
+            self._reply(link, system, self._param_value(system, i))
+
+    def _param_read(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        index = msg.param_index if msg.param_index >= 0 else system.params.index(msg.param_id)
+        if index is not None and index < len(system.params):
+            self._reply(link, system, self._param_value(system, index))
+
+    def _param_set(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """Set and broadcast the new value; a refused value is answered with the current one."""
+        index = system.params.index(msg.param_id)
+        try:
+            system.params.set(msg.param_id, msg.param_value)
+        except ConfigError as exc:
+            self.ep.statustext(str(exc), mavlink.MAV_SEVERITY_WARNING)
+            if index is not None:
+                self._reply(link, system, self._param_value(system, index))
+            return
+        self.ep.send(system, self._param_value(system, index))
+
+    def _command(self, link: Link, system: EmulatedSystem, msg: Message, params: tuple) -> None:
+        """Run a command and acknowledge it (UNSUPPORTED when the system lacks it)."""
+        command = system.commands.get(msg.command)
+        result, follow = (
+            command(self.ep, system, params) if command else (mavlink.MAV_RESULT_UNSUPPORTED, [])
+        )
+        self._ack(link, system, msg, msg.command, result)
+        for reply in follow:
+            self._reply(link, system, reply)
+
+    def _ack(
+        self, link: Link, system: EmulatedSystem, msg: Message, command: int, result: int
+    ) -> None:
+        ack = mavlink.MAVLink_command_ack_message(
+            command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        self._reply(link, system, ack)
+
+    def _command_long(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        params = tuple(getattr(msg, f"param{i}") for i in range(1, 8))
+        self._command(link, system, msg, params)
+
+    def _command_int(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        self._command(link, system, msg, params)
+
+    def _set_mode(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """SET_MODE, acknowledged with the message id as ArduPilot does."""
+        if system is self.ep.vehicle and self.ep.autopilot.set_mode(msg.custom_mode):
+            result = mavlink.MAV_RESULT_ACCEPTED
+        else:
+            result = mavlink.MAV_RESULT_FAILED
+        self._ack(link, system, msg, mavlink.MAVLINK_MSG_ID_SET_MODE, result)
+
+    def _mission_request_list(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        count = mavlink.MAVLink_mission_count_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type
+        )
+        self._reply(link, system, count)
+
+    def _mission_ack(self, link: Link, system: EmulatedSystem, msg: Message, result: int) -> None:
+        ack = mavlink.MAVLink_mission_ack_message(
+            msg.get_srcSystem(), msg.get_srcComponent(), result, msg.mission_type
+        )
+        self._reply(link, system, ack)
+
+    def _mission_upload(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        self._mission_ack(link, system, msg, mavlink.MAV_MISSION_UNSUPPORTED)
+
+    def _mission_clear(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        self._mission_ack(link, system, msg, mavlink.MAV_MISSION_ACCEPTED)
+
+    def _timesync(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """Answer a TIMESYNC request (tc1 == 0) with simulation time in ns."""
+        if msg.tc1 == 0:
+            reply = mavlink.MAVLink_timesync_message(round(self.ep.t * 1e9), msg.ts1)
+            self._reply(link, system, reply)
+
+    def _throttle_source_ok(self, system: EmulatedSystem, msg: Message) -> bool:
+        """Throttle only for the vehicle, only from the GCS id; counts what it turns away."""
+        if system is not self.ep.vehicle:
+            self._count("not_for_us")
+            return False
+        if msg.get_srcSystem() != self.policy.gcs_sysid:
+            self._count("foreign")
+            return False
+        return True
+
+    def _throttle(self, throttle: float | None) -> None:
+        """Offer a throttle override; every one from the GCS ends a lockstep period."""
+        if not self.ep.autopilot.throttle_input(throttle, self.ep.t):
+            self._count("refused")
+        self.ep.command_arrived()
+
+    def _manual_control(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """MANUAL_CONTROL.z is the throttle; `target` must be the vehicle; INT16_MAX releases."""
+        if msg.target != self.ep.vehicle.sysid:
+            self._count("not_for_us")
+            return
+        if self._throttle_source_ok(system, msg):
+            self._throttle(None if msg.z == INT16_MAX else manual_z_to_throttle(msg.z))
+
+    def _rc_override(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """RC_CHANNELS_OVERRIDE of the throttle channel (RCMAP_THROTTLE)."""
+        if not self._throttle_source_ok(system, msg):
+            return
+        present, throttle = rc_throttle(msg, self.policy.throttle_channel)
+        if present:
+            self._throttle(throttle)

@@ -1,0 +1,147 @@
+"""The emulator's parameters, bound to the live world, autopilot, link policy, faults, counters.
+
+ArduPilot's names where ArduPilot has the setting (RCMAP_THROTTLE, RC_OVERRIDE_TIME,
+SYSID_MYGCS, SYSID_ENFORCE, SYSID_THISMAV), SIM_* for the simulation, STAT_* for the
+read-only counters of ignored input. Fault durations (SIM_OUTAGE, SIM_LEAD_DROP,
+SIM_NAN_TIME) start a fault of that many seconds at the next period (so the reply
+still gets out) and read back the seconds left.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+from sitl.counters import PARAM_NAMES
+from sitl.faults import NAN_SENSORS, Windows
+from sitl.params import Param, ParamTable
+from smlc_rover.settings import require
+
+if TYPE_CHECKING:
+    from sitl.endpoint import Endpoint
+
+Setter = Callable[[float], None]
+
+
+def _checked(name: str, ok: Callable[[float], bool], what: str, apply: Setter) -> Setter:
+    """A setter that refuses values failing `ok` with a ConfigError naming `name`."""
+
+    def setter(value: float) -> None:
+        require(ok(value), name, what)
+        apply(value)
+
+    return setter
+
+
+def _vehicle_params(ep: Endpoint) -> list[Param]:
+    world = ep.world
+
+    def field(name: str, key: str, cast: type = float) -> Param:
+        def apply(v: float) -> None:
+            world.set_vehicle(replace(world.vehicle, **{key: cast(v)}))
+
+        return Param(name, lambda: float(getattr(world.vehicle, key)), apply, cast is int)
+
+    return [
+        field("SIM_MASS", "mass"),
+        field("SIM_DRAG", "drag"),
+        field("SIM_TAU", "tau"),
+        field("SIM_UMAX", "u_max"),
+        field("SIM_BRAKE_GAIN", "brake_gain"),
+        field("SIM_SUBSTEPS", "substeps", int),
+    ]
+
+
+def _disturbance_params(ep: Endpoint) -> list[Param]:
+    world = ep.world
+
+    def field(name: str, key: str) -> Param:
+        def apply(v: float) -> None:
+            world.disturbance = replace(world.disturbance, **{key: v})
+
+        return Param(name, lambda: getattr(world.disturbance, key), apply)
+
+    return [
+        field("SIM_DIST_OFS", "offset"),
+        field("SIM_DIST_AMP", "amplitude"),
+        field("SIM_DIST_FREQ", "frequency"),
+        field("SIM_DIST_PHASE", "phase"),
+        field("SIM_DIST_STEP_T", "step_time"),
+        field("SIM_DIST_STEP", "step_size"),
+    ]
+
+
+def _fault_params(ep: Endpoint) -> list[Param]:
+    world, links, sensors = ep.world, ep.link_faults, ep.world.faults
+
+    def window(name: str, windows: Windows) -> Param:
+        def apply(v: float) -> None:
+            windows.add(world.t + world.dt, v)
+
+        return Param(name, lambda: windows.remaining(world.t + world.dt), apply)
+
+    def set_nan_sensor(v: float) -> None:
+        sensors.nan_sensor = NAN_SENSORS[int(v)]
+
+    def set_snr(v: float) -> None:
+        world.noise.set_snr(None if math.isinf(v) else v)
+
+    return [
+        Param("SIM_SNR_DB", lambda: math.inf if world.noise.snr_db is None else world.noise.snr_db,
+              set_snr, allow_inf=True),
+        Param("SIM_DROP_PROB", lambda: links.drop_probability,
+              _checked("SIM_DROP_PROB", lambda v: 0 <= v <= 1, "must be in [0, 1]",
+                       lambda v: setattr(links, "drop_probability", v))),
+        Param("SIM_LATENCY", lambda: links.latency,
+              _checked("SIM_LATENCY", lambda v: 0 <= v <= 10, "must be in [0, 10] s",
+                       lambda v: setattr(links, "latency", v))),
+        window("SIM_OUTAGE", links.outages),
+        window("SIM_LEAD_DROP", sensors.lead_dropouts),
+        Param("SIM_NAN_SENSOR", lambda: float(NAN_SENSORS.index(sensors.nan_sensor)),
+              _checked("SIM_NAN_SENSOR", lambda v: 0 <= v < len(NAN_SENSORS),
+                       "0 none, 1 position, 2 speed, 3 accel, 4 range", set_nan_sensor),
+              integer=True),
+        window("SIM_NAN_TIME", sensors.nan_windows),
+    ]
+
+
+def _link_params(ep: Endpoint) -> list[Param]:
+    policy, autopilot = ep.handlers.policy, ep.autopilot
+
+    def integer(name: str, key: str, lo: int, hi: int) -> Param:
+        return Param(name, lambda: float(getattr(policy, key)),
+                     _checked(name, lambda v: lo <= v <= hi, f"must be in {lo}..{hi}",
+                              lambda v: setattr(policy, key, int(v))), integer=True)
+
+    return [
+        integer("RCMAP_THROTTLE", "throttle_channel", 1, 18),
+        Param("RC_OVERRIDE_TIME", lambda: autopilot.override_timeout,
+              _checked("RC_OVERRIDE_TIME", lambda v: v > 0, "must be > 0 s",
+                       lambda v: setattr(autopilot, "override_timeout", v))),
+        integer("SYSID_MYGCS", "gcs_sysid", 1, 255),
+        integer("SYSID_ENFORCE", "sysid_enforce", 0, 1),
+        Param("SYSID_THISMAV", lambda: float(ep.vehicle_sysid), integer=True),
+    ]
+
+
+def _counter_params(ep: Endpoint) -> list[Param]:
+    counters = ep.counters
+    return [
+        Param(name, lambda key=key: float(getattr(counters, key)), integer=True)
+        for key, name in PARAM_NAMES.items()
+    ]
+
+
+def vehicle_params(ep: Endpoint) -> ParamTable:
+    """The vehicle's parameter table."""
+    return ParamTable(
+        _vehicle_params(ep) + _disturbance_params(ep) + _fault_params(ep) + _link_params(ep)
+        + _counter_params(ep)
+    )
+
+
+def lead_params(sysid: int) -> ParamTable:
+    """The lead's table: only its read-only system id, so ground stations finish loading."""
+    return ParamTable([Param("SYSID_THISMAV", lambda: float(sysid), integer=True)])
