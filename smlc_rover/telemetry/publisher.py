@@ -93,21 +93,19 @@ class Telemetry:
         """Publishers (DROP, so no put ever waits), the liveliness token and both queryables."""
         drop = zenoh.CongestionControl.DROP
         json_encoding = zenoh.Encoding.APPLICATION_JSON
-        self._publishers[_SAMPLE] = session.declare_publisher(
-            self.keys.telemetry, encoding=json_encoding, congestion_control=drop,
-            priority=zenoh.Priority.DATA)
-        self._publishers[_EVENT] = session.declare_publisher(
-            self.keys.event, encoding=json_encoding, congestion_control=drop,
-            priority=zenoh.Priority.DATA_HIGH, express=True)
-        matching = self._publishers[_SAMPLE].declare_matching_listener(self._on_matching)
-        self.matched = self.matched or self._publishers[_SAMPLE].matching_status.matching
-        self._declared = [
-            *self._publishers.values(),
-            matching,
-            session.liveliness().declare_token(self.keys.alive),
-            session.declare_queryable(self.keys.status, self._enqueuer(_STATUS), complete=True),
-            session.declare_queryable(self.keys.params, self._enqueuer(_PARAMS), complete=True),
-        ]
+        keep = self._declared.append  # as we go, so a failure half-way still undeclares the rest
+        for kind, key, priority in ((_SAMPLE, self.keys.telemetry, zenoh.Priority.DATA),
+                                    (_EVENT, self.keys.event, zenoh.Priority.DATA_HIGH)):
+            publisher = session.declare_publisher(key, encoding=json_encoding,
+                                                  congestion_control=drop, priority=priority)
+            self._publishers[kind] = publisher
+            keep(publisher)
+        samples = self._publishers[_SAMPLE]
+        keep(samples.declare_matching_listener(self._on_matching))
+        self.matched = self.matched or samples.matching_status.matching
+        keep(session.liveliness().declare_token(self.keys.alive))
+        for kind, key in ((_STATUS, self.keys.status), (_PARAMS, self.keys.params)):
+            keep(session.declare_queryable(key, self._enqueuer(kind), complete=True))
 
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
         """Track whether any subscriber matches the sample key (`matched`; the loop may read it)."""

@@ -86,7 +86,7 @@ EVENT_FIELDS: tuple[Field, ...] = (
     _SEQ,
     _VEHICLE,
     _num("time", "s", "vehicle timestamp when it happened; null before the first state"),
-    Field("wall_time", "number", "s", "Unix time when it was published"),
+    Field("wall_time", "number", "s", "Unix time when the service emitted it"),
     Field("kind", "string", "", "what happened", choices=EVENT_KINDS),
 )
 
