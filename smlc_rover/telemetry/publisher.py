@@ -1,21 +1,22 @@
 """The service's Zenoh edge: samples and events out, liveliness, status and params queryables.
 
-The control loop only ever touches a bounded queue: `publish_sample` stamps the
-sample and does a non-blocking `put_nowait` (dropping, and counting, when full).
-One worker thread owns every data-plane Zenoh call: it encodes and puts samples
-and events, and answers queries. Queryable callbacks only enqueue the query, so
-they never block Zenoh's threads, and the provider callables run on the worker,
-one at a time, never concurrently with each other. If Zenoh cannot start, the
-object logs why and stays a no-op with `available = False`.
+The control loop only ever touches a bounded deque: `publish_sample` stamps the
+sample and appends it (dropping, and counting, when full). A worker thread wakes
+every `poll_interval` (5 ms), drains the deque and owns every data-plane Zenoh
+call: it encodes and puts samples and events, and answers queries. Polling,
+rather than a blocking queue, spares the loop a thread wake-up (a syscall) per
+sample. Queryable callbacks only append the query, so they never block Zenoh's
+threads, and the provider callables run on the worker, one at a time. If Zenoh
+cannot start, the object logs why and stays a no-op with `available = False`.
 """
 
 from __future__ import annotations
 
 import itertools
 import logging
-import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -29,7 +30,6 @@ log = logging.getLogger(__name__)
 
 Provider = Callable[[], Mapping[str, Any]]
 
-_STOP = object()
 _SAMPLE, _EVENT, _STATUS, _PARAMS = "sample", "event", "status", "params"
 
 
@@ -39,7 +39,7 @@ class Telemetry:
     def __init__(self, prefix: str = DEFAULT_PREFIX, vehicle: str = "rover1", *,
                  zenoh_config: ConfigSource = None, status: Provider | None = None,
                  params: Provider | None = None, queue_size: int = 256,
-                 close_timeout: float = 1.0) -> None:
+                 poll_interval: float = 0.005, close_timeout: float = 1.0) -> None:
         """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet."""
         if queue_size < 1:
             raise ValueError(f"telemetry queue_size must be >= 1, got {queue_size}")
@@ -53,7 +53,10 @@ class Telemetry:
         self._config_source = zenoh_config
         self._providers: dict[str, Provider | None] = {_STATUS: status, _PARAMS: params}
         self._close_timeout = close_timeout
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
+        self._pending: deque[tuple[str, Any]] = deque()
+        self._capacity = queue_size
+        self._poll_interval = poll_interval
+        self._stop = threading.Event()
         self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
         self._warned: set[str] = set()
         self._session: zenoh.Session | None = None
@@ -119,11 +122,10 @@ class Telemetry:
         return on_query
 
     def _offer(self, item: tuple[str, Any]) -> bool:
-        """Queue `item` for the worker without waiting; False if the queue is full."""
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
+        """Hand `item` to the worker without waiting (deque appends are atomic); False if full."""
+        if len(self._pending) >= self._capacity:
             return False
+        self._pending.append(item)
         return True
 
     def _publish(self, kind: str, data: Mapping[str, Any]) -> bool:
@@ -151,20 +153,27 @@ class Telemetry:
     def stats(self) -> dict[str, int]:
         """Counters of this publisher: published, dropped (queue full), failures, queued now."""
         return {"published": self.published, "dropped": self.dropped,
-                "failures": self.failures, "queued": self._queue.qsize()}
+                "failures": self.failures, "queued": len(self._pending)}
 
     def _run(self) -> None:
-        """Worker: drain the queue until the stop marker; every data-plane Zenoh call is here."""
-        while (item := self._queue.get()) is not _STOP:
-            kind, data = item
-            try:
-                if kind in self._publishers:
-                    self._publishers[kind].put(encode(data))
-                    self.published += 1
-                else:
-                    self._answer(kind, data)
-            except Exception as exc:  # a Zenoh fault must not kill the worker
-                self._failed(kind, exc)
+        """Worker: drain the deque every poll_interval until stopped, then flush what is left."""
+        while True:
+            stopping = self._stop.wait(self._poll_interval)
+            while self._pending:
+                self._handle(*self._pending.popleft())
+            if stopping:
+                return
+
+    def _handle(self, kind: str, data: Any) -> None:
+        """Put one payload or answer one query; every data-plane Zenoh call happens here."""
+        try:
+            if kind in (_SAMPLE, _EVENT):
+                self._publishers[kind].put(encode(data))
+                self.published += 1
+            else:
+                self._answer(kind, data)
+        except Exception as exc:  # a Zenoh fault must not kill the worker
+            self._failed(kind, exc)
 
     def _failed(self, kind: str, exc: Exception) -> None:
         """Count a failed put or reply; log the first one of each kind (100 Hz would flood)."""
@@ -206,12 +215,11 @@ class Telemetry:
         self.available = False
         self.matched = False
         deadline = time.monotonic() + self._close_timeout
+        self._stop.set()
         if self._worker is not None:
-            try:
-                self._queue.put(_STOP, timeout=self._close_timeout / 2)
-            except queue.Full:
+            self._worker.join(self._close_timeout / 2)  # the other half is for the session
+            if self._worker.is_alive():
                 log.warning("telemetry worker is stuck; closing without flushing")
-            self._worker.join(max(0.0, deadline - time.monotonic()))
         closer = threading.Thread(target=self._close_zenoh, name="telemetry-close", daemon=True)
         closer.start()
         closer.join(max(0.0, deadline - time.monotonic()))

@@ -200,3 +200,37 @@ def test_close_is_prompt_and_idempotent():
     tel.close()
     assert time.perf_counter() - start < 1.5
     assert tel.available is False and tel.publish_sample(full_sample()) is False
+
+
+def test_close_is_bounded_even_with_a_stuck_provider(endpoint):
+    entered, release = threading.Event(), threading.Event()
+
+    def stuck_params() -> dict:
+        entered.set()
+        release.wait(10.0)
+        return {}
+
+    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), params=stuck_params,
+                    close_timeout=0.5)
+    assert tel.start()
+    sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
+    outcome: list[BaseException] = []
+
+    def ask() -> None:
+        try:
+            sub.query_params(VEHICLE, timeout=1.0)
+        except QueryFailed as exc:  # the replier went away mid-query
+            outcome.append(exc)
+
+    asker = threading.Thread(target=ask)
+    try:
+        asker.start()
+        assert entered.wait(5.0)
+        start = time.perf_counter()
+        tel.close()
+        assert time.perf_counter() - start < 1.0
+    finally:
+        release.set()
+        asker.join(5.0)
+        sub.close()
+    assert len(outcome) == 1 and "no reply" in str(outcome[0])
