@@ -225,9 +225,12 @@ class VehicleLink:
             self._conn.select(min(0.05, deadline - now))
 
     def _receive(self, limit: int) -> list[Any]:
-        """Parsed messages from what the transport has ready, at most about `limit`."""
+        """Parsed messages from what the transport has ready: at most `limit` reads (a flood
+        of junk cannot hold the loop) and stopping once about `limit` messages are in."""
         messages: list[Any] = []
-        while len(messages) < limit:
+        for _ in range(limit):
+            if len(messages) >= limit:
+                break
             try:
                 data = self._conn.recv(_READ_CHUNK)
             except OSError as exc:

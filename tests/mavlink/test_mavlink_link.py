@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 import random
+import socket
 import time
 from collections.abc import Callable
 from typing import Any
 
 import pytest
-from mavlink_helpers import LEAD, VEHICLE, Peer, mavlink, poll_until
+from mavlink_helpers import LEAD, VEHICLE, Peer, free_udp_port, mavlink, poll_until
 
 from smlc_rover.mavlink import (
     EgoSample,
@@ -17,6 +18,7 @@ from smlc_rover.mavlink import (
     IntervalResult,
     Invalid,
     LeadSample,
+    MavlinkSettings,
     RangeSample,
     VehicleLink,
     VehicleStatus,
@@ -263,3 +265,31 @@ def test_unknown_message_ids_are_counted_not_decoded(connected: Connected) -> No
     events = poll_until(link, lambda e: bool(of_type(e, VehicleStatus)))
     assert len(events) == 1 and link.counters.unknown_messages == 2
     assert link.counters.bad_data == 0
+
+
+def test_tcp_stream_keeps_frames_split_across_reads() -> None:
+    port = free_udp_port()  # a free TCP port is as likely; the bind below says if not
+    settings = MavlinkSettings(endpoint=f"tcpin:127.0.0.1:{port}", vehicle_system=VEHICLE,
+                               track_heading_deg=0.0)
+    with VehicleLink.open(settings) as link, socket.create_connection(("127.0.0.1", port)) as s:
+        mav = mavlink.MAVLink(None, srcSystem=VEHICLE, srcComponent=1)
+        frame = mav.local_position_ned_encode(7, 3.5, 0, 0, 0.5, 0, 0).pack(mav)
+        poll_until(link, lambda e: True, timeout=0.05)  # accept the connection
+        s.sendall(frame[:9])
+        assert poll_until(link, lambda e: bool(e), timeout=0.1) == []
+        s.sendall(frame[9:])
+        events = poll_until(link, lambda e: bool(e))
+        assert [e.measurement.position for e in of_type(events, EgoSample)] == [
+            pytest.approx(3.5)]
+        assert link.counters.bad_data == 0
+
+
+def test_a_flood_of_junk_does_not_hold_poll(connected: Connected) -> None:
+    link, vehicle = connected()
+    for _ in range(100):
+        vehicle.raw(b"\x01\x02\x03junk")
+    time.sleep(0.05)
+    assert link.poll(max_messages=20) == []
+    assert link.counters.bad_data == 20  # bounded reads this time ...
+    poll_until(link, lambda e: link.counters.bad_data >= 100)
+    assert link.counters.bad_data == 100  # ... the rest on later polls
