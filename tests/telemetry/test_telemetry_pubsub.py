@@ -9,10 +9,11 @@ import time
 from pathlib import Path
 
 import pytest
+import zenoh
 from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample
 
 from smlc_rover.telemetry import QueryFailed, Telemetry, TelemetrySubscriber
-from smlc_rover.telemetry.schema import SAMPLE_FIELDS, SCHEMA_VERSION
+from smlc_rover.telemetry.schema import SAMPLE_FIELDS, SCHEMA_VERSION, encode
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config
 
 N_SAMPLES = 50
@@ -40,6 +41,26 @@ def test_non_finite_values_arrive_as_null(telemetry, subscriber):
     got = subscriber.samples()[0]
     assert (got["lead_position"], got["gap"], got["k"]) == (None, None, None)
     assert got["ego_speed"] == sample["ego_speed"]
+
+
+def test_subscriber_rejects_unknown_schema_with_the_reason(endpoint):
+    foreign = zenoh.open(peer_config([endpoint]))  # a publisher of a future schema version
+    sub = TelemetrySubscriber(consumer_config([endpoint]), "*", PREFIX)
+    key = f"{PREFIX}/{VEHICLE}/v1/telemetry"
+    publisher = foreign.declare_publisher(key)
+    try:
+        assert sub.wait_until(lambda: publisher.matching_status.matching, timeout=5.0)
+        publisher.put(encode({**full_sample(), "schema": "v9", "seq": 0, "vehicle": VEHICLE}))
+        publisher.put(b"{not json")
+        assert sub.wait_until(lambda: len(sub.rejected) == 2, timeout=5.0)
+    finally:
+        publisher.undeclare()
+        sub.close()
+        foreign.close()
+    first, second = sub.rejected
+    assert "unknown telemetry schema 'v9'" in first and key in first
+    assert "payload is not JSON" in second
+    assert sub.samples() == []
 
 
 def test_events_are_published_with_their_own_seq(telemetry, subscriber):
