@@ -88,6 +88,7 @@ class VehicleLink:
         self._sent: Counter[str] = Counter()
         self._foreign: Counter[int] = Counter()
         self._errors: Counter[str] = Counter()
+        self._backlog: list[Event] = []  # results produced outside poll, returned by it
 
     @classmethod
     def open(cls, settings: MavlinkSettings,
@@ -180,7 +181,7 @@ class VehicleLink:
         Results come back from `poll` as IntervalResult events.
         """
         self._intervals.add(rates)
-        self._service_intervals()
+        self._backlog.extend(self._service_intervals())
 
     def _service_intervals(self) -> list[IntervalResult]:
         """Send the rate request that is due, if any; return any request given up on."""
@@ -200,7 +201,7 @@ class VehicleLink:
 
     def poll(self, max_messages: int = 1000) -> list[Event]:
         """Decode everything that has arrived (up to max_messages) and resend due requests."""
-        events: list[Event] = []
+        events, self._backlog = self._backlog, []
         for msg in self._receive(max_messages):
             event = self._handle(msg)
             if event is not None:

@@ -230,9 +230,11 @@ class Decoder:
         return handler(msg)
 
     def _invalid(self, msg: Any, reason: str) -> Invalid:
+        """An Invalid report for `msg` saying `reason`."""
         return Invalid(msg.get_type(), msg.get_srcSystem(), reason)
 
     def _heartbeat(self, msg: Any) -> VehicleStatus | None:
+        """Status from an autopilot's HEARTBEAT; other components' heartbeats are ignored."""
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.type in _NOT_A_VEHICLE:
             # an onboard computer, camera or GCS sharing the system id: not the autopilot
             self.ignored["heartbeat of a non-autopilot component"] += 1
@@ -256,6 +258,7 @@ class Decoder:
         return time
 
     def _attitude(self, msg: Any) -> Invalid | None:
+        """Remember the vehicle's yaw (the heading samples are projected on)."""
         problem = _nonfinite_or_beyond({"yaw": msg.yaw}, 2 * math.pi)
         if problem:
             return self._invalid(msg, problem)
@@ -290,6 +293,7 @@ class Decoder:
         return Measurement(position=north * c + east * s, speed=v_north * c + v_east * s)
 
     def _ego_local_position(self, msg: Any) -> EgoSample | Invalid:
+        """The vehicle's along-track position and speed, on its own clock."""
         time = self._boot_time_ms(msg, msg.time_boot_ms)
         measurement = self._along(msg, msg.x, msg.y, msg.vx, msg.vy, time)
         if isinstance(measurement, Invalid):
@@ -297,6 +301,7 @@ class Decoder:
         return EgoSample(time, measurement, "LOCAL_POSITION_NED")
 
     def _lead_local_position(self, msg: Any) -> LeadSample | Invalid:
+        """The lead's along-track position and speed from its local frame."""
         # The lead's local frame is assumed to share the vehicle's origin (true in sitl).
         measurement = self._along(msg, msg.x, msg.y, msg.vx, msg.vy, self._vehicle_time)
         if isinstance(measurement, Invalid):
@@ -319,6 +324,7 @@ class Decoder:
         return (lat - lat0) * LOCATION_SCALING_FACTOR, d_lon * LOCATION_SCALING_FACTOR * scale
 
     def _lead_global_position(self, msg: Any) -> LeadSample | Invalid:
+        """The lead's along-track position (from lat/lon) and speed (cm/s)."""
         north_east = self._north_east(msg, msg.lat, msg.lon)
         if isinstance(north_east, Invalid):
             return north_east
@@ -329,6 +335,7 @@ class Decoder:
         return LeadSample(msg.time_boot_ms * 1e-3, measurement, "GLOBAL_POSITION_INT")
 
     def _follow_target(self, msg: Any) -> LeadSample | Invalid:
+        """The lead from FOLLOW_TARGET; quantities its capabilities lack are NaN."""
         caps = msg.est_capabilities
         if not caps & (_FOLLOW_POS | _FOLLOW_VEL):
             return self._invalid(msg, "est_capabilities has neither position nor velocity")
@@ -348,12 +355,14 @@ class Decoder:
         return LeadSample(msg.timestamp * 1e-3, measurement, "FOLLOW_TARGET")
 
     def _accel(self, msg: Any, time: float, xacc: float) -> EgoSample | Invalid:
+        """Forward (body x) acceleration [m/s^2] as an ego sample, validated."""
         problem = _nonfinite_or_beyond({"xacc": xacc}, self._s.max_accel)
         if problem:
             return self._invalid(msg, problem)
         return EgoSample(time, Measurement(accel=xacc), msg.get_type())
 
     def _highres_imu(self, msg: Any) -> EgoSample | Invalid | None:
+        """Acceleration of the primary IMU (id 0) in m/s^2, stamped in us since boot."""
         if msg.id != 0:
             self.ignored["HIGHRES_IMU of a secondary IMU"] += 1
             return None
@@ -364,10 +373,12 @@ class Decoder:
         return self._accel(msg, time, msg.xacc)
 
     def _scaled_imu(self, msg: Any) -> EgoSample | Invalid:
+        """Acceleration from mG."""
         time = self._boot_time_ms(msg, msg.time_boot_ms)
         return self._accel(msg, time, msg.xacc * 1e-3 * GRAVITY_MSS)
 
     def _vfr_hud(self, msg: Any) -> GroundSpeed | Invalid:
+        """Unsigned groundspeed, stamped with the latest vehicle time."""
         if self._vehicle_time is None:
             return self._invalid(msg, "no vehicle time yet (VFR_HUD has no timestamp)")
         problem = _nonfinite_or_beyond({"groundspeed": msg.groundspeed}, self._s.max_speed)
@@ -376,6 +387,7 @@ class Decoder:
         return GroundSpeed(self._vehicle_time, msg.groundspeed)
 
     def _distance_sensor(self, msg: Any) -> RangeSample | Invalid | None:
+        """Forward range in m; out of min..max or flagged invalid means no lead."""
         if msg.orientation != mavlink.MAV_SENSOR_ROTATION_NONE:
             self.ignored["DISTANCE_SENSOR not facing forward"] += 1
             return None
@@ -392,6 +404,7 @@ class Decoder:
         return RangeSample(time, distance, msg.id, msg.min_distance * 0.01, msg.max_distance * 0.01)
 
     def _global_origin(self, msg: Any) -> Invalid | None:
+        """Adopt the vehicle's EKF origin unless one is configured."""
         if self._configured_origin:
             self.ignored["GPS_GLOBAL_ORIGIN (origin configured)"] += 1
         elif problem := _latlon_problem(msg.latitude, msg.longitude):
