@@ -40,6 +40,11 @@ class Autopilot:
         """The mode's ArduPilot Rover name."""
         return MODE_NAMES[self.mode]
 
+    @property
+    def override(self) -> float | None:
+        """The throttle override in force (None: none)."""
+        return self._override
+
     def set_armed(self, armed: bool) -> None:
         """Arm or disarm; disarming drops the override."""
         if armed != self.armed:

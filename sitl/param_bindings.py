@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from sitl.counters import PARAM_NAMES
 from sitl.faults import NAN_SENSORS, Windows
 from sitl.params import Param, ParamTable
-from smlc_rover.settings import require
+from smlc_rover.settings import ConfigError
 
 if TYPE_CHECKING:
     from sitl.endpoint import Endpoint
@@ -25,11 +25,12 @@ if TYPE_CHECKING:
 Setter = Callable[[float], None]
 
 
-def _checked(name: str, ok: Callable[[float], bool], what: str, apply: Setter) -> Setter:
-    """A setter that refuses values failing `ok` with a ConfigError naming `name`."""
+def _checked(ok: Callable[[float], bool], what: str, apply: Setter) -> Setter:
+    """A setter that refuses values failing `ok` with a ConfigError saying `what`."""
 
     def setter(value: float) -> None:
-        require(ok(value), name, what)
+        if not ok(value):
+            raise ConfigError(f"{value:g} refused: {what}")
         apply(value)
 
     return setter
@@ -92,15 +93,15 @@ def _fault_params(ep: Endpoint) -> list[Param]:
         Param("SIM_SNR_DB", lambda: math.inf if world.noise.snr_db is None else world.noise.snr_db,
               set_snr, allow_inf=True),
         Param("SIM_DROP_PROB", lambda: links.drop_probability,
-              _checked("SIM_DROP_PROB", lambda v: 0 <= v <= 1, "must be in [0, 1]",
+              _checked(lambda v: 0 <= v <= 1, "must be in [0, 1]",
                        lambda v: setattr(links, "drop_probability", v))),
         Param("SIM_LATENCY", lambda: links.latency,
-              _checked("SIM_LATENCY", lambda v: 0 <= v <= 10, "must be in [0, 10] s",
+              _checked(lambda v: 0 <= v <= 10, "must be in [0, 10] s",
                        lambda v: setattr(links, "latency", v))),
         window("SIM_OUTAGE", links.outages),
         window("SIM_LEAD_DROP", sensors.lead_dropouts),
         Param("SIM_NAN_SENSOR", lambda: float(NAN_SENSORS.index(sensors.nan_sensor)),
-              _checked("SIM_NAN_SENSOR", lambda v: 0 <= v < len(NAN_SENSORS),
+              _checked(lambda v: 0 <= v < len(NAN_SENSORS),
                        "0 none, 1 position, 2 speed, 3 accel, 4 range", set_nan_sensor),
               integer=True),
         window("SIM_NAN_TIME", sensors.nan_windows),
@@ -112,13 +113,13 @@ def _link_params(ep: Endpoint) -> list[Param]:
 
     def integer(name: str, key: str, lo: int, hi: int) -> Param:
         return Param(name, lambda: float(getattr(policy, key)),
-                     _checked(name, lambda v: lo <= v <= hi, f"must be in {lo}..{hi}",
+                     _checked(lambda v: lo <= v <= hi, f"must be in {lo}..{hi}",
                               lambda v: setattr(policy, key, int(v))), integer=True)
 
     return [
         integer("RCMAP_THROTTLE", "throttle_channel", 1, 18),
         Param("RC_OVERRIDE_TIME", lambda: autopilot.override_timeout,
-              _checked("RC_OVERRIDE_TIME", lambda v: v > 0, "must be > 0 s",
+              _checked(lambda v: v > 0, "must be > 0 s",
                        lambda v: setattr(autopilot, "override_timeout", v))),
         integer("SYSID_MYGCS", "gcs_sysid", 1, 255),
         integer("SYSID_ENFORCE", "sysid_enforce", 0, 1),

@@ -63,4 +63,7 @@ class ParamTable:
             raise ConfigError(f"{name}: read-only")
         if math.isnan(value) or (math.isinf(value) and not param.allow_inf):
             raise ConfigError(f"{name}: {value} is not a valid value")
-        param.set(float(round(value)) if param.integer else float(value))
+        try:
+            param.set(float(round(value)) if param.integer else float(value))
+        except ConfigError as exc:
+            raise ConfigError(f"{name}: {exc}") from None

@@ -18,8 +18,9 @@ from sitl.noise import SnrNoise
 from sitl.plant import LongitudinalVehicle
 from sitl.scenarios import LeadState, LeadTrajectory
 
-STOP_SPEED = 0.01
-"""Below this speed [m/s] a braking vehicle is held at a standstill, as a real brake does."""
+STOP_SPEED = 0.1
+"""Below this speed [m/s] a braking vehicle is held at a standstill, as a friction brake does
+(the brake force alone, -brake_gain v, would leave a creep against the disturbance)."""
 
 Triple = tuple[float, float, float]
 _EGO_CHANNELS = ("position", "speed", "accel")
@@ -87,11 +88,14 @@ class World:
 
     def step(self, throttle: float, braking: bool = False) -> Sample:
         """Advance one period with throttle in [-1, 1] (or the brake) held, and measure."""
-        u = self.force(throttle, braking)
-        self.plant.advance(u, self.t, self.dt, self.disturbance, self.vehicle.substeps)
-        x, v, _ = self.plant.state
-        if braking and abs(v) < STOP_SPEED:
-            self.plant.state = (x, 0.0, 0.0)
+        x, v, a = self.plant.state
+        held = braking and v == 0.0 and a == 0.0
+        if not held:
+            u = self.force(throttle, braking)
+            self.plant.advance(u, self.t, self.dt, self.disturbance, self.vehicle.substeps)
+            x, v, _ = self.plant.state
+            if braking and abs(v) < STOP_SPEED:
+                self.plant.state = (x, 0.0, 0.0)
         self.periods += 1
         self.sample = self._measure(self.t, throttle, braking)
         return self.sample

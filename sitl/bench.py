@@ -1,0 +1,100 @@
+"""Benchmark: a lockstep run of a scenario against a simple PD client, in real-time multiples.
+
+The endpoint runs in its own process (`python -m sitl --lockstep`), the client here;
+the figure is simulated seconds per wall second of the closed loop, setup excluded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import time
+
+from sitl.lockstep_client import LockstepClient, PeriodState
+from sitl.scenarios import get_scenario
+
+KP, KD, U_MAX = 10.0, 10.0, 18.0
+"""A PD law on the gap [N/m, N s/m] that is stable on the paper's vehicle; u_max [N]."""
+
+
+def pd_throttle(state: PeriodState) -> float:
+    """Throttle that closes the gap to the lead (0 when the lead is not seen)."""
+    if state.lead is None:
+        return 0.0
+    (lx, lv), (x, v, _) = state.lead, state.ego
+    return (KP * (lx - x) + KD * (lv - v)) / U_MAX
+
+
+def free_udp_port() -> int:
+    """A loopback UDP port that is free now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def connect(client: LockstepClient, wait: float = 10.0) -> None:
+    """Say hello until the endpoint (still starting, perhaps) answers."""
+    deadline = time.monotonic() + wait
+    client.timeout = 0.2
+    while True:
+        try:
+            client.connect()
+            break
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise
+    client.timeout = 5.0
+
+
+def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -> dict[str, float]:
+    """Run `scenario` in lockstep for its duration; return the wall time and the speed-up."""
+    duration = duration or get_scenario(scenario).duration
+    port = free_udp_port()
+    cmd = [
+        sys.executable, "-m", "sitl", "--lockstep", "--quiet", "--scenario", scenario,
+        "--duration", str(duration), "--mavlink", f"udpin:127.0.0.1:{port}",
+    ]
+    proc = subprocess.Popen(cmd)
+    client = LockstepClient(f"udpout:127.0.0.1:{port}")
+    try:
+        connect(client)
+        client.arm_manual()
+        start = time.perf_counter()
+        states = client.run(pd_throttle, duration)
+        wall = time.perf_counter() - start
+    finally:
+        client.close()
+        proc.wait(timeout=10)
+    sim = states[-1].t - states[0].t
+    return {
+        "scenario_duration_s": sim,
+        "wall_s": wall,
+        "speedup": sim / wall,
+        "periods": len(states),
+        "us_per_period": wall / len(states) * 1e6,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`smlc-sitl bench-lockstep`: print the lockstep speed-up of a scenario."""
+    parser = argparse.ArgumentParser(
+        prog="smlc-sitl bench-lockstep",
+        description="Run a scenario in lockstep against a simple PD client; print x real time.",
+    )
+    parser.add_argument("--scenario", default="paper-acc")
+    parser.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args(argv)
+    result = bench_lockstep(args.scenario, args.duration)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"lockstep {args.scenario}: {result['scenario_duration_s']:.1f} s simulated in "
+            f"{result['wall_s']:.2f} s: {result['speedup']:.1f}x real time "
+            f"({result['periods']} periods, {result['us_per_period']:.0f} us/period)"
+        )
+    return 0

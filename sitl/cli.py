@@ -1,0 +1,155 @@
+"""`smlc-sitl`: the rover and its lead as a MAVLink endpoint; `smlc-sitl bench-lockstep`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from sitl.config import load_config
+from sitl.faults import NAN_SENSORS
+from sitl.scenarios import SCENARIOS
+from smlc_rover.settings import ConfigError, to_mapping
+
+EPILOG = """\
+Lockstep: the endpoint holds the simulation at t=0 until it hears a peer, sends the
+period's messages (the vehicle's LOCAL_POSITION_NED last), and steps one period when
+the period's throttle command (MANUAL_CONTROL or RC_CHANNELS_OVERRIDE from the GCS id)
+arrives or --lockstep-timeout expires. time_boot_ms is simulation time.
+
+Parameters (PARAM_SET applies at once): SIM_MASS SIM_DRAG SIM_TAU SIM_UMAX
+SIM_BRAKE_GAIN SIM_SUBSTEPS, disturbance SIM_DIST_OFS/AMP/FREQ/PHASE/STEP_T/STEP,
+SIM_SNR_DB (inf: no noise), faults SIM_DROP_PROB SIM_LATENCY SIM_OUTAGE SIM_LEAD_DROP
+SIM_NAN_SENSOR SIM_NAN_TIME, RCMAP_THROTTLE RC_OVERRIDE_TIME SYSID_MYGCS SYSID_ENFORCE,
+read-only SYSID_THISMAV and STAT_* counters of ignored input.
+
+Windows are START:END in simulated seconds. Every config key can be set with
+--set section.key=value (see config/sitl.toml); --set is applied after the options.
+`smlc-sitl bench-lockstep --help` benchmarks lockstep against a simple client.
+"""
+
+
+def _window(text: str) -> list[float]:
+    start, sep, end = text.partition(":")
+    try:
+        if sep:
+            return [float(start), float(end)]
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"{text!r} is not START:END in seconds")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The run command's options."""
+    p = argparse.ArgumentParser(
+        prog="smlc-sitl",
+        description="Emulate a rover's longitudinal dynamics and its lead vehicle as MAVLink 2 "
+        "systems (vehicle sysid 1, lead sysid 2) that ground stations and the smlc-rover "
+        "service connect to.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--config", type=Path, help="TOML file (defaults: config/sitl.toml's values)")
+    p.add_argument("--mavlink", action="append", metavar="URL",
+                   help="pymavlink connection string, repeatable (udpin:HOST:PORT, "
+                   "udpout:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT, a serial device); "
+                   "replaces link.mavlink (default udpin:127.0.0.1:14550 and "
+                   "udpout:127.0.0.1:14551)")
+    p.add_argument("--scenario", choices=[n for n, s in SCENARIOS.items() if s.plant == "vehicle"],
+                   help="lead trajectory and ego start (default paper-acc)")
+    p.add_argument("--lead-csv", metavar="PATH", help="lead trajectory from a CSV (t,x[,v,a])")
+    p.add_argument("--seed", type=int, help="seed of the sensor noise and link faults")
+    p.add_argument("--speedup", type=float, help="run real time times X")
+    p.add_argument("--lockstep", action="store_true", help="step on each throttle command")
+    p.add_argument("--lockstep-timeout", type=float, metavar="S",
+                   help="step anyway after S wall seconds without a command (0: never; 1)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S simulated seconds (default: run until stopped)")
+    p.add_argument("--signing-key", metavar="PATH",
+                   help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
+    p.add_argument("--gcs-sysid", type=int, help="system id allowed to command (255)")
+    p.add_argument("--snr-db", type=float, help="sensor noise SNR in dB (default: none)")
+    p.add_argument("--drop", type=float, metavar="P", help="frame drop probability, both ways")
+    p.add_argument("--latency", type=float, metavar="S", help="added latency of sent frames")
+    p.add_argument("--outage", type=_window, action="append", metavar="START:END",
+                   help="link outage window, repeatable")
+    p.add_argument("--lead-dropout", type=_window, action="append", metavar="START:END",
+                   help="lead-sensor dropout window, repeatable")
+    p.add_argument("--nan-sensor", choices=NAN_SENSORS, help="sensor that reads NaN in windows")
+    p.add_argument("--nan-window", type=_window, action="append", metavar="START:END",
+                   help="window when --nan-sensor reads NaN, repeatable")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config key, e.g. --set vehicle.mass=12")
+    p.add_argument("--print-config", action="store_true", help="print the config and exit")
+    p.add_argument("--quiet", action="store_true", help="log warnings only")
+    return p
+
+
+OPTION_KEYS = {
+    "mavlink": "link.mavlink",
+    "scenario": "scenario",
+    "lead_csv": "lead_csv",
+    "seed": "seed",
+    "speedup": "clock.speedup",
+    "lockstep_timeout": "clock.lockstep_timeout",
+    "duration": "clock.duration",
+    "signing_key": "link.signing_key",
+    "gcs_sysid": "link.gcs_sysid",
+    "snr_db": "sensor.snr_db",
+    "drop": "faults.drop_probability",
+    "latency": "faults.latency",
+    "outage": "faults.outages",
+    "lead_dropout": "faults.lead_dropouts",
+    "nan_sensor": "faults.nan_sensor",
+    "nan_window": "faults.nan_windows",
+}
+
+
+def overrides_of(args: argparse.Namespace) -> list[str]:
+    """The options as `key=value` overrides, followed by the --set ones."""
+    given: dict[str, Any] = {k: getattr(args, a) for a, k in OPTION_KEYS.items()}
+    if args.lockstep:
+        given["clock.lockstep"] = True
+    return [f"{k}={json.dumps(v)}" for k, v in given.items() if v is not None] + args.set
+
+
+def run(argv: list[str]) -> int:
+    """Parse the options, build the endpoint and run it until stopped or done."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format="smlc-sitl: %(message)s")
+    from sitl.endpoint import Endpoint
+
+    try:
+        config = load_config(args.config, overrides_of(args))
+        if args.print_config:
+            print(json.dumps(to_mapping(config), indent=2))
+            return 0
+        endpoint = Endpoint(config)
+    except ConfigError as exc:
+        print(f"smlc-sitl: error: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, lambda *_: endpoint.stop())
+    clock = "lockstep" if config.clock.lockstep else f"real time x{config.clock.speedup:g}"
+    logging.info("vehicle 1 and lead %d on %s; scenario %s; %s", config.lead.sysid,
+                 ", ".join(link.url for link in endpoint.links), config.scenario, clock)
+    with endpoint:
+        try:
+            endpoint.run()
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: `smlc-sitl [options]` or `smlc-sitl bench-lockstep [options]`."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["bench-lockstep"]:
+        from sitl.bench import main as bench_main
+
+        return bench_main(argv[1:])
+    return run(argv)

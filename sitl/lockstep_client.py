@@ -1,0 +1,135 @@
+"""A minimal lockstep client: one period's state in, one MANUAL_CONTROL out.
+
+The protocol (see sitl/README_SECTION.md): the endpoint sends a period's batch,
+ending with the vehicle's LOCAL_POSITION_NED; the client answers with exactly one
+throttle command; the endpoint then steps and sends the next batch. Used by the
+benchmark and the tests, and a template for controllers in other processes.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink import mavutil
+
+from sitl.autopilot import MANUAL
+
+mavlink = mavutil.mavlink
+
+
+@dataclass(frozen=True, slots=True)
+class PeriodState:
+    """What the client measured in one period: time, ego (x, v, a), lead (x, v) and range [m].
+
+    lead and range are None when their messages were withheld (sensor dropout).
+    """
+
+    t: float
+    ego: tuple[float, float, float]
+    lead: tuple[float, float] | None
+    range: float | None
+
+
+def _along(msg: mavlink.MAVLink_message, heading: float) -> tuple[float, float]:
+    """Position and speed of a LOCAL_POSITION_NED projected on the track heading [rad]."""
+    c, s = math.cos(heading), math.sin(heading)
+    return msg.x * c + msg.y * s, msg.vx * c + msg.vy * s
+
+
+class LockstepClient:
+    """Drives a lockstep endpoint over one pymavlink connection as the GCS system id."""
+
+    def __init__(
+        self, url: str, sysid: int = 255, compid: int = 190, vehicle: int = 1, lead: int = 2,
+        timeout: float = 5.0,
+    ) -> None:
+        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+        self.vehicle, self.lead, self.timeout = vehicle, lead, timeout
+        self._latest: dict[tuple[int, str], mavlink.MAVLink_message] = {}
+        self._answered_ms = -1
+
+    def _receive(self, until: Callable[[mavlink.MAVLink_message], bool]) -> mavlink.MAVLink_message:
+        """Keep the latest message of each (system, type) until `until` accepts one."""
+        deadline = time.monotonic() + self.timeout
+        while True:
+            msg = self.conn.recv_msg()
+            if msg is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError("no answer from the lockstep endpoint")
+                select.select([self.conn.fd], [], [], left)
+                continue
+            self._latest[(msg.get_srcSystem(), msg.get_type())] = msg
+            if until(msg):
+                return msg
+
+    def connect(self) -> None:
+        """Announce ourselves (the endpoint starts on the first message heard) and wait for it."""
+        self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        self._receive(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == self.vehicle)
+
+    def command(self, command: int, *params: float) -> int:
+        """Send COMMAND_LONG to the vehicle and return the MAV_RESULT of its COMMAND_ACK."""
+        p = (list(params) + [0.0] * 7)[:7]
+        self.conn.mav.command_long_send(self.vehicle, 1, command, 0, *p)
+        ack = self._receive(lambda m: m.get_type() == "COMMAND_ACK" and m.command == command)
+        return ack.result
+
+    def arm_manual(self) -> None:
+        """Switch to MANUAL and arm, failing loudly if the vehicle refuses."""
+        for cmd, params in (
+            (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MANUAL)),
+            (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,)),
+        ):
+            result = self.command(cmd, *params)
+            if result != mavlink.MAV_RESULT_ACCEPTED:
+                raise RuntimeError(f"command {cmd} refused with result {result}")
+
+    def next_period(self) -> PeriodState:
+        """Wait for the next period's batch (a newer vehicle LOCAL_POSITION_NED) and read it."""
+        def ends_batch(m: mavlink.MAVLink_message) -> bool:
+            return (
+                m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() == self.vehicle
+                and m.time_boot_ms > self._answered_ms
+            )
+
+        lpn = self._latest.get((self.vehicle, "LOCAL_POSITION_NED"))
+        if lpn is None or not ends_batch(lpn):
+            lpn = self._receive(ends_batch)
+        ms = lpn.time_boot_ms
+        self._answered_ms = ms
+        att = self._latest.get((self.vehicle, "ATTITUDE"))
+        heading = att.yaw if att is not None else 0.0
+        imu = self._latest.get((self.vehicle, "HIGHRES_IMU"))
+        lead_msg = self._latest.get((self.lead, "LOCAL_POSITION_NED"))
+        rng = self._latest.get((self.vehicle, "DISTANCE_SENSOR"))
+        x, v = _along(lpn, heading)
+        return PeriodState(
+            t=ms / 1000.0,
+            ego=(x, v, imu.xacc if imu is not None and imu.time_usec == ms * 1000 else math.nan),
+            lead=_along(lead_msg, heading) if lead_msg and lead_msg.time_boot_ms == ms else None,
+            range=rng.current_distance / 100.0 if rng and rng.time_boot_ms == ms else None,
+        )
+
+    def send_throttle(self, throttle: float) -> None:
+        """The period's command: MANUAL_CONTROL with z = throttle * 1000."""
+        z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
+        self.conn.mav.manual_control_send(self.vehicle, 0, 0, z, 0, 0)
+
+    def run(self, controller: Callable[[PeriodState], float], duration: float) -> list[PeriodState]:
+        """Answer every period with controller(state) until `duration` s; return the states."""
+        states = []
+        while True:
+            state = self.next_period()
+            states.append(state)
+            if state.t >= duration - 1e-9:
+                return states
+            self.send_throttle(controller(state))
+
+    def close(self) -> None:
+        """Close the connection."""
+        self.conn.close()
