@@ -10,6 +10,9 @@ from dataclasses import dataclass, fields
 
 from pymavlink import mavutil
 
+TRUNCATED = "Truncated frame"
+"""The BAD_DATA reason of a partial frame at the end of a UDP datagram (see sitl.links)."""
+
 PARAM_NAMES = {
     "garbage": "STAT_GARBAGE",
     "bad_crc": "STAT_BAD_CRC",
@@ -58,6 +61,8 @@ def classify_bad(msg: mavutil.mavlink.MAVLink_message) -> str:
     reason = str(msg.reason)
     if reason == "Bad prefix":
         return "garbage"
+    if reason == TRUNCATED:
+        return "truncated"
     if "CRC" in reason:
         return "bad_crc"
     if reason == "Invalid signature":

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from sitl.counters import TRUNCATED
 from smlc_rover.settings import ConfigError
 
 mavlink = mavutil.mavlink
@@ -101,7 +102,7 @@ class Link:
         rest = bytes(mav.buf[mav.buf_index:])
         mav.buf, mav.buf_index = bytearray(), 0
         mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        return mavlink.MAVLink_bad_data(rest, "Truncated frame")
+        return mavlink.MAVLink_bad_data(rest, TRUNCATED)
 
     def _drop_closed_tcp_peer(self) -> None:
         """A readable TCP socket that returns no data was closed by the peer: listen again."""

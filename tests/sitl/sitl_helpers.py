@@ -8,13 +8,17 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import pytest
+
+import sitl  # noqa: F401  (selects MAVLink 2: must come before pymavlink)
+
+# isort: split
 from pymavlink import mavutil
 
-import sitl  # noqa: F401  (MAVLink 2 before pymavlink is imported)
 from sitl.config import load_config
 from sitl.endpoint import Endpoint
 
 mavlink = mavutil.mavlink
+assert mavlink.WIRE_PROTOCOL_VERSION == "2.0", "pymavlink was imported before sitl"
 
 
 @dataclass
