@@ -26,6 +26,7 @@ EARTH_RADIUS = 6378137.0
 GRAVITY = 9.80665
 INT32_UNKNOWN = 2**31 - 1
 UINT16_UNKNOWN = 2**16 - 1
+INT16_UNKNOWN = 2**15 - 1
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -74,7 +75,8 @@ def _global(view: View, position: float, speed: float) -> Message:
     return mavlink.MAVLink_global_position_int_message(
         _ms(view), _int_or_unknown(lat * 1e7), _int_or_unknown(lon * 1e7),
         round(home.alt * 1000.0), 0,
-        _int_or_unknown(vn * 100.0, 2**15), _int_or_unknown(ve * 100.0, 2**15), 0,
+        _int_or_unknown(vn * 100.0, INT16_UNKNOWN),
+        _int_or_unknown(ve * 100.0, INT16_UNKNOWN), 0,
         round(home.heading * 100.0) % 36000,
     )
 

@@ -1,0 +1,62 @@
+"""Lockstep: one period per throttle command, deterministic per seed, timeout, sensor faults."""
+
+from __future__ import annotations
+
+import math
+import time
+
+from sitl_helpers import wait_for
+
+from sitl.bench import pd_throttle
+from sitl.lockstep_client import LockstepClient
+
+
+def _run(start_sitl, *overrides: str, duration: float = 2.0):
+    running = start_sitl("clock.lockstep=true", *overrides)
+    client = LockstepClient(f"udpout:127.0.0.1:{running.port}")
+    try:
+        client.connect()
+        client.arm_manual()
+        return running, client.run(pd_throttle, duration)
+    finally:
+        client.close()
+
+
+def test_same_seed_same_states_period_by_period(start_sitl) -> None:
+    noisy = ("sensor.snr_db=30", "clock.lockstep_timeout=0")
+    _, first = _run(start_sitl, "seed=3", *noisy)
+    _, again = _run(start_sitl, "seed=3", *noisy)
+    _, other = _run(start_sitl, "seed=4", *noisy)
+    assert first == again
+    assert first != other
+    times = [round(s.t * 100) for s in first]
+    assert times == list(range(times[0], times[0] + len(times)))  # no period skipped
+    assert first[-1].t == 2.0 and first[-1].ego[0] > 1.0  # it drove
+
+
+def test_lockstep_holds_at_zero_until_a_peer_is_heard(start_sitl) -> None:
+    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.02")
+    time.sleep(0.3)
+    assert running.endpoint.t == 0.0
+    conn = running.client()
+    first = wait_for(conn, "LOCAL_POSITION_NED")
+    assert first.time_boot_ms == 0
+
+
+def test_lockstep_timeout_steps_without_commands(start_sitl) -> None:
+    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.02")
+    conn = running.client()
+    stamps = [wait_for(conn, "LOCAL_POSITION_NED").time_boot_ms for _ in range(5)]
+    assert stamps == [0, 10, 20, 30, 40]
+
+
+def test_lead_dropout_and_nan_sensor_in_lockstep(start_sitl) -> None:
+    _, states = _run(
+        start_sitl, "faults.lead_dropouts=[[0.5, 0.6]]", 'faults.nan_sensor="speed"',
+        "faults.nan_windows=[[0.2, 0.3]]", duration=1.0,
+    )
+    by_t = {round(s.t, 2): s for s in states}
+    assert by_t[0.55].lead is None and by_t[0.55].range is None
+    assert by_t[0.6].lead is not None and by_t[0.6].range is not None
+    assert math.isnan(by_t[0.25].ego[1]) and not math.isnan(by_t[0.25].ego[0])
+    assert not math.isnan(by_t[0.3].ego[1])
