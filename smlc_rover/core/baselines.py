@@ -19,9 +19,9 @@ class PIDConfig:
     Gains are tuned by `smlc-rover tune-pid` on the nominal paper-acc run (README).
     """
 
-    kp: float = 40.0
-    ki: float = 8.0
-    kd: float = 30.0
+    kp: float = 285.714
+    ki: float = 1.0
+    kd: float = 100.0
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd"):

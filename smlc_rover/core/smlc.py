@@ -29,6 +29,13 @@ class SMLCConfig:
     Not in the paper (chosen here, see README "Controller parameters"): MF centres and
     widths, width bounds, the bound on |x - c| (eqs. 13-16 grow it exponentially while
     sgn(s) < 0), caps on k and alpha, initial consequents, anti-windup.
+
+    Deviation: consequent_gain scales the consequent law (eq. 21; the paper's gain is 1).
+    In exact arithmetic the laws keep the normalised firings constant and the q term adds
+    alpha sgn(s) to u_n', so u_n' = 2 alpha sgn(s) (appendix). Discretised, the MFs
+    collapse onto the input, lower and upper firings coincide, eq. 22 is floored and q sits
+    at a bound, so u_n' = alpha sgn(s) only. A gain of 2 restores the paper's rate; 2.5 is
+    what brings u_c below 10 % of the control on paper-acc. Set 1.0 for the literal law.
     """
 
     order: int = 3
@@ -41,6 +48,7 @@ class SMLCConfig:
     chi: float = 0.05
     dead_zone: float = 0.001
     denominator_floor: float = 0.001
+    consequent_gain: float = 2.5
     k_max: float = 20.0
     alpha_max: float = 20.0
     sigma_min: float = 1e-6
@@ -58,7 +66,7 @@ class SMLCConfig:
     def __post_init__(self) -> None:
         require(self.order >= 2, "order", "the T2NFC needs e and e', so n >= 2")
         for name in ("lam", "gamma_k", "gamma_alpha", "k0", "alpha0", "chi", "dead_zone",
-                     "denominator_floor", "sigma_min", "centre_offset_max"):
+                     "denominator_floor", "sigma_min", "centre_offset_max", "consequent_gain"):
             require(getattr(self, name) > 0, name, "must be > 0")
         require(0.0 <= self.q0 <= 1.0, "q0", "must be in [0, 1]")
         require(self.k_max >= self.k0, "k_max", "must be >= k0")
@@ -156,8 +164,11 @@ class SMLC:
         self.state = state if state is not None else SMLCState.initial(config)
         self._coefficients = surface_coefficients(config.order, config.lam)
         self._needed = max(config.order, 3)
-        self._guards = t2nfc.Guards(config.denominator_floor, config.sigma_min, config.sigma_max,
-                                    config.centre_offset_max)
+        self._guards = t2nfc.Guards(
+            floor=config.denominator_floor, f_gain=config.consequent_gain,
+            sigma_min=config.sigma_min, sigma_max=config.sigma_max,
+            reach=config.centre_offset_max,
+        )
 
     def reset(self) -> None:
         """Forget everything learned."""

@@ -91,14 +91,16 @@ def floor_magnitude(x: float, floor: float) -> float:
 @dataclass(frozen=True)
 class Guards:
     """Numerical guards of the learning step (ARCHITECTURE.md); none of them is in the paper
-    except `floor`, the paper's 0.001 on denominators.
+    except `floor`, the paper's 0.001 on denominators, and f_gain = 1.
 
     sigma_min/sigma_max bound the widths (one Euler step of eqs. 17-20 can flip a width
     negative near x = c); reach bounds |x - c| (eqs. 13-16 grow it exponentially while
     sgn(s) < 0); q is kept in [q_min, q_max] = [0, 1] so eq. 10 stays a convex blend.
+    f_gain scales eq. 21 (the paper's is 1): see SMLCConfig.consequent_gain.
     """
 
     floor: float = 0.001
+    f_gain: float = 1.0
     sigma_min: float = 1e-6
     sigma_max: float = 20.0
     reach: float = 20.0
@@ -143,6 +145,6 @@ def learn(
         sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
         sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
-    scale = dt * alpha_sgn / max(sum(b * b for b in blend), floor)
+    scale = guards.f_gain * dt * alpha_sgn / max(sum(b * b for b in blend), floor)
     params.f = [f + b * scale for f, b in zip(params.f, blend)]
     params.q = min(guards.q_max, max(guards.q_min, q + dt * q_dot))

@@ -39,8 +39,10 @@ def run_matrix() -> list[dict]:
             config = build_run_config(case.scenario, [*case.overrides, f"controller.kind={kind}"])
             record = simulate(config)
             metrics = compute_metrics(record.columns, config.duration, record.wall_s)
-            rows.append({"case": case.label, "controller": kind,
-                         **{k: metrics[k] for k in FIGURES}})
+            row = {"case": case.label, "controller": kind, **{k: metrics[k] for k in FIGURES}}
+            if config.spacing.headway == 0 and config.spacing.standstill == 0:
+                row["collided"] = None  # the paper's h = d0 = 0: the "gap" is just e
+            rows.append(row)
     return rows
 
 
@@ -54,6 +56,10 @@ def markdown_table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['case']} | {r['controller']} | {r['rms_error_late']:.4f} | "
             f"{r['max_abs_error_late']:.4f} | {r['control_effort']:.3g} | "
-            f"{'yes' if r['collided'] else 'no'} |"
+            f"{_yes_no(r['collided'])} |"
         )
     return "\n".join(lines)
+
+
+def _yes_no(flag: bool | None) -> str:
+    return "n/a" if flag is None else ("yes" if flag else "no")

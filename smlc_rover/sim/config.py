@@ -58,9 +58,14 @@ class RunConfig:
 
 _SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}
 
-# Gains for the non-paper vehicle scenarios and the service: the paper's k(0) = 1 and
-# alpha(0) = 3 suit its gentle Scenario 1 but cannot brake for a lead that stops hard.
-REALISTIC_SMLC = {"k0": 5.0, "alpha0": 10.0}
+# The non-paper vehicle scenarios (and the service) use a headway h > 0. Then
+# e = gap - d0 - h v has relative degree 2 in u, not 3 (v is two integrations from u),
+# so the surface is first order, s = e' + lambda e (n = 2): with n = 3, s would carry
+# -h * jerk, which u moves within one step, and the loop chatters. The larger k(0) and
+# alpha(0) give the braking authority a hard-stopping lead needs.
+REALISTIC_SURFACE = {"order": 2}
+REALISTIC_SMLC = {**REALISTIC_SURFACE, "k0": 5.0, "alpha0": 10.0}
+REALISTIC_SMC = {**REALISTIC_SURFACE, "k0": 5.0}
 
 
 def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
@@ -74,7 +79,7 @@ def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
     if not scenario.disturbance:
         preset["disturbance"] = {"offset": 0.0, "amplitude": 0.0}
     if not scenario.paper:
-        preset["controller"] = {"smlc": dict(REALISTIC_SMLC)}
+        preset["controller"] = {"smlc": dict(REALISTIC_SMLC), "smc": dict(REALISTIC_SMC)}
     if scenario.plant == "scenario2":
         # Paper Scenario 2: lambda = 2, gamma_k = 1, gamma_alpha = 0.1, alpha(0) = 0.03.
         preset["controller"] = {

@@ -1,7 +1,8 @@
 """Reproducible PID tuning on the nominal paper-acc run: grid search, then coordinate refinement.
 
-The cost is the run's rms spacing error over the whole 60 s; a collision or a non-finite
-result costs infinity. Deterministic: no noise, fixed grids, fixed refinement factors.
+The cost is the run's rms spacing error over the whole 60 s (a non-finite result costs
+infinity). Refinement keeps each gain within its grid's range, so the integral action
+the disturbance needs is never tuned away. Deterministic: no noise, fixed grids and factors.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ from smlc_rover.sim.closed_loop import simulate
 from smlc_rover.sim.config import build_run_config
 from smlc_rover.sim.metrics import compute_metrics
 
-GRID_KP = (5.0, 10.0, 20.0, 40.0, 80.0)
-GRID_KI = (0.0, 1.0, 3.0, 10.0)
-GRID_KD = (5.0, 10.0, 20.0, 40.0, 80.0)
+GRID_KP = (10.0, 30.0, 100.0, 300.0)
+GRID_KI = (1.0, 3.0, 10.0, 30.0, 100.0)  # integral action is needed against the disturbance
+GRID_KD = (10.0, 30.0, 100.0, 300.0)
 REFINE_FACTORS = (1.5, 1.2, 1.05)
 
 
@@ -32,7 +33,8 @@ def pid_cost(kp: float, ki: float, kd: float) -> float:
 
 def tune_pid() -> dict[str, float]:
     """Best (kp, ki, kd) on the grid, refined one gain at a time by shrinking factors."""
-    best = min(itertools.product(GRID_KP, GRID_KI, GRID_KD), key=lambda g: pid_cost(*g))
+    grids = (GRID_KP, GRID_KI, GRID_KD)
+    best = min(itertools.product(*grids), key=lambda g: pid_cost(*g))
     gains, cost = list(best), pid_cost(*best)
     for factor in REFINE_FACTORS:
         improved = True
@@ -41,7 +43,9 @@ def tune_pid() -> dict[str, float]:
             for i in range(3):
                 for scale in (factor, 1.0 / factor):
                     trial = list(gains)
-                    trial[i] = gains[i] * scale
+                    trial[i] = min(max(grids[i]), max(min(grids[i]), gains[i] * scale))
+                    if trial[i] == gains[i]:
+                        continue
                     trial_cost = pid_cost(*trial)
                     if trial_cost < cost:
                         gains, cost, improved = trial, trial_cost, True

@@ -1,0 +1,103 @@
+"""Sliding surface, spacing policy, estimator and baselines."""
+
+import math
+import random
+
+import pytest
+
+from smlc_rover.core.baselines import PID, SMC, PIDConfig, SMCConfig
+from smlc_rover.core.estimator import FilterConfig, KinematicFilter
+from smlc_rover.core.spacing import SpacingPolicy, speed_errors
+from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
+from smlc_rover.core.types import Kinematics, Measurement, saturate
+
+
+@pytest.mark.parametrize("order, lam, expected", [
+    (2, 2.0, (2.0, 1.0)),                 # s = e' + lambda e
+    (3, 1.0, (1.0, 2.0, 1.0)),            # s = e'' + 2 e' + e (paper Scenario 1)
+    (4, 0.5, (0.125, 0.75, 1.5, 1.0)),    # (d/dt + 1/2)^3
+])
+def test_surface_is_the_binomial_expansion_of_eq_12(order, lam, expected):
+    assert surface_coefficients(order, lam) == pytest.approx(expected)
+    derivatives = [random.Random(order).uniform(-1, 1) for _ in range(order)]
+    assert sliding_surface(derivatives, expected) == pytest.approx(
+        sum(c * d for c, d in zip(expected, derivatives)))
+
+
+def test_surface_needs_enough_derivatives():
+    with pytest.raises(ValueError, match="needs 3"):
+        sliding_surface([1.0, 2.0], surface_coefficients(3, 1.0))
+
+
+def test_smooth_sign_is_eq_41():
+    assert smooth_sign(0.05, 0.05) == pytest.approx(0.5)
+    assert smooth_sign(-1e9, 0.05) == pytest.approx(-1.0)
+    assert smooth_sign(0.0, 0.05) == 0.0
+
+
+def test_constant_time_headway_error_and_derivatives():
+    policy = SpacingPolicy(headway=1.2, standstill=2.0)
+    lead = Kinematics(30.0, 5.0, 0.5)
+    ego = Kinematics(20.0, 4.0, 0.2, 0.1)
+    e, de, dde = policy.errors(lead, ego)
+    assert e == pytest.approx(10.0 - 2.0 - 1.2 * 4.0)
+    assert de == pytest.approx(1.0 - 1.2 * 0.2)
+    assert dde == pytest.approx(0.3 - 1.2 * 0.1)
+    assert speed_errors(6.0, ego) == (2.0, -0.2, -0.1)
+
+
+def test_saturation():
+    assert saturate(9.0, 18.0) == (0.5, False)
+    assert saturate(40.0, 18.0) == (1.0, True)
+    assert saturate(-40.0, 18.0) == (-1.0, True)
+
+
+def test_estimator_recovers_acceleration_and_jerk_from_noisy_samples():
+    """A lead with a sinusoidal acceleration: x, v measured with noise; a, jerk estimated."""
+    rng = random.Random(0)
+    filt = KinematicFilter(FilterConfig(order=4, process_psd=0.1, position_std=0.02,
+                                        speed_std=0.02, accel_std=1.0))
+    dt, errors = 0.01, []
+    for k in range(3000):
+        t = k * dt
+        a, jerk = 0.5 * math.sin(t), 0.5 * math.cos(t)
+        x, v = -0.5 * math.sin(t) + 2 * t, -0.5 * math.cos(t) + 2.0
+        est = filt.update(Measurement(x + rng.gauss(0, 0.02), v + rng.gauss(0, 0.02)), dt)
+        if t > 10:
+            errors.append((est.accel - a, est.jerk - jerk, est.speed - v))
+    rms = [math.sqrt(sum(e[i] ** 2 for e in errors) / len(errors)) for i in range(3)]
+    assert rms[0] < 0.06 and rms[1] < 0.25 and rms[2] < 0.02  # amplitudes 0.5
+
+
+def test_estimator_predicts_through_missing_channels_and_rejects_bad_dt():
+    filt = KinematicFilter(FilterConfig(order=3))
+    filt.update(Measurement(0.0, 1.0), 0.01)
+    for _ in range(100):
+        est = filt.update(Measurement(), 0.01)  # nothing measured: pure prediction
+    assert est.position == pytest.approx(1.0, abs=1e-9) and est.speed == pytest.approx(1.0)
+    est = filt.update(Measurement(position=1.01), 0.01)  # position only
+    assert math.isfinite(est.speed)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        filt.update(Measurement(1.0, 1.0), 0.0)
+    with pytest.raises(ValueError, match="at least one channel"):
+        KinematicFilter(FilterConfig(order=3)).update(Measurement(), 0.01)
+
+
+def test_pid_law_and_conditional_integration():
+    pid = PID(PIDConfig(kp=2.0, ki=1.0, kd=0.5), u_max=10.0)
+    out = pid.step((1.0, 2.0), 0.1)
+    assert out.u == pytest.approx(2.0 * 1.0 + 0.5 * 2.0)
+    assert pid.integral == pytest.approx(0.1)
+    pid.step((100.0, 0.0), 0.1)  # saturated and pushing further: integral holds
+    assert pid.integral == pytest.approx(0.1)
+    pid.shift_output(0.5)
+    assert pid.step((0.0, 0.0), 0.1).u == pytest.approx(1.0 * (0.1 + 0.5))
+
+
+def test_smc_is_the_conventional_term_alone():
+    cfg = SMCConfig()
+    smc = SMC(cfg, u_max=18.0)
+    out = smc.step((0.3, 0.1, 0.0), 0.01)
+    s = 0.0 + 2 * 0.1 + 0.3
+    assert out.u == pytest.approx(cfg.k0 * s / (s + cfg.chi)) and out.u_n == 0.0
+    assert smc.k == pytest.approx(cfg.k0 + 0.01 * cfg.gamma_k * s / 2)

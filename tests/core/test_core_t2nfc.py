@@ -1,0 +1,115 @@
+"""The T2NFC and its learning laws against the paper's appendix (eqs. 47-57)."""
+
+import math
+import random
+
+import pytest
+
+from smlc_rover.core import t2nfc
+
+UNCLAMPED = t2nfc.Guards(floor=1e-300, sigma_min=0.0, sigma_max=math.inf, reach=math.inf,
+                         q_min=-math.inf, q_max=math.inf)
+
+
+def random_network(rng: random.Random) -> t2nfc.NetworkParams:
+    """A well-conditioned network: lower MFs narrower than upper, random consequents."""
+    centres, sigmas = [], []
+    for _inp in range(2):
+        base = sorted(rng.uniform(-2, 2) for _ in range(t2nfc.M))
+        for bound in (t2nfc.LOWER, t2nfc.UPPER):
+            centres += [c + rng.uniform(-0.1, 0.1) for c in base]
+            sigmas += [rng.uniform(0.5, 1.0) * (1.0 if bound == t2nfc.LOWER else 2.0)
+                       for _ in base]
+    f = [rng.uniform(-3, 3) for _ in range(t2nfc.M**2)]
+    return t2nfc.NetworkParams(centres, sigmas, f, rng.uniform(0.2, 0.8))
+
+
+def output_at(net: t2nfc.NetworkParams, e: float, de: float) -> float:
+    w_lower, w_upper = t2nfc.normalised_firing(t2nfc.input_offsets(net, e, de), net.sigmas)
+    return t2nfc.network_output(net, w_lower, w_upper)
+
+
+def advance(net, e, de, dde, alpha_sgn, dt):
+    """One unclamped learning step, with the inputs advanced consistently with their rates."""
+    offsets = t2nfc.input_offsets(net, e, de)
+    w_lower, w_upper = t2nfc.normalised_firing(offsets, net.sigmas)
+    t2nfc.learn(net, (e, de), (de, dde), offsets, w_lower, w_upper, alpha_sgn, dt, UNCLAMPED)
+    return e + de * dt, de + dde * dt
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_appendix_identity_un_dot_is_two_alpha_sgn(seed):
+    """Appendix eq. 57: with the laws unclamped, d(u_n)/dt = 2 alpha sgn(s)."""
+    rng = random.Random(seed)
+    net = random_network(rng)
+    e, de, dde = rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)
+    alpha_sgn = rng.uniform(0.5, 5.0) * rng.choice((-1.0, 1.0)) * rng.uniform(0.1, 1.0)
+    dt = 1e-7
+    before = output_at(net, e, de)
+    e1, de1 = advance(net, e, de, dde, alpha_sgn, dt)
+    rate = (output_at(net, e1, de1) - before) / dt
+    assert rate == pytest.approx(2.0 * alpha_sgn, rel=2e-3)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_every_membership_function_has_n_n_dot_equal_alpha_sgn(seed):
+    """Appendix eq. 54: N N' = alpha sgn(s) for all 12 lower and upper MFs."""
+    rng = random.Random(100 + seed)
+    net = random_network(rng)
+    e, de, dde = rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)
+    alpha_sgn = rng.uniform(-3, 3)
+    dt = 1e-9
+    n_before = [o / s for o, s in zip(t2nfc.input_offsets(net, e, de), net.sigmas)]
+    e1, de1 = advance(net, e, de, dde, alpha_sgn, dt)
+    n_after = [o / s for o, s in zip(t2nfc.input_offsets(net, e1, de1), net.sigmas)]
+    for n0, n1 in zip(n_before, n_after):
+        assert (n1 * n1 - n0 * n0) / (2 * dt) == pytest.approx(alpha_sgn, rel=2e-3, abs=1e-5)
+
+
+@pytest.mark.parametrize("far", [0.0, 3.0, 40.0, 1e3, 1e8, 1e200])
+def test_normalised_firing_sums_to_one_and_never_underflows(far):
+    net = random_network(random.Random(7))
+    for e, de in ((far, 0.0), (-far, far), (far, -far)):
+        w_lower, w_upper = t2nfc.normalised_firing(t2nfc.input_offsets(net, e, de), net.sigmas)
+        for w in (w_lower, w_upper):
+            assert all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in w)
+            assert sum(w) == pytest.approx(1.0, abs=1e-12)
+            assert max(w) > 0.0
+
+
+def test_firing_is_the_product_of_gaussian_memberships():
+    """Eqs. 5-9 and 11 computed naively agree with the log-domain implementation."""
+    net = random_network(random.Random(3))
+    e, de = 0.3, -0.4
+    w_lower, w_upper = t2nfc.normalised_firing(t2nfc.input_offsets(net, e, de), net.sigmas)
+    for bound, got in ((t2nfc.LOWER, w_lower), (t2nfc.UPPER, w_upper)):
+        raw = []
+        for i in range(t2nfc.M):
+            mu1 = math.exp(-(((e - net.centres[t2nfc.mf_index(0, bound, i)])
+                              / net.sigmas[t2nfc.mf_index(0, bound, i)]) ** 2))
+            for j in range(t2nfc.M):
+                mu2 = math.exp(-(((de - net.centres[t2nfc.mf_index(1, bound, j)])
+                                  / net.sigmas[t2nfc.mf_index(1, bound, j)]) ** 2))
+                raw.append(mu1 * mu2)
+        total = sum(raw)
+        assert got == pytest.approx([r / total for r in raw], rel=1e-9)
+
+
+def test_output_is_the_bmm_blend_of_lower_and_upper():
+    """Eq. 10: q = 1 gives the lower-firing output, q = 0 the upper one."""
+    net = random_network(random.Random(5))
+    w_lower, w_upper = t2nfc.normalised_firing(t2nfc.input_offsets(net, 0.1, 0.2), net.sigmas)
+    lower = sum(f * w for f, w in zip(net.f, w_lower))
+    upper = sum(f * w for f, w in zip(net.f, w_upper))
+    net.q = 1.0
+    assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(lower)
+    net.q = 0.0
+    assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(upper)
+    net.q = 0.25
+    assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(0.25 * lower + 0.75 * upper)
+
+
+@pytest.mark.parametrize("x, expected", [(0.0, 1e-3), (5e-4, 1e-3), (-5e-4, -1e-3),
+                                         (0.2, 0.2), (-0.2, -0.2)])
+def test_floor_keeps_the_sign_of_small_denominators(x, expected):
+    assert t2nfc.floor_magnitude(x, 1e-3) == expected

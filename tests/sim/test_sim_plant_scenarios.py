@@ -1,0 +1,96 @@
+"""The paper's plants, the lead trajectories, noise and the typed settings."""
+
+import math
+import statistics
+
+import pytest
+
+from sitl.disturbance import Disturbance
+from sitl.noise import SnrNoise
+from sitl.plant import LongitudinalVehicle, Scenario2Plant, VehicleParams
+from sitl.scenarios import SCENARIOS, CutInLead, PaperLead, TableLead
+from smlc_rover.settings import ConfigError, from_mapping, merge_overrides, parse_override
+
+NO_DISTURBANCE = Disturbance(offset=0.0, amplitude=0.0)
+
+
+def test_vehicle_reaches_the_drag_limited_speed():
+    """At constant u and d = 0 the paper's model settles at k_a v^2 = u."""
+    car = LongitudinalVehicle(VehicleParams())
+    for i in range(6000):
+        car.advance(2.0, i * 0.01, 0.01, NO_DISTURBANCE, 2)
+    _, v, a = car.state
+    assert v == pytest.approx(math.sqrt(2.0 / 0.26), rel=1e-3) and abs(a) < 1e-3
+
+
+def test_disturbance_offset_shifts_the_equilibrium_by_m_tau_d():
+    car = LongitudinalVehicle(VehicleParams())
+    for i in range(6000):
+        car.advance(2.0, i * 0.01, 0.01, Disturbance(offset=1.0, amplitude=0.0), 2)
+    assert car.state[1] == pytest.approx(math.sqrt((2.0 + 9.0 * 0.1 * 1.0) / 0.26), rel=1e-3)
+
+
+def test_rk4_with_two_substeps_matches_a_fine_reference():
+    coarse, fine = Scenario2Plant(), Scenario2Plant()
+    for i in range(300):
+        coarse.advance(-1.5, i * 0.01, 0.01, NO_DISTURBANCE, 2)
+        fine.advance(-1.5, i * 0.01, 0.01, NO_DISTURBANCE, 50)
+    assert coarse.state == pytest.approx(fine.state, abs=1e-9)
+
+
+def test_paper_lead_is_eq_46():
+    lead = PaperLead()
+    assert lead.state(10.0) == (10.0, 1.0, 0.0)
+    assert lead.state(30.0) == pytest.approx((30 + 0.025 * 100, 1.5, 0.05))
+    assert lead.state(50.0) == pytest.approx((50 + 0.025 * 900 - 0.025 * 100, 2.0, 0.0))
+
+
+def test_lead_braking_stops_and_never_reverses():
+    lead = SCENARIOS["lead-braking"].make_lead()
+    speeds = [lead.state(t / 10)[1] for t in range(0, 300)]
+    assert speeds[0] == pytest.approx(2.0) and speeds[-1] == 0.0 and min(speeds) >= 0.0
+    assert lead.state(10.5)[2] == pytest.approx(-3.0)
+
+
+def test_cut_in_halves_the_gap_at_once():
+    lead = CutInLead(gap0=3.0)
+    before, after = lead.state(19.999)[0] - 2.0 * 19.999, lead.state(20.0)[0] - 2.0 * 20.0
+    assert before == pytest.approx(3.0) and after == pytest.approx(1.5)
+
+
+def test_stop_and_go_cycles_between_rest_and_two_metres_per_second():
+    lead = SCENARIOS["stop-and-go"].make_lead()
+    assert lead.state(15.0)[1] == pytest.approx(2.0, abs=1e-3)
+    assert lead.state(35.0)[1] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_table_lead_interpolates_and_coasts_after_the_end():
+    lead = TableLead([0.0, 1.0], [0.0, 2.0], [2.0, 2.0], [0.0, 0.0])
+    assert lead.state(0.5) == (1.0, 2.0, 0.0)
+    assert lead.state(3.0) == (6.0, 2.0, 0.0)
+
+
+def test_noise_meets_the_requested_snr():
+    noise = SnrNoise(20.0, seed=1)
+    signal = [math.sin(0.01 * i) for i in range(20000)]
+    residual = [noise.apply("x", s) - s for s in signal]
+    snr = 10 * math.log10(statistics.fmean(s * s for s in signal)
+                          / statistics.fmean(r * r for r in residual))
+    assert snr == pytest.approx(20.0, abs=0.5)
+    assert SnrNoise(None, seed=1).apply("x", 1.0) == 1.0
+
+
+def test_overrides_are_typed_like_toml():
+    assert parse_override("a.b=3") == (["a", "b"], 3)
+    assert parse_override("a=[1, 2.5]") == (["a"], [1, 2.5])
+    assert parse_override("kind=smlc") == (["kind"], "smlc")
+    assert merge_overrides({"a": {"b": 1}}, ["a.c=true"]) == {"a": {"b": 1, "c": True}}
+    with pytest.raises(ConfigError, match="a is a value"):
+        merge_overrides({"a": 1}, ["a.b=2"])
+
+
+def test_vehicle_params_validation_names_the_key():
+    with pytest.raises(ConfigError, match=r"vehicle\.tau: must be > 0"):
+        from_mapping(VehicleParams, {"tau": 0.0}, "vehicle")
+    with pytest.raises(ConfigError, match=r"vehicle\.mass: expected a number, got True"):
+        from_mapping(VehicleParams, {"mass": True}, "vehicle")
