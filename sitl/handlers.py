@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from sitl.endpoint import Endpoint
 
 INT16_MAX, UINT16_MAX = 2**15 - 1, 2**16 - 1
+FTP_NAK, FTP_UNKNOWN_COMMAND = 129, 7
 Handler = Callable[[Link, EmulatedSystem, Message], None]
 
 
@@ -69,6 +70,7 @@ class Handlers:
             "TIMESYNC": self._timesync,
             "MANUAL_CONTROL": self._manual_control,
             "RC_CHANNELS_OVERRIDE": self._rc_override,
+            "FILE_TRANSFER_PROTOCOL": self._ftp,
         }
 
     def _count(self, cause: str) -> None:
@@ -187,6 +189,15 @@ class Handlers:
         if msg.tc1 == 0:
             reply = mavlink.MAVLink_timesync_message(round(self.ep.t * 1e9), msg.ts1)
             self._reply(link, system, reply)
+
+    def _ftp(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """MAVLink FTP is not emulated: NAK every request so ground stations fall back at once."""
+        request = bytes(msg.payload)
+        seq = (request[0] | request[1] << 8) + 1
+        nak = bytes([seq & 0xFF, seq >> 8 & 0xFF, request[2], FTP_NAK, 1, request[3], 0, 0])
+        payload = list(nak + bytes(4) + bytes([FTP_UNKNOWN_COMMAND])) + [0] * 238
+        self._reply(link, system, mavlink.MAVLink_file_transfer_protocol_message(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), payload))
 
     def _throttle_source_ok(self, system: EmulatedSystem, msg: Message) -> bool:
         """Throttle only for the vehicle, only from the GCS id; counts what it turns away."""

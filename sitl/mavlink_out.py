@@ -107,14 +107,19 @@ def lead_heartbeat(view: View) -> Message:
 
 
 def sys_status(view: View) -> Message:
-    """SYS_STATUS; errors_comm counts the ignored bad input (see sitl.counters)."""
+    """SYS_STATUS; errors_comm counts the ignored bad input (see sitl.counters).
+
+    The geofence is reported healthy, as ArduPilot does without a fence (MAVProxy
+    would announce a breach otherwise).
+    """
     sensors = (
         mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
         | mavlink.MAV_SYS_STATUS_SENSOR_GPS
         | mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
     )
+    healthy = sensors | mavlink.MAV_SYS_STATUS_GEOFENCE  # no fence, so never breached
     return mavlink.MAVLink_sys_status_message(
-        sensors, sensors, sensors, 0, 12600, -1, -1, 0, min(view.errors_comm, 65535), 0, 0, 0, 0,
+        sensors, sensors, healthy, 0, 12600, -1, -1, 0, min(view.errors_comm, 65535), 0, 0, 0, 0,
     )
 
 

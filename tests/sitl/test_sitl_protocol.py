@@ -142,3 +142,12 @@ def test_state_messages_are_consistent(start_sitl) -> None:
     assert wait_for(conn, "SYSTEM_TIME").time_boot_ms > 0
     origin = wait_for(conn, "GPS_GLOBAL_ORIGIN")
     assert origin.latitude == round(-35.363262 * 1e7)
+
+
+def test_ftp_requests_are_refused_at_once(start_sitl) -> None:
+    conn = start_sitl().client()
+    wait_for(conn, "HEARTBEAT")
+    request = [7, 0, 0, 4, 0, 0, 0, 0] + [0] * 243  # seq 7, OpenFileRO
+    conn.mav.file_transfer_protocol_send(0, 1, 1, request)
+    reply = bytes(wait_for(conn, "FILE_TRANSFER_PROTOCOL").payload)
+    assert (reply[0], reply[3], reply[5], reply[12]) == (8, 129, 4, 7)  # NAK UnknownCommand

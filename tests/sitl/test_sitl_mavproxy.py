@@ -1,0 +1,50 @@
+"""MAVProxy connects and shows the vehicle, its mode and its parameters (skipped without it).
+
+MAVProxy is not a dependency: `pip install MAVProxy` to run this test.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from sitl_helpers import until
+
+from sitl.autopilot import HOLD
+
+_BESIDE = Path(sys.executable).with_name("mavproxy.py")
+MAVPROXY = shutil.which("mavproxy.py") or (str(_BESIDE) if _BESIDE.exists() else None)
+
+
+@pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed")
+def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> None:
+    running = start_sitl()
+    ep = running.endpoint
+    proc = subprocess.Popen(
+        [MAVPROXY, f"--master=udpout:127.0.0.1:{running.port}", "--target-system", "1"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path,
+    )
+
+    def say(*commands: str) -> None:
+        proc.stdin.write("".join(c + "\n" for c in commands))
+        proc.stdin.flush()
+
+    try:
+        deadline = time.monotonic() + 30
+        while ep.world.vehicle.mass != 12.0 and time.monotonic() < deadline:
+            say("param set SIM_MASS 12")  # refused by MAVProxy until it has the parameters
+            time.sleep(1.0)
+        say("param show SIM_MASS", "mode HOLD", "arm throttle")
+        assert until(lambda: ep.autopilot.mode == HOLD and ep.autopilot.armed, timeout=10)
+        time.sleep(1.5)  # the next HEARTBEAT shows both
+    finally:
+        proc.terminate()
+        out, _ = proc.communicate(timeout=10)
+    assert "Detected vehicle 1:1" in out and "Received 35 parameters" in out
+    assert "SIM_MASS         12.0" in out and ep.world.vehicle.mass == 12.0
+    assert "AP: Mode HOLD" in out and "AP: Armed" in out and "HOLD>" in out
