@@ -200,6 +200,10 @@ class SitlConfig:
     clock: ClockConfig = field(default_factory=ClockConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
 
+    def __post_init__(self) -> None:
+        require(self.lead.sysid != self.link.gcs_sysid, "lead.sysid",
+                f"must differ from link.gcs_sysid ({self.link.gcs_sysid})")
+
 
 def load_config(path: Path | None = None, overrides: list[str] | None = None) -> SitlConfig:
     """The embedded defaults, updated from a TOML file and then from `key=value` overrides."""

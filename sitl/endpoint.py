@@ -102,9 +102,9 @@ class Endpoint:
         try:
             for i, url in enumerate(link.mavlink):
                 self.links.append(Link(url, identities, key, i + 1))
-        except OSError as exc:
+        except (OSError, ValueError, OverflowError) as exc:
             self.close()
-            raise ConfigError(f"link.mavlink: cannot open {url}: {exc.strerror or exc}") from exc
+            raise ConfigError(f"link.mavlink: cannot open {url}: {exc}") from exc
         self.epoch_us = round(time.time() * 1e6)
         self._inbox: deque[tuple[Link, Message]] = deque()
         self._commanded = False
