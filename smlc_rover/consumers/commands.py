@@ -1,0 +1,185 @@
+"""The consumers' subcommands of `smlc-rover`: watch, record, plot and foxglove. Thin: parse, call."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from smlc_rover.telemetry.keys import DEFAULT_PREFIX, WILDCARD_VEHICLE
+
+Handler = Callable[[argparse.Namespace], int]
+
+FOXGLOVE_HOST = "127.0.0.1"
+FOXGLOVE_PORT = 8765
+
+
+class CommandError(RuntimeError):
+    """A consumer cannot start; the message says why (printed, exit status 2)."""
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a number of seconds > 0."""
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _live_options(parser: argparse.ArgumentParser) -> None:
+    """The options of every live consumer: which vehicle, which prefix, which Zenoh config, how long."""
+    parser.add_argument("--vehicle", default=WILDCARD_VEHICLE, metavar="ID",
+                        help="one vehicle id, or * for every vehicle (default)")
+    parser.add_argument("--prefix", default=DEFAULT_PREFIX,
+                        help=f"telemetry key prefix (default {DEFAULT_PREFIX})")
+    parser.add_argument("--zenoh-config", metavar="FILE",
+                        help="Zenoh JSON5 config (default: connect to tcp/127.0.0.1:7447, "
+                             "multicast scouting off)")
+    parser.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+
+
+def _say(command: str, text: str) -> None:
+    """A message of `smlc-rover COMMAND` on stderr."""
+    print(f"smlc-rover {command}: {text}", file=sys.stderr, flush=True)
+
+
+def _open_feed(args: argparse.Namespace, command: str,
+               on_refused: Callable[[str], None] | None = None) -> Any:
+    """The live feed the options ask for, or CommandError saying why it cannot open."""
+    import zenoh
+
+    from smlc_rover.consumers.feed import LiveFeed
+    from smlc_rover.telemetry.keys import KeyExprError
+    from smlc_rover.telemetry.zconfig import ZenohConfigError
+
+    refused = on_refused or (lambda reason: _say(command, f"refused {reason}"))
+    try:
+        return LiveFeed(args.zenoh_config, args.vehicle, args.prefix, on_refused=refused)
+    except (ZenohConfigError, KeyExprError, zenoh.ZError) as exc:
+        raise CommandError(str(exc)) from exc
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    """Live terminal dashboard."""
+    from smlc_rover.consumers.dashboard import Dashboard
+    from smlc_rover.consumers.feed import pump
+    from smlc_rover.consumers.signals import stop_on_signals
+    from smlc_rover.consumers.watch import Watch
+
+    screen = sys.stdout.isatty()
+    interval = args.interval if args.interval is not None else (0.25 if screen else 1.0)
+    with stop_on_signals() as stop:
+        dashboard = Dashboard(f"{args.prefix}/{args.vehicle}/v1")
+        with Watch(dashboard, sys.stdout, screen=screen, interval=interval, once=args.once,
+                   stop=stop) as watch:
+            feed = _open_feed(args, "watch", on_refused=watch.refused)
+            pump(feed, watch.consume, stop, args.duration)
+    if not dashboard.samples:
+        _say("watch", "no telemetry received")
+        return 1
+    return 0
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """MCAP recording of the telemetry, closed properly on SIGINT and SIGTERM."""
+    from smlc_rover.consumers.record import McapRecorder, record, summary_lines
+    from smlc_rover.consumers.signals import stop_on_signals
+
+    with stop_on_signals() as stop:
+        feed = _open_feed(args, "record")
+        try:
+            recorder = McapRecorder(args.out, feed.keys.prefix)
+        except OSError as exc:
+            feed.close()
+            raise CommandError(f"cannot write {args.out}: {exc}") from exc
+        print(f"recording {feed.keys.telemetry} and {feed.keys.event} to {args.out} "
+              "(Ctrl-C or SIGTERM stops)", flush=True)
+        try:
+            record(feed, recorder, stop, args.duration)
+        except OSError as exc:
+            raise CommandError(f"writing {args.out} failed: {exc}") from exc
+    print("\n".join(summary_lines(recorder, feed.refused)), flush=True)
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """The paper's panels from a recording or a `simulate --csv` file."""
+    from smlc_rover.consumers.plot_source import PlotSourceError, load_plot_data
+    from smlc_rover.sim.plots import plot_run
+
+    try:
+        data = load_plot_data(args.input, args.vehicle)
+    except PlotSourceError as exc:
+        raise CommandError(str(exc)) from exc
+    for note in data.notes:
+        _say("plot", note)
+    plot_run(data.columns, args.out, args.title or data.title)
+    print(f"wrote {args.out} ({len(data.columns['t'])} steps)")
+    return 0
+
+
+def cmd_foxglove(args: argparse.Namespace) -> int:
+    """Live bridge from Zenoh to a Foxglove WebSocket server."""
+    from smlc_rover.consumers.feed import pump
+    from smlc_rover.consumers.foxglove_bridge import FoxgloveBridge
+    from smlc_rover.consumers.signals import stop_on_signals
+
+    with stop_on_signals() as stop:
+        feed = _open_feed(args, "foxglove")
+        try:
+            bridge = FoxgloveBridge(args.host, args.port)
+        except Exception as exc:  # the SDK raises its own error types for bind failures
+            feed.close()
+            raise CommandError(f"cannot serve on {args.host}:{args.port}: {exc}") from exc
+        print(f"Foxglove WebSocket on {bridge.url()}: in Foxglove, Open connection > "
+              f"Foxglove WebSocket > {bridge.url()} (Ctrl-C stops)", flush=True)
+        try:
+            pump(feed, bridge.forward, stop, args.duration)
+        finally:
+            bridge.close()
+    print(f"forwarded {bridge.forwarded} samples; {feed.refused} payloads refused", flush=True)
+    return 0
+
+
+def _guarded(command: str, handler: Handler) -> Handler:
+    """`handler` with CommandError turned into a message on stderr and exit status 2."""
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return handler(args)
+        except CommandError as exc:
+            _say(command, str(exc))
+            return 2
+    return run
+
+
+def register_consumer_commands(sub: Any) -> None:
+    """Add watch, record, plot and foxglove to the `smlc-rover` subparsers `sub`."""
+    watch = sub.add_parser("watch", help="live terminal dashboard of the Zenoh telemetry")
+    _live_options(watch)
+    watch.add_argument("--interval", type=_positive, metavar="S",
+                       help="refresh period (default 0.25 s on a terminal, 1 s otherwise)")
+    watch.add_argument("--once", action="store_true",
+                       help="print once telemetry arrives, then exit (status 1 if none by --duration)")
+    watch.set_defaults(func=_guarded("watch", cmd_watch))
+
+    rec = sub.add_parser("record", help="record the Zenoh telemetry to an MCAP file")
+    rec.add_argument("--out", required=True, metavar="FILE.mcap", help="the MCAP file to write")
+    _live_options(rec)
+    rec.set_defaults(func=_guarded("record", cmd_record))
+
+    plot = sub.add_parser("plot", help="the paper's figure panels from a recording or a CSV")
+    plot.add_argument("input", metavar="FILE.mcap|FILE.csv",
+                      help="an MCAP recording or a `simulate --csv` file")
+    plot.add_argument("--out", required=True, metavar="FILE.png", help="the PNG to write")
+    plot.add_argument("--vehicle", metavar="ID", help="the vehicle to plot (MCAP with several)")
+    plot.add_argument("--title", help="figure title (default: file and vehicle)")
+    plot.set_defaults(func=_guarded("plot", cmd_plot))
+
+    fox = sub.add_parser("foxglove", help="serve the Zenoh telemetry live to Foxglove (WebSocket)")
+    _live_options(fox)
+    fox.add_argument("--host", default=FOXGLOVE_HOST,
+                     help=f"address to bind (default {FOXGLOVE_HOST}: this machine only)")
+    fox.add_argument("--port", type=int, default=FOXGLOVE_PORT,
+                     help=f"TCP port (default {FOXGLOVE_PORT}; 0 picks a free one)")
+    fox.set_defaults(func=_guarded("foxglove", cmd_foxglove))
