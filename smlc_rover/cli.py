@@ -111,6 +111,8 @@ def cmd_tune_pid(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
+    from smlc_rover.consumers.commands import register_consumer_commands
+
     parser = argparse.ArgumentParser(
         prog="smlc-rover",
         description="Sliding Mode Learning Control for lead-vehicle following on a rover.",
@@ -144,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")
     tune.add_argument("--json", action="store_true")
     tune.set_defaults(func=cmd_tune_pid)
+    register_consumer_commands(sub)
     return parser
 
 
