@@ -1,0 +1,112 @@
+"""Shared helpers of the consumer tests: Zenoh configs on loopback, the CLI as a subprocess, samples."""
+
+from __future__ import annotations
+
+import json
+import queue
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smlc_rover.consumers.columns import TELEMETRY_TO_COLUMN
+from smlc_rover.telemetry.schema import SCHEMA_VERSION
+from smlc_rover.telemetry.zconfig import peer_config_dict
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "telemetry"))
+from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample  # noqa: E402
+
+__all__ = ["PREFIX", "VEHICLE", "Cli", "consumer_config_file", "free_endpoint", "full_sample",
+           "samples_from_columns", "stamped", "wait_for"]
+
+
+def consumer_config_file(directory: Path, endpoint: str) -> Path:
+    """A Zenoh JSON5 file for a consumer that connects to `endpoint` only (no listener, no scouting)."""
+    path = directory / "consumer.json5"
+    path.write_text(json.dumps(peer_config_dict(listen=(), connect=(endpoint,))))
+    return path
+
+
+def stamped(body: dict[str, Any], seq: int, vehicle: str = VEHICLE) -> dict[str, Any]:
+    """`body` with the header a publisher adds (schema, seq, vehicle)."""
+    return {"schema": SCHEMA_VERSION, "seq": seq, "vehicle": vehicle, **body}
+
+
+def wait_for(condition: Callable[[], bool], timeout: float, poll: float = 0.01) -> bool:
+    """Poll `condition` until it holds (True) or `timeout` s pass (False)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(poll)
+    return True
+
+
+class Cli:
+    """`smlc-rover ARGS` in a subprocess, its stdout read line by line in the background."""
+
+    def __init__(self, *args: str | Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "smlc_rover.cli", *map(str, args)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.lines: list[str] = []
+        self._queue: queue.Queue[str] = queue.Queue()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self._queue.put(line.rstrip("\n"))
+
+    def wait_line(self, predicate: Callable[[str], bool], timeout: float) -> str:
+        """The first new stdout line for which `predicate` holds; AssertionError after `timeout`."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"no such line within {timeout} s; got {self.lines}; "
+                                     f"stderr: {self.stderr_so_far()}") from None
+            self.lines.append(line)
+            if predicate(line):
+                return line
+
+    def stderr_so_far(self) -> str:
+        """Stderr, if the process has exited (reading it earlier would block)."""
+        if self.proc.poll() is None or self.proc.stderr is None:
+            return "(still running)"
+        return self.proc.stderr.read()
+
+    def finish(self, timeout: float) -> tuple[int, list[str], str]:
+        """Wait for exit; return the status, every stdout line and stderr."""
+        self.proc.wait(timeout)
+        self._reader.join(timeout)
+        while not self._queue.empty():
+            self.lines.append(self._queue.get())
+        stderr = self.proc.stderr.read() if self.proc.stderr else ""
+        return self.proc.returncode, self.lines, stderr
+
+    def kill(self) -> None:
+        """End the process if it still runs (test clean-up)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+
+def samples_from_columns(cols: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """Sample bodies (no header) carrying a simulated run's columns: the plot mapping inverted."""
+    samples = []
+    for i in range(len(cols["t"])):
+        sample: dict[str, Any] = {"state": "ACTIVE", "regime": "follow", "step_latency_us": 50.0}
+        for field, column in TELEMETRY_TO_COLUMN.items():
+            value = float(cols[column][i])
+            sample[field] = None if value != value else value
+        sample["saturated"] = bool(sample["saturated"])
+        samples.append(sample)
+    return samples
