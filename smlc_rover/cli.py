@@ -109,6 +109,55 @@ def cmd_tune_pid(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    """The service: run until SIGTERM or SIGINT, then stop safely."""
+    import logging
+    import signal
+
+    from smlc_rover.service.config import load_service_config
+    from smlc_rover.service.loop import ControlService
+
+    overrides = list(args.set)
+    if args.zenoh_config:
+        overrides.append(f"telemetry.zenoh_config={json.dumps(args.zenoh_config)}")
+    config = load_service_config(args.config, overrides)
+    logging.basicConfig(level=args.log_level.upper(),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    service = ControlService(config)
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, lambda *_: service.stop())
+    return service.run()
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """SITL in lockstep + the service + a telemetry subscriber: the README's main job."""
+    import logging
+
+    from smlc_rover.service.demo import run_demo
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    result = run_demo(args.scenario, args.duration, args.zenoh_config)
+    if args.plot and result.samples:
+        from smlc_rover.consumers.columns import samples_to_columns
+        from smlc_rover.sim.plots import plot_run
+
+        plot_run(samples_to_columns(result.samples), args.plot,
+                 f"demo {args.scenario}: SITL + service, from telemetry")
+    if args.json:
+        print_json(result.metrics)
+        return 0 if result.samples else 1
+    m = result.metrics
+    print(f"demo {args.scenario}: {m['samples_received']} telemetry samples over "
+          f"{m['simulated_s']:.1f} s simulated in {result.wall_s:.1f} s wall "
+          f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on {result.zenoh_endpoint}")
+    for key in ("rms_error_late", "max_abs_error_late", "uc_share_late", "min_gap_m",
+                "k_final", "alpha_final", "q_final"):
+        print(f"  {key:20s} {m.get(key)}")
+    if args.plot:
+        print(f"  plot written to {args.plot}")
+    return 0 if result.samples else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from smlc_rover.consumers.commands import register_consumer_commands
@@ -142,6 +191,24 @@ def build_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="smlc vs pid vs smc on nominal and perturbed runs")
     compare.add_argument("--json", action="store_true")
     compare.set_defaults(func=cmd_compare)
+
+    run = sub.add_parser("run", help="the controller service (MAVLink in, throttle out, telemetry)")
+    run.add_argument("--config", metavar="FILE", help="TOML config (default: built-in defaults)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a config key, e.g. cruise.set_speed=1.5 (repeatable)")
+    run.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config for telemetry")
+    run.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    run.set_defaults(func=cmd_run)
+
+    demo = sub.add_parser("demo", help="SITL in lockstep + service + telemetry, nothing to set up")
+    demo.add_argument("--scenario", default="paper-acc",
+                      choices=("paper-acc", "stop-and-go", "lead-braking", "cut-in"))
+    demo.add_argument("--duration", type=float, default=None, metavar="S",
+                      help="simulated seconds (default: the scenario's)")
+    demo.add_argument("--json", action="store_true", help="print the summary as JSON")
+    demo.add_argument("--plot", metavar="FILE.png", help="the paper's panels, from telemetry")
+    demo.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config for telemetry")
+    demo.set_defaults(func=cmd_demo)
 
     tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")
     tune.add_argument("--json", action="store_true")

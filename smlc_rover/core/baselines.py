@@ -40,17 +40,19 @@ class PID:
         """Clear the integral."""
         self.integral = 0.0
 
-    def step(self, derivatives: Sequence[float], dt: float) -> ControlOutput:
-        """One control period on (e, e', ...)."""
+    def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
+        """One control period on (e, e', ...); learn=False leaves the integral alone."""
         e, de = derivatives[0], derivatives[1]
         if not (math.isfinite(e) and math.isfinite(de)):
             raise ValueError(f"PID needs finite e and e', got {e}, {de}")
         c = self.config
-        u = c.kp * e + c.ki * self.integral + c.kd * de
+        instantaneous, integral = c.kp * e + c.kd * de, c.ki * self.integral
+        u = instantaneous + integral
         throttle, saturated = saturate(u, self.u_max)
-        if not (saturated and u * e > 0):
+        if learn and not (saturated and u * e > 0):
             self.integral += e * dt
-        return ControlOutput(e, u, u, 0.0, throttle, saturated)
+        # Reported like SMLC: the memoryless part as u_c, the integrated part as u_n.
+        return ControlOutput(e, u, instantaneous, integral, throttle, saturated)
 
     def shift_output(self, delta: float) -> None:
         """Bumpless transfer: move the integral so that u changes by delta."""
@@ -60,6 +62,10 @@ class PID:
     def state_dict(self) -> dict[str, Any]:
         """The learned (integrated) state as plain data."""
         return {"integral": self.integral}
+
+    def load_state_dict(self, data: dict[str, Any]) -> None:
+        """Resume from `state_dict` output (ValueError if it is malformed)."""
+        self.integral = _finite_field(data, "integral")
 
 
 @dataclass(frozen=True)
@@ -93,15 +99,15 @@ class SMC:
         """Back to the initial gain."""
         self.k = self.config.k0
 
-    def step(self, derivatives: Sequence[float], dt: float) -> ControlOutput:
-        """One control period on (e, e', e'', ...)."""
+    def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
+        """One control period on (e, e', e'', ...); learn=False leaves k alone."""
         if not all(map(math.isfinite, derivatives)):
             raise ValueError(f"SMC needs finite error derivatives, got {derivatives}")
         c = self.config
         s = sliding_surface(derivatives, self._coefficients)
         u = self.k * smooth_sign(s, c.chi)
         throttle, saturated = saturate(u, self.u_max)
-        if abs(s) >= c.dead_zone and not saturated:
+        if learn and abs(s) >= c.dead_zone and not saturated:
             self.k = min(c.k_max, self.k + dt * c.gamma_k * abs(s) / 2.0)
         return ControlOutput(s, u, u, 0.0, throttle, saturated, k=self.k)
 
@@ -111,3 +117,18 @@ class SMC:
     def state_dict(self) -> dict[str, Any]:
         """The adapted gain as plain data."""
         return {"k": self.k}
+
+    def load_state_dict(self, data: dict[str, Any]) -> None:
+        """Resume from `state_dict` output (ValueError if it is malformed)."""
+        self.k = _finite_field(data, "k")
+
+
+def _finite_field(data: dict[str, Any], key: str) -> float:
+    """data[key] as a finite float, or a ValueError naming the key."""
+    try:
+        value = float(data[key])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"controller state: missing or malformed {key!r} ({exc})") from exc
+    if not math.isfinite(value):
+        raise ValueError(f"controller state: {key!r} is not finite")
+    return value

@@ -34,8 +34,9 @@ class SMLCConfig:
     In exact arithmetic the laws keep the normalised firings constant and the q term adds
     alpha sgn(s) to u_n', so u_n' = 2 alpha sgn(s) (appendix). Discretised, the MFs
     collapse onto the input, lower and upper firings coincide, eq. 22 is floored and q sits
-    at a bound, so u_n' = alpha sgn(s) only. A gain of 2 restores the paper's rate; 2.5 is
-    what brings u_c below 10 % of the control on paper-acc. Set 1.0 for the literal law.
+    at a bound, so u_n' = alpha sgn(s) only. A gain of 2 restores the paper's rate; 3 keeps
+    u_c below 10 % of the control on paper-acc whether or not the q term survives the
+    discretisation (it does in-process, not always through the SITL). 1.0 is the literal law.
     """
 
     order: int = 3
@@ -48,7 +49,7 @@ class SMLCConfig:
     chi: float = 0.05
     dead_zone: float = 0.001
     denominator_floor: float = 0.001
-    consequent_gain: float = 2.5
+    consequent_gain: float = 3.0
     k_max: float = 20.0
     alpha_max: float = 20.0
     sigma_min: float = 1e-6
@@ -174,8 +175,12 @@ class SMLC:
         """Forget everything learned."""
         self.state = SMLCState.initial(self.config)
 
-    def step(self, derivatives: Sequence[float], dt: float) -> ControlOutput:
-        """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long."""
+    def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
+        """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long.
+
+        learn=False computes the command from the current state without adapting anything
+        (a regime whose command is not applied must not learn from it).
+        """
         cfg, st = self.config, self.state
         values = list(map(float, derivatives))  # plain floats: numpy scalars are slow here
         if len(values) < self._needed or not all(map(math.isfinite, values)):
@@ -190,6 +195,8 @@ class SMLC:
         u = u_c + u_n  # eq. 1
         throttle, saturated = saturate(u, self.u_max)
         out = ControlOutput(s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
+        if not learn:
+            return out
         st.steps += 1
         if cfg.freeze_when_saturated and saturated and u * sgn > 0:
             # Anti-windup: learning would push u further into saturation; hold everything.
@@ -219,3 +226,7 @@ class SMLC:
     def state_dict(self) -> dict[str, Any]:
         """The learned state as plain data (checkpoints, telemetry)."""
         return self.state.to_dict()
+
+    def load_state_dict(self, data: dict[str, Any]) -> None:
+        """Resume from `state_dict` output (ValueError if it is malformed)."""
+        self.state = SMLCState.from_dict(data)

@@ -5,7 +5,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from smlc_rover.settings import require
+
 NAN = math.nan
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Full-scale command u_max [plant units, N for the vehicle]: throttle = u / u_max in [-1, 1]."""
+
+    u_max: float = 18.0
+
+    def __post_init__(self) -> None:
+        require(self.u_max > 0, "u_max", "must be > 0")
 
 
 @dataclass(frozen=True, slots=True)

@@ -209,6 +209,11 @@ class VehicleLink:
         events.extend(self._service_intervals())
         return events
 
+    def wait_readable(self, timeout: float) -> None:
+        """Block up to `timeout` s until something can be read (returns early on data)."""
+        if timeout > 0:
+            self._conn.select(timeout)
+
     def wait_heartbeat(self, timeout: float) -> VehicleStatus | None:
         """Block up to `timeout` s for the vehicle autopilot's heartbeat, sending ours at 1 Hz
         meanwhile (so that a udpin peer learns our address); other samples are dropped."""
@@ -223,7 +228,7 @@ class VehicleLink:
                 next_heartbeat = now + 1.0
             if status is not None or now >= deadline:
                 return status
-            self._conn.select(min(0.05, deadline - now))
+            self.wait_readable(min(0.05, deadline - now))
 
     def _receive(self, limit: int) -> list[Any]:
         """Parsed messages from what the transport has ready: at most `limit` reads (a flood

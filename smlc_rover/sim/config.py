@@ -11,18 +11,10 @@ from sitl.plant import VehicleParams
 from sitl.scenarios import Scenario, get_scenario
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.core.estimator import EstimatorConfig
+from smlc_rover.core.presets import HEADWAY_SMC, HEADWAY_SMLC
 from smlc_rover.core.spacing import SpacingPolicy
+from smlc_rover.core.types import ActuatorConfig
 from smlc_rover.settings import from_mapping, merge_overrides, require, to_mapping
-
-
-@dataclass(frozen=True)
-class ActuatorConfig:
-    """Full-scale command u_max [plant units, N for the vehicle]: throttle = u / u_max in [-1, 1]."""
-
-    u_max: float = 18.0
-
-    def __post_init__(self) -> None:
-        require(self.u_max > 0, "u_max", "must be > 0")
 
 
 @dataclass(frozen=True)
@@ -58,14 +50,7 @@ class RunConfig:
 
 _SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}
 
-# The non-paper vehicle scenarios (and the service) use a headway h > 0. Then
-# e = gap - d0 - h v has relative degree 2 in u, not 3 (v is two integrations from u),
-# so the surface is first order, s = e' + lambda e (n = 2): with n = 3, s would carry
-# -h * jerk, which u moves within one step, and the loop chatters. The larger k(0) and
-# alpha(0) give the braking authority a hard-stopping lead needs.
-REALISTIC_SURFACE = {"order": 2}
-REALISTIC_SMLC = {**REALISTIC_SURFACE, "k0": 5.0, "alpha0": 10.0}
-REALISTIC_SMC = {**REALISTIC_SURFACE, "k0": 5.0}
+
 
 
 def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
@@ -79,7 +64,8 @@ def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
     if not scenario.disturbance:
         preset["disturbance"] = {"offset": 0.0, "amplitude": 0.0}
     if not scenario.paper:
-        preset["controller"] = {"smlc": dict(REALISTIC_SMLC), "smc": dict(REALISTIC_SMC)}
+        # h > 0: the headway settings (core/presets.py explains why).
+        preset["controller"] = {"smlc": dict(HEADWAY_SMLC), "smc": dict(HEADWAY_SMC)}
     if scenario.plant == "scenario2":
         # Paper Scenario 2: lambda = 2, gamma_k = 1, gamma_alpha = 0.1, alpha(0) = 0.03.
         preset["controller"] = {

@@ -1,0 +1,363 @@
+"""The long-running service: MAVLink state in, SMLC throttle out, Zenoh telemetry, systemd notify.
+
+The loop is single-threaded: it waits on the link, drains and decodes what arrived,
+and on each control step estimates, decides the state, computes and sends the
+throttle, then publishes a telemetry sample (handed to the telemetry thread, never
+waiting for the network). The control law itself is the pure core's AdaptiveCruise.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from pymavlink import mavutil
+
+from smlc_rover import __version__
+from smlc_rover.core.acc import AccStep, AdaptiveCruise
+from smlc_rover.mavlink import IntervalResult, LinkError, VehicleLink
+from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from smlc_rover.service.config import ServiceConfig
+from smlc_rover.service.sdnotify import SdNotifier
+from smlc_rover.service.states import Decision, State, decide
+from smlc_rover.service.vehicle_state import Snapshot, VehicleState
+from smlc_rover.telemetry import Telemetry
+
+log = logging.getLogger("smlc_rover.service")
+mavlink = mavutil.mavlink
+
+SENDING_STATES = (State.ACTIVE, State.FAILSAFE)
+PARAMS_REFRESH_STEPS = 10
+
+
+def requested_rates(config: ServiceConfig) -> dict[int, float]:
+    """The message rates [Hz] the service asks the vehicle for."""
+    rate = config.control.rate_hz
+    rates = {
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: rate,
+        mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: rate,
+        mavlink.MAVLINK_MSG_ID_SCALED_IMU: rate,
+        mavlink.MAVLINK_MSG_ID_ATTITUDE: min(rate, 50.0),
+    }
+    if config.lead.source == "range":
+        rates[mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR] = rate
+    return rates
+
+
+class ControlService:
+    """One vehicle's controller service; `run()` returns the process exit code."""
+
+    def __init__(self, config: ServiceConfig, clock: Callable[[], float] = time.monotonic,
+                 notifier: SdNotifier | None = None, zenoh_config: Any = None) -> None:
+        """zenoh_config (a zenoh.Config) overrides config.telemetry.zenoh_config."""
+        self.config = config
+        self.zenoh_config = zenoh_config or config.telemetry.zenoh_config
+        self.clock = clock
+        self.notifier = notifier or SdNotifier()
+        self.stop_event = threading.Event()
+        self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
+                                  config.actuator.u_max, config.control.slew_rate)
+        self.vehicle = VehicleState(config.estimator, config.mavlink.vehicle_system,
+                                    config.lead.source == "range")
+        self.state = State.WAITING
+        self.counters: Counter[str] = Counter()
+        self.speed_limit = math.inf
+        self._lead_present = False
+        self._last_control_time: float | None = None
+        self._ready_sent = False
+        self._link: VehicleLink | None = None
+        self._telemetry: Telemetry | None = None
+        self._status: dict[str, Any] = {"state": self.state.value}
+        self._params: dict[str, Any] = {}
+        self._warm_start()
+
+    # ---- learned state ---------------------------------------------------------------
+
+    def _warm_start(self) -> None:
+        """Resume the controllers from the checkpoint when configured (refusing a foreign one)."""
+        cfg = self.config.checkpoint
+        if cfg.path is None or not cfg.warm_start:
+            return
+        if not Path(cfg.path).exists():
+            log.info("no checkpoint at %s yet: starting from the configured state", cfg.path)
+            return
+        backup = self.learned_states()
+        try:
+            states = load_checkpoint(cfg.path, self.config.learning_fingerprint())
+            for regime, controller in self.acc.controllers.items():
+                controller.load_state_dict(states[regime])
+        except (CheckpointError, KeyError, ValueError) as exc:
+            for regime, controller in self.acc.controllers.items():
+                controller.load_state_dict(backup[regime])
+            log.error("warm start refused: %s", exc)
+            self.counters["checkpoint_refused"] += 1
+            return
+        log.info("warm start from %s", cfg.path)
+        self.counters["warm_starts"] += 1
+
+    def learned_states(self) -> dict[str, Any]:
+        """Both regimes' learned state as plain data."""
+        return {regime: c.state_dict() for regime, c in self.acc.controllers.items()}
+
+    def save_checkpoint(self) -> None:
+        """Write the learned state (if a path is configured); failures are logged, not raised."""
+        path = self.config.checkpoint.path
+        if path is None:
+            return
+        try:
+            save_checkpoint(path, self.config.learning_fingerprint(), self.learned_states())
+            self.counters["checkpoints"] += 1
+        except OSError as exc:
+            log.error("checkpoint to %s failed: %s", path, exc)
+            self.counters["checkpoint_errors"] += 1
+
+    # ---- lifecycle -------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """Ask the loop to end (safe from a signal handler or another thread)."""
+        self.stop_event.set()
+
+    def run(self) -> int:
+        """Open the link and telemetry, run until stopped, then stop safely. Exit code."""
+        cfg = self.config
+        try:
+            self._link = VehicleLink.open(cfg.mavlink, clock=self.clock)
+        except LinkError as exc:
+            log.error("cannot open the MAVLink link: %s", exc)
+            return 1
+        if cfg.telemetry.enabled:
+            t = cfg.telemetry
+            self._telemetry = Telemetry(t.prefix, t.vehicle_id, zenoh_config=self.zenoh_config,
+                                        status=lambda: self._status, params=lambda: self._params)
+            if not self._telemetry.start():
+                log.warning("telemetry unavailable (%s): controlling without it",
+                            self._telemetry.error)
+        log.info("smlc-rover %s: link %s, waiting for vehicle %d", __version__,
+                 cfg.mavlink.endpoint, cfg.mavlink.vehicle_system)
+        try:
+            self._loop()
+        finally:
+            self._shutdown()
+        return 0
+
+    def _shutdown(self) -> None:
+        """Throttle 0 and release if we were driving, save, tell systemd, close everything."""
+        self.notifier.stopping("stopping")
+        link = self._link
+        if link is not None and self.state in SENDING_STATES:
+            link.send_throttle(0.0)
+            link.release_throttle()
+        self.save_checkpoint()
+        if self._telemetry is not None:
+            self._transition(Decision(self.state, "service stopping"), force=True)
+            self._telemetry.close()
+        if link is not None:
+            link.close()
+        self.notifier.close()
+        log.info("stopped")
+
+    # ---- the loop --------------------------------------------------------------------
+
+    def _loop(self) -> None:
+        cfg, link = self.config, self._link
+        assert link is not None
+        period = cfg.control.period
+        timer = cfg.control.trigger == "timer"
+        next_tick = next_heartbeat = self.clock()
+        next_checkpoint = self.clock() + cfg.checkpoint.period_s
+        while not self.stop_event.is_set():
+            link.wait_readable(max(0.0, min(period, next_tick - self.clock())))
+            events = link.poll()
+            received_at = self.clock()
+            for event in events:
+                if isinstance(event, IntervalResult):
+                    self._interval_result(event)
+                else:
+                    self.vehicle.ingest(event, received_at)
+            now = self.clock()
+            if timer:
+                due = now >= next_tick
+                if due:
+                    late = now - next_tick
+                    if late > period:
+                        self.counters["missed_periods"] += int(late / period)
+                    next_tick = next_tick + period if late <= period else now + period
+            else:
+                due = self.vehicle.new_ego_position or now >= next_tick
+                if due:
+                    next_tick = now + period
+            if due:
+                self._step(received_at, now)
+            if now >= next_heartbeat:
+                link.send_heartbeat()
+                next_heartbeat = now + 1.0
+            if now >= next_checkpoint:
+                self.save_checkpoint()
+                next_checkpoint = now + cfg.checkpoint.period_s
+            self.notifier.watchdog_if_due(now)
+
+    def _interval_result(self, result: IntervalResult) -> None:
+        """Log how the vehicle answered a rate request."""
+        if result.accepted:
+            self.counters["intervals_accepted"] += 1
+        else:
+            self.counters["intervals_refused"] += 1
+            log.warning("vehicle refused or ignored the rate of message %d (result %s)",
+                        result.message_id, result.result)
+
+    def _step(self, received_at: float, now: float) -> None:
+        """One control step: estimate, decide the state, act, publish."""
+        new_position = self.vehicle.new_ego_position
+        snap = self.vehicle.snapshot(now)
+        decision = decide(snap, self.config.failsafe, self.config.control.enabled)
+        previous = self.state
+        self._transition(decision)
+        link = self._link
+        assert link is not None
+        acc_step: AccStep | None = None
+        throttle: float | None = None
+        if self.state is State.ACTIVE:
+            if previous is not State.ACTIVE:
+                self.acc.reset_command(0.0)
+                self._last_control_time = None
+            dt = self._control_dt(snap, new_position)
+            if dt is not None:
+                acc_step = self.acc.step(snap.ego, self._lead(snap), dt, self.speed_limit)
+                throttle = acc_step.throttle
+                link.send_throttle(throttle)
+                self.counters["steps"] += 1
+        elif self.state is State.FAILSAFE:
+            throttle = 0.0
+            self.acc.reset_command(0.0)
+            link.send_throttle(0.0)
+        elif previous in SENDING_STATES:
+            link.send_throttle(0.0)
+            link.release_throttle()
+        latency_us = (self.clock() - received_at) * 1e6
+        self._publish(snap, acc_step, throttle, latency_us)
+
+    def _control_dt(self, snap: Snapshot, new_position: bool) -> float | None:
+        """The controller's dt: the period (timer) or the vehicle-time step (ego_position);
+        None when there is nothing new to act on."""
+        if self.config.control.trigger == "timer":
+            return self.config.control.period
+        if not new_position or snap.time is None:
+            return None
+        last, self._last_control_time = self._last_control_time, snap.time
+        if last is None:
+            return self.config.control.period
+        dt = snap.time - last
+        return dt if 0 < dt <= 1.0 else None
+
+    def _lead(self, snap: Snapshot):
+        """The lead if fresh; on losing it, hold the current speed as the cruise limit."""
+        fresh = snap.lead is not None and snap.lead_age <= self.config.failsafe.lead_timeout
+        if fresh and not self._lead_present:
+            self.speed_limit = math.inf
+            self._event("info", "lead acquired")
+        elif not fresh and self._lead_present:
+            self.speed_limit = max(0.0, snap.ego.speed) if snap.ego is not None else 0.0
+            self.vehicle.forget_lead()
+            self._event("warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most")
+        self._lead_present = fresh
+        return snap.lead if fresh else None
+
+    # ---- telemetry -------------------------------------------------------------------
+
+    def _transition(self, decision: Decision, force: bool = False) -> None:
+        """Enter decision.state, logging and publishing the change."""
+        if decision.state is self.state and not force:
+            return
+        previous, self.state = self.state, decision.state
+        if decision.state is not previous:
+            level = logging.WARNING if decision.state is State.FAILSAFE else logging.INFO
+            log.log(level, "%s -> %s: %s", previous.value, decision.state.value, decision.reason)
+            self.counters[f"entered_{decision.state.value.lower()}"] += 1
+            self.notifier.status(f"{decision.state.value}: {decision.reason}")
+        if decision.state is not State.WAITING and not self._ready_sent:
+            self._ready_sent = True
+            self.notifier.ready("vehicle link up")
+            if self._link is not None:
+                self._link.request_intervals(requested_rates(self.config))
+        if self._telemetry is not None:
+            self._telemetry.publish_event({
+                "kind": "transition", "from_state": previous.value,
+                "to_state": decision.state.value, "reason": decision.reason,
+                "time": self.vehicle.ego.last_time, "wall_time": time.time()})
+
+    def _event(self, level: str, message: str) -> None:
+        """A log line, also published as a telemetry event."""
+        log.log(logging.WARNING if level == "warning" else logging.INFO, message)
+        if self._telemetry is not None:
+            self._telemetry.publish_event({"kind": "log", "level": level, "message": message,
+                                           "time": self.vehicle.ego.last_time,
+                                           "wall_time": time.time()})
+
+    def _publish(self, snap: Snapshot, acc_step: AccStep | None, throttle: float | None,
+                 latency_us: float) -> None:
+        """Refresh the status/params answers and publish this step's sample (decimated)."""
+        self.counters["samples"] += 1
+        n = self.counters["samples"]
+        self._status = self._status_body()
+        if n % PARAMS_REFRESH_STEPS == 1:
+            self._params = self.learned_states()
+        if self._telemetry is None or snap.time is None or n % self.config.telemetry.decimation:
+            return
+        self._telemetry.publish_sample(sample_fields(snap, acc_step, throttle, self.state,
+                                                     self.acc.regime, latency_us))
+
+    def _status_body(self) -> dict[str, Any]:
+        """What the status queryable answers: state, counters, version, config summary."""
+        link_counters = self._link.counters if self._link is not None else None
+        cfg = self.config
+        return {
+            "state": self.state.value, "regime": self.acc.regime, "version": __version__,
+            "counters": dict(self.counters),
+            "link": {"received": sum(link_counters.received.values()),
+                     "foreign": link_counters.foreign_total,
+                     "bad_data": link_counters.bad_data,
+                     "signing_rejected": link_counters.signing_rejected,
+                     "invalid_samples": link_counters.invalid_samples} if link_counters else {},
+            "config": {"endpoint": cfg.mavlink.endpoint, "controller": cfg.controller.kind,
+                       "rate_hz": cfg.control.rate_hz, "trigger": cfg.control.trigger,
+                       "headway": cfg.spacing.headway, "standstill": cfg.spacing.standstill,
+                       "set_speed": cfg.cruise.set_speed, "lead_source": cfg.lead.source,
+                       "fingerprint": cfg.learning_fingerprint()},
+        }
+
+
+def sample_fields(snap: Snapshot, acc_step: AccStep | None, throttle: float | None,
+                  state: State, regime: str, latency_us: float) -> dict[str, Any]:
+    """One telemetry sample (schema v1) from a control step; None marks what is unknown."""
+    ego, lead = snap.ego, snap.lead
+    out = acc_step.output if acc_step is not None else None
+    errors = acc_step.errors if acc_step is not None else (None, None, None)
+    return {
+        "time": snap.time,
+        "state": state.value,
+        "regime": regime,
+        "lead_position": lead.position if lead else None,
+        "lead_speed": lead.speed if lead else None,
+        "lead_accel": lead.accel if lead else None,
+        "ego_position": ego.position if ego else None,
+        "ego_speed": ego.speed if ego else None,
+        "ego_accel": ego.accel if ego else None,
+        "gap": lead.position - ego.position if lead and ego else None,
+        "e": errors[0], "e_dot": errors[1], "e_ddot": errors[2],
+        "s": out.s if out else None,
+        "u": out.u if out else None,
+        "u_c": out.u_c if out else None,
+        "u_n": out.u_n if out else None,
+        "throttle": throttle,
+        "saturated": out.saturated if out else None,
+        "k": out.k if out else None,
+        "alpha": out.alpha if out else None,
+        "q": out.q if out else None,
+        "step_latency_us": latency_us,
+    }

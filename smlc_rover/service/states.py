@@ -1,0 +1,54 @@
+"""The service's states and the rule that picks one each step (pure).
+
+WAITING   no vehicle heartbeat: nothing is sent but our heartbeat.
+STANDBY   link up, but the vehicle is not armed, not in MANUAL, or the service is
+          disabled: no throttle is sent (the pilot has it).
+ACTIVE    the controller drives the throttle.
+FAILSAFE  armed in MANUAL but the state is stale, invalid (NaN, out of range) or its
+          time went backwards: throttle 0 every period until the data are good again.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from smlc_rover.service.config import FailsafeConfig
+from smlc_rover.service.vehicle_state import Snapshot
+
+
+class State(enum.StrEnum):
+    """Service states (the telemetry's `state` field)."""
+
+    WAITING = "WAITING"
+    STANDBY = "STANDBY"
+    ACTIVE = "ACTIVE"
+    FAILSAFE = "FAILSAFE"
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The state for this step and why (the reason goes into the transition event)."""
+
+    state: State
+    reason: str
+
+
+def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool) -> Decision:
+    """The state the service must be in, given what it knows now."""
+    status = snapshot.status
+    if status is None or snapshot.status_age > failsafe.heartbeat_timeout:
+        return Decision(State.WAITING, "no vehicle heartbeat")
+    if not enabled:
+        return Decision(State.STANDBY, "service disabled")
+    if not status.armed:
+        return Decision(State.STANDBY, "vehicle disarmed")
+    if not status.is_manual:
+        return Decision(State.STANDBY, f"vehicle in {status.mode_name}, not MANUAL")
+    if snapshot.time_backwards:
+        return Decision(State.FAILSAFE, "vehicle time went backwards")
+    if snapshot.invalid is not None:
+        return Decision(State.FAILSAFE, f"invalid state: {snapshot.invalid}")
+    if snapshot.ego is None or snapshot.ego_age > failsafe.state_timeout:
+        return Decision(State.FAILSAFE, f"state stale for {snapshot.ego_age:.2f} s")
+    return Decision(State.ACTIVE, "state fresh and valid")
