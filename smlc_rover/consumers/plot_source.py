@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import struct
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader
 
 from smlc_rover.consumers.columns import last_run, samples_to_columns
 from smlc_rover.consumers.schemas import SAMPLE_SCHEMA_NAME
@@ -48,12 +49,17 @@ def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
     return {name: table[:, j] for j, name in enumerate(header)}
 
 
-def read_mcap_samples(path: Path) -> dict[str, list[dict[str, Any]]]:
-    """The telemetry samples of a recording per vehicle, in log order; unknown schemas refused."""
+def read_mcap_samples(path: Path) -> tuple[dict[str, list[dict[str, Any]]], str | None]:
+    """The telemetry samples of a recording per vehicle, in file (log) order, and a note if the
+    file is cut short; unknown schema versions are refused.
+
+    The file is read linearly, so a recording cut by a crash or power loss (no summary, no
+    footer) still gives every complete chunk before the cut.
+    """
     samples: dict[str, list[dict[str, Any]]] = defaultdict(list)
     with path.open("rb") as fh:
         try:
-            for schema, channel, message in make_reader(fh).iter_messages(log_time_order=True):
+            for schema, channel, message in NonSeekingReader(fh).iter_messages(log_time_order=False):
                 if schema is None or schema.name != SAMPLE_SCHEMA_NAME:
                     continue
                 try:
@@ -61,9 +67,12 @@ def read_mcap_samples(path: Path) -> dict[str, list[dict[str, Any]]]:
                 except SchemaError as exc:
                     raise PlotSourceError(f"{path}: channel {channel.topic}: {exc}") from exc
                 samples[sample["vehicle"]].append(sample)
-        except McapError as exc:
-            raise PlotSourceError(f"{path}: not a readable MCAP file: {exc}") from exc
-    return samples
+        except (McapError, EOFError, struct.error) as exc:
+            why = str(exc) or type(exc).__name__
+            if not samples:
+                raise PlotSourceError(f"{path}: not a readable MCAP file ({why})") from exc
+            return samples, f"{path}: the file ends early ({why}); plotting what comes before"
+    return samples, None
 
 
 def _pick_vehicle(path: Path, per_vehicle: dict[str, list[dict[str, Any]]],
@@ -83,14 +92,15 @@ def _pick_vehicle(path: Path, per_vehicle: dict[str, list[dict[str, Any]]],
 
 def mcap_plot_data(path: Path, vehicle: str | None) -> PlotData:
     """The last service run of one vehicle in a recording, as plot columns."""
-    per_vehicle = read_mcap_samples(path)
+    per_vehicle, cut = read_mcap_samples(path)
     chosen = _pick_vehicle(path, per_vehicle, vehicle)
     samples = per_vehicle[chosen]
     run = last_run(samples)
-    notes = () if len(run) == len(samples) else (
-        f"{path}: {chosen} restarted during the recording; plotting its last run "
-        f"({len(run)} of {len(samples)} samples)",)
-    return PlotData(samples_to_columns(run), f"{path.name}: {chosen}", notes)
+    notes = [] if cut is None else [cut]
+    if len(run) < len(samples):
+        notes.append(f"{path}: {chosen} restarted during the recording; plotting its last run "
+                     f"({len(run)} of {len(samples)} samples)")
+    return PlotData(samples_to_columns(run), f"{path.name}: {chosen}", tuple(notes))
 
 
 def load_plot_data(path: str | Path, vehicle: str | None = None) -> PlotData:
