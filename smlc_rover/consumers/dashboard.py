@@ -17,6 +17,7 @@ from smlc_rover.consumers.loss import SeqCounter
 from smlc_rover.consumers.sparkline import sparkline
 
 HISTORY = 40
+HISTORY_STEP_S = 0.25  # one sparkline point per 0.25 s of vehicle time: 10 s of history
 RATE_WINDOW_NS = 2_000_000_000
 NOTICES = 6
 
@@ -83,29 +84,38 @@ class VehicleView:
         default_factory=lambda: {row.field: deque(maxlen=HISTORY) for row in ROWS})
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=HISTORY))
     arrivals: deque[tuple[int, int]] = field(default_factory=deque)
-    first_ns: int | None = None
+    history_time: float | None = None
 
     def add_samples(self, samples: list[dict[str, Any]], received_ns: int) -> None:
         """Take in this vehicle's samples of one batch."""
         for sample in samples:
             self.seq.observe(sample["seq"])
-            for name, values in self.history.items():
-                values.append(sample.get(name))
+            if self._history_due(sample.get("time")):
+                for name, values in self.history.items():
+                    values.append(sample.get(name))
             if sample.get("step_latency_us") is not None:
                 self.latencies.append(sample["step_latency_us"])
         self.last = samples[-1]
         self.arrivals.append((received_ns, len(samples)))
-        if self.first_ns is None:
-            self.first_ns = received_ns
+
+    def _history_due(self, t: float | None) -> bool:
+        """Whether a sample at vehicle time `t` adds a sparkline point (every HISTORY_STEP_S, and
+        after time went back, i.e. a restart)."""
+        due = (t is None or self.history_time is None or t < self.history_time
+               or t >= self.history_time + HISTORY_STEP_S)
+        if due:
+            self.history_time = t
+        return due
 
     def rate(self, now_ns: int) -> float:
-        """Samples per second received over the last RATE_WINDOW_NS (or since the first one)."""
+        """Samples per second over the last RATE_WINDOW_NS: those after the window's first batch
+        (its samples arrived over an unknown time before it) over the time since that batch."""
         while self.arrivals and self.arrivals[0][0] < now_ns - RATE_WINDOW_NS:
             self.arrivals.popleft()
-        if self.first_ns is None:
+        if not self.arrivals or now_ns <= self.arrivals[0][0]:
             return 0.0
-        span = min(RATE_WINDOW_NS, now_ns - self.first_ns)
-        return sum(n for _, n in self.arrivals) * 1e9 / span if span > 0 else 0.0
+        later = sum(n for _, n in self.arrivals) - self.arrivals[0][1]
+        return later * 1e9 / (now_ns - self.arrivals[0][0])
 
     def error_unit(self) -> str:
         """The unit of e: m when following, m/s in cruise."""
@@ -216,7 +226,7 @@ def _screen_block(view: VehicleView, now_ns: int, width: int) -> list[str]:
     share = u_n_share(last)
     filled = 0 if share is None else round(share * 20)
     lines.append(f"  {'u_n share':9s}{fmt(share, '.0%'):>10s}      "
-                 f"[{'#' * filled}{'.' * (20 - filled)}] (u_c hands over to u_n)")
+                 f"[{'#' * filled}{'.' * (20 - filled)}] |u_n| / (|u_c| + |u_n|)")
     if view.last_event:
         lines.append(f"  last event: {view.last_event}")
     lines.append("")
