@@ -22,14 +22,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "telemetry"))
 from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample  # noqa: E402
 
 __all__ = ["PREFIX", "VEHICLE", "Cli", "consumer_config_file", "free_endpoint", "full_sample",
-           "samples_from_columns", "stamped", "wait_for"]
+           "samples_from_columns", "stamped", "wait_for", "zenoh_config_file"]
+
+
+def zenoh_config_file(path: Path, config: dict[str, Any]) -> Path:
+    """`config` written to `path` as a Zenoh JSON5 file (JSON is valid JSON5)."""
+    path.write_text(json.dumps(config))
+    return path
 
 
 def consumer_config_file(directory: Path, endpoint: str) -> Path:
     """A Zenoh JSON5 file for a consumer that connects to `endpoint` only (no listener, no scouting)."""
-    path = directory / "consumer.json5"
-    path.write_text(json.dumps(peer_config_dict(listen=(), connect=(endpoint,))))
-    return path
+    return zenoh_config_file(directory / "consumer.json5",
+                             peer_config_dict(listen=(), connect=(endpoint,)))
 
 
 def stamped(body: dict[str, Any], seq: int, vehicle: str = VEHICLE) -> dict[str, Any]:

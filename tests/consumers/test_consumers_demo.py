@@ -1,0 +1,59 @@
+"""`smlc-rover record` of a `smlc-rover demo` run (SITL in lockstep, the service, real Zenoh)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from consumer_helpers import Cli, free_endpoint, zenoh_config_file
+from test_consumers_record import read_mcap
+
+from smlc_rover.cli import main
+from smlc_rover.telemetry.schema import decode_event, decode_sample
+
+NO_SCOUTING = {"scouting": {"multicast": {"enabled": False}}}
+DEMO_VEHICLE = "demo"
+
+
+def test_record_a_demo_run_and_plot_it(tmp_path: Path):
+    # The recorder is the Zenoh router the demo's service and its own subscriber connect to as
+    # clients, so both receive every sample and the demo's count checks the recording.
+    endpoint = free_endpoint()
+    router = zenoh_config_file(tmp_path / "router.json5",
+                               {"mode": "router", "listen": {"endpoints": [endpoint]}, **NO_SCOUTING})
+    client = zenoh_config_file(tmp_path / "client.json5",
+                               {"mode": "client", "connect": {"endpoints": [endpoint]}, **NO_SCOUTING})
+    out = tmp_path / "demo.mcap"
+    recorder = Cli("record", "--out", out, "--zenoh-config", router, "--vehicle", DEMO_VEHICLE)
+    try:
+        recorder.wait_line(lambda line: line.startswith("recording"), timeout=30)
+        demo = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "demo", "--duration", "5",
+                               "--json", "--zenoh-config", str(client)],
+                              capture_output=True, text=True, timeout=180)
+        recorder.proc.send_signal(signal.SIGTERM)
+        status, lines, stderr = recorder.finish(timeout=15)
+    finally:
+        recorder.kill()
+    assert demo.returncode == 0, demo.stderr
+    assert status == 0, stderr
+    received = json.loads(demo.stdout)["samples_received"]
+    assert received >= 500  # 5 s at the paper's 0.01 s
+
+    messages, _, _ = read_mcap(out)
+    samples = [decode_sample(m[4]) for m in messages if m[0] == f"smlc/{DEMO_VEHICLE}/v1/telemetry"]
+    events = [decode_event(m[4]) for m in messages if m[0] == f"smlc/{DEMO_VEHICLE}/v1/event"]
+    assert [s["seq"] for s in samples] == list(range(received))
+    assert lines[-1].startswith(f"wrote {received} samples and {len(events)} events")
+    assert "0 samples dropped" in lines[-1]
+    assert any(e["kind"] == "transition" and e["to_state"] == "ACTIVE" for e in events)
+    active = [s for s in samples if s["state"] == "ACTIVE" and s["u"] is not None]
+    assert len(active) >= 450 and all(s["k"] is not None and s["u_n"] is not None for s in active)
+    times = [s["time"] for s in active]
+    assert times == sorted(times) and times[-1] - times[0] > 4.0
+
+    png = tmp_path / "demo.png"
+    assert main(["plot", str(out), "--out", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
