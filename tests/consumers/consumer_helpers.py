@@ -15,13 +15,14 @@ from typing import Any
 import numpy as np
 
 from smlc_rover.consumers.columns import TELEMETRY_TO_COLUMN
+from smlc_rover.telemetry import Telemetry
 from smlc_rover.telemetry.schema import SCHEMA_VERSION
 from smlc_rover.telemetry.zconfig import peer_config_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "telemetry"))
 from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample  # noqa: E402
 
-__all__ = ["PREFIX", "VEHICLE", "Cli", "consumer_config_file", "free_endpoint", "full_sample",
+__all__ = ["PREFIX", "VEHICLE", "Cli", "Publisher", "consumer_config_file", "free_endpoint", "full_sample",
            "samples_from_columns", "stamped", "wait_for", "zenoh_config_file"]
 
 
@@ -97,11 +98,45 @@ class Cli:
         stderr = self.proc.stderr.read() if self.proc.stderr else ""
         return self.proc.returncode, self.lines, stderr
 
-    def kill(self) -> None:
+    def __enter__(self) -> Cli:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
         """End the process if it still runs (test clean-up)."""
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(5)
+
+
+class Publisher:
+    """Full samples at about 500 Hz from a background thread, from `start()` until `stop()` (or
+    the end of the `with` block)."""
+
+    def __init__(self, telemetry: Telemetry, limit: int = 20_000) -> None:
+        self.telemetry = telemetry
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(limit,), daemon=True)
+
+    def _run(self, limit: int) -> None:
+        for step in range(limit):
+            if self._stop.is_set():
+                return
+            self.telemetry.publish_sample(full_sample(step))
+            time.sleep(0.002)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+
+    def __enter__(self) -> Publisher:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.stop()
 
 
 def samples_from_columns(cols: dict[str, np.ndarray]) -> list[dict[str, Any]]:

@@ -27,16 +27,13 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path):
     client = zenoh_config_file(tmp_path / "client.json5",
                                {"mode": "client", "connect": {"endpoints": [endpoint]}, **NO_SCOUTING})
     out = tmp_path / "demo.mcap"
-    recorder = Cli("record", "--out", out, "--zenoh-config", router, "--vehicle", DEMO_VEHICLE)
-    try:
+    with Cli("record", "--out", out, "--zenoh-config", router, "--vehicle", DEMO_VEHICLE) as recorder:
         recorder.wait_line(lambda line: line.startswith("recording"), timeout=30)
         demo = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "demo", "--duration", "5",
                                "--json", "--zenoh-config", str(client)],
                               capture_output=True, text=True, timeout=180)
         recorder.proc.send_signal(signal.SIGTERM)
         status, lines, stderr = recorder.finish(timeout=15)
-    finally:
-        recorder.kill()
     assert demo.returncode == 0, demo.stderr
     assert status == 0, stderr
     received = json.loads(demo.stdout)["samples_received"]

@@ -6,12 +6,10 @@ import json
 import re
 import signal
 import struct
-import threading
 import time
 from collections.abc import Callable
 
-from consumer_helpers import PREFIX, VEHICLE, Cli, full_sample, wait_for
-from test_consumers_record import publish_until
+from consumer_helpers import PREFIX, VEHICLE, Cli, Publisher, full_sample, wait_for
 from websockets.sync.client import ClientConnection, connect
 
 from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS
@@ -34,10 +32,8 @@ def until(ws: ClientConnection, done: Callable[[list], bool], timeout: float = 1
 
 
 def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf):
-    cli = Cli("foxglove", "--port", "0", "--zenoh-config", zconf, "--prefix", PREFIX)
-    stop = threading.Event()
-    publisher = threading.Thread(target=publish_until, args=(telemetry, stop))
-    try:
+    with Cli("foxglove", "--port", "0", "--zenoh-config", zconf, "--prefix", PREFIX) as cli, \
+            Publisher(telemetry) as publisher:
         banner = cli.wait_line(lambda line: line.startswith("Foxglove WebSocket on"), timeout=30)
         url = re.search(r"ws://127\.0\.0\.1:\d+", banner).group(0)
         assert wait_for(lambda: telemetry.matched, timeout=10)
@@ -59,16 +55,12 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
                 {"id": i, "channelId": channels[name]["id"]} for i, name in subscriptions.items()]}))
             telemetry.publish_event({"kind": "log", "level": "warning", "message": "fox 2"})
             frames = until(ws, lambda got: len({data[1] for data in messages(got)}) == len(topics))
-            stop.set()
-            publisher.join()
+            publisher.stop()
             telemetry.close()
             offline = until(ws, lambda got: any(f.get("op") == "status" for f in got
                                                 if isinstance(f, dict)))
         cli.proc.send_signal(signal.SIGINT)
         status, lines, stderr = cli.finish(timeout=10)
-    finally:
-        stop.set()
-        cli.kill()
     assert status == 0, stderr
     assert re.fullmatch(r"forwarded \d+ samples; 0 payloads refused", lines[-1])
     by_time = {full_sample(step)["time"]: full_sample(step) for step in range(telemetry.published)}

@@ -10,12 +10,20 @@ import time
 from pathlib import Path
 
 import zenoh
-from consumer_helpers import PREFIX, VEHICLE, Cli, free_endpoint, full_sample, stamped, wait_for
+from consumer_helpers import (
+    PREFIX,
+    VEHICLE,
+    Cli,
+    Publisher,
+    free_endpoint,
+    full_sample,
+    stamped,
+    wait_for,
+)
 from mcap.reader import make_reader
 
 from smlc_rover.consumers.feed import LiveFeed
 from smlc_rover.consumers.record import METADATA_NAME, McapRecorder, record, summary_lines
-from smlc_rover.telemetry import Telemetry
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS, decode_event, decode_sample, encode
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config
 
@@ -32,21 +40,10 @@ def read_mcap(path: Path) -> tuple[list[tuple[str, str, str, str, bytes, int, in
     return messages, schemas, metadata
 
 
-def publish_until(telemetry: Telemetry, stop: threading.Event, limit: int = 20_000) -> None:
-    """Publish full samples at about 500 Hz until `stop` is set."""
-    for step in range(limit):
-        if stop.is_set():
-            return
-        telemetry.publish_sample(full_sample(step))
-        time.sleep(0.002)
-
-
 def test_sigterm_mid_run_keeps_every_received_sample(tmp_path, telemetry, zconf):
     out = tmp_path / "run.mcap"
-    cli = Cli("record", "--out", out, "--zenoh-config", zconf, "--prefix", PREFIX)
-    stop = threading.Event()
-    publisher = threading.Thread(target=publish_until, args=(telemetry, stop))
-    try:
+    with Cli("record", "--out", out, "--zenoh-config", zconf, "--prefix", PREFIX) as cli, \
+            Publisher(telemetry) as publisher:
         cli.wait_line(lambda line: line.startswith("recording"), timeout=30)
         assert wait_for(lambda: telemetry.matched, timeout=10)
         publisher.start()
@@ -54,11 +51,6 @@ def test_sigterm_mid_run_keeps_every_received_sample(tmp_path, telemetry, zconf)
         cli.proc.send_signal(signal.SIGTERM)
         status, lines, stderr = cli.finish(timeout=15)
         still_publishing = telemetry.published
-    finally:
-        stop.set()
-        if publisher.is_alive():
-            publisher.join()
-        cli.kill()
     assert status == 0, stderr
     report = lines[-1]
     written = int(re.search(r"wrote (\d+) samples", report).group(1))
@@ -135,14 +127,14 @@ def test_channels_per_key_loss_restarts_and_refusals(tmp_path, endpoint, telemet
 
 def test_record_stops_after_duration_and_names_a_bad_config(tmp_path, zconf):
     out = tmp_path / "empty.mcap"
-    status, lines, stderr = Cli("record", "--out", out, "--zenoh-config", zconf,
-                                "--duration", "0.5").finish(timeout=30)
+    with Cli("record", "--out", out, "--zenoh-config", zconf, "--duration", "0.5") as cli:
+        status, lines, stderr = cli.finish(timeout=30)
     assert status == 0, stderr
     assert lines[-1].startswith("wrote 0 samples and 0 events")
     assert read_mcap(out)[0] == []
 
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: ")
-    status, _, stderr = Cli("record", "--out", tmp_path / "x.mcap", "--zenoh-config",
-                            bad).finish(timeout=30)
+    with Cli("record", "--out", tmp_path / "x.mcap", "--zenoh-config", bad) as cli:
+        status, _, stderr = cli.finish(timeout=30)
     assert status == 2 and "bad.json5" in stderr and "invalid" in stderr

@@ -6,8 +6,7 @@ import io
 import signal
 import threading
 
-from consumer_helpers import PREFIX, VEHICLE, Cli, full_sample, stamped, wait_for
-from test_consumers_record import publish_until
+from consumer_helpers import PREFIX, VEHICLE, Cli, Publisher, full_sample, stamped, wait_for
 
 from smlc_rover.consumers.dashboard import Dashboard
 from smlc_rover.consumers.feed import Batch
@@ -23,10 +22,8 @@ def values(line: str) -> dict[str, str]:
 
 
 def test_plain_lines_follow_a_vehicle_coming_and_going(telemetry, zconf):
-    cli = Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--interval", "0.2")
-    stop = threading.Event()
-    publisher = threading.Thread(target=publish_until, args=(telemetry, stop))
-    try:
+    with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--interval", "0.2") as cli, \
+            Publisher(telemetry) as publisher:
         cli.wait_line(lambda line: line == f"{VEHICLE} online", timeout=30)
         assert wait_for(lambda: telemetry.matched, timeout=10)
         telemetry.publish_event({"kind": "transition", "time": 0.0, "from_state": "STANDBY",
@@ -35,15 +32,11 @@ def test_plain_lines_follow_a_vehicle_coming_and_going(telemetry, zconf):
         cli.wait_line(lambda line: line == f"{VEHICLE} STANDBY -> ACTIVE: armed in MANUAL", 10)
         first = cli.wait_line(lambda line: line.startswith(f"{VEHICLE} FAILSAFE cruise t="), 10)
         line = cli.wait_line(lambda line: line.startswith(f"{VEHICLE} FAILSAFE cruise t="), 10)
-        stop.set()
-        publisher.join()
+        publisher.stop()
         telemetry.close()
         cli.wait_line(lambda line: line == f"{VEHICLE} offline", timeout=10)
         cli.proc.send_signal(signal.SIGINT)
         status, _, stderr = cli.finish(timeout=10)
-    finally:
-        stop.set()
-        cli.kill()
     assert status == 0, stderr
     shown = values(line)
     step = round(float(shown["t"]) - full_sample(0)["time"])  # full_sample(i)["time"] = i + const
@@ -59,23 +52,17 @@ def test_plain_lines_follow_a_vehicle_coming_and_going(telemetry, zconf):
 
 
 def test_once_exits_after_the_first_values_or_fails_without_any(telemetry, zconf):
-    stop = threading.Event()
-    publisher = threading.Thread(target=publish_until, args=(telemetry, stop))
-    cli = Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--once", "--interval", "0.1")
-    try:
+    with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--once", "--interval",
+             "0.1") as cli, Publisher(telemetry) as publisher:
         assert wait_for(lambda: telemetry.matched, timeout=30)
         publisher.start()
         status, lines, stderr = cli.finish(timeout=10)
-    finally:
-        stop.set()
-        if publisher.is_alive():
-            publisher.join()
-        cli.kill()
     assert status == 0, stderr
     assert any(line.startswith(f"{VEHICLE} FAILSAFE cruise t=") for line in lines), lines
 
-    status, lines, stderr = Cli("watch", "--zenoh-config", zconf, "--prefix", "nobody", "--once",
-                                "--duration", "0.5").finish(timeout=30)
+    with Cli("watch", "--zenoh-config", zconf, "--prefix", "nobody", "--once", "--duration",
+             "0.5") as cli:
+        status, lines, stderr = cli.finish(timeout=30)
     assert status == 1 and lines == [] and "no telemetry received" in stderr
 
 
