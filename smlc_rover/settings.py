@@ -90,8 +90,10 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
         where = f"{prefix}." if prefix else ""
         known = ", ".join(sorted(names))
         raise ConfigError(f"unknown key {where}{unknown[0]} (known here: {known})")
+    defaults = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {
-        name: _coerce(value, hints[name], f"{prefix}.{name}" if prefix else name)
+        name: _coerce(_over_default(defaults[name], value), hints[name],
+                      f"{prefix}.{name}" if prefix else name)
         for name, value in data.items()
     }
     try:
@@ -100,6 +102,33 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
         raise ConfigError(f"{prefix}.{exc}" if prefix else str(exc)) from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{prefix or cls.__name__}: {exc}") from exc
+
+
+def _over_default(field: dataclasses.Field, value: Any) -> Any:
+    """A partial table laid over the field's default table, so unnamed keys keep those defaults.
+
+    (A nested dataclass field's default may differ from its class's own defaults.)
+    """
+    if not isinstance(value, Mapping):
+        return value
+    if field.default_factory is not dataclasses.MISSING:
+        default = field.default_factory()
+    elif field.default is not dataclasses.MISSING:
+        default = field.default
+    else:
+        return value
+    if not dataclasses.is_dataclass(default):
+        return value
+    return deep_merge(to_mapping(default), value)
+
+
+def deep_merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    """Recursive merge of mappings: values of `top` win."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = (deep_merge(out[key], value)
+                    if isinstance(value, Mapping) and isinstance(out.get(key), dict) else value)
+    return out
 
 
 def to_mapping(obj: Any) -> Any:

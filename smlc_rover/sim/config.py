@@ -14,7 +14,7 @@ from smlc_rover.core.estimator import EstimatorConfig
 from smlc_rover.core.presets import HEADWAY_SMC, HEADWAY_SMLC
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig
-from smlc_rover.settings import from_mapping, merge_overrides, require, to_mapping
+from smlc_rover.settings import deep_merge, from_mapping, merge_overrides, require, to_mapping
 
 
 @dataclass(frozen=True)
@@ -80,13 +80,5 @@ def build_run_config(scenario: Scenario | str, overrides: list[str]) -> RunConfi
     """Embedded defaults, then the scenario's settings, then `key=value` overrides."""
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
-    data = _merge(to_mapping(RunConfig()), scenario_defaults(scenario))
+    data = deep_merge(to_mapping(RunConfig()), scenario_defaults(scenario))
     return from_mapping(RunConfig, merge_overrides(data, overrides))
-
-
-def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
-    """Recursive dict merge: values of `top` win."""
-    out = dict(base)
-    for key, value in top.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and key in out else value
-    return out

@@ -1,0 +1,173 @@
+"""Helpers of the service tests: a scripted autopilot peer over real UDP, and the service in a thread."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import smlc_rover  # noqa: F401  (first: MAVLINK20=1 before pymavlink.mavutil is imported)
+
+# isort: split
+from pymavlink import mavutil
+
+from sitl.disturbance import Disturbance
+from sitl.plant import LongitudinalVehicle, VehicleParams
+from smlc_rover.service.config import ServiceConfig, load_service_config
+from smlc_rover.service.demo import free_port
+from smlc_rover.service.loop import ControlService
+from smlc_rover.telemetry import TelemetrySubscriber
+from smlc_rover.telemetry.zconfig import consumer_config, peer_config
+
+mavlink = mavutil.mavlink
+VEHICLE_ID = "testrover"
+U_MAX = 18.0
+
+
+@dataclass
+class Faults:
+    """What the scripted vehicle withholds or corrupts right now (set from the test)."""
+
+    silent: bool = False
+    no_lead: bool = False
+    nan_position: bool = False
+    armed: bool = True
+    mode: int = 0
+
+
+@dataclass
+class Command:
+    """A MANUAL_CONTROL the vehicle received: when (monotonic) and its throttle z."""
+
+    at: float
+    z: int
+
+
+@dataclass
+class ScriptedVehicle:
+    """The autopilot (sysid 1) and a lead (sysid 2) over UDP to the service's udpin port.
+
+    The vehicle is the paper's plant driven by the throttle it receives; the lead drives
+    at 1.5 m/s from 2.5 m ahead (the equilibrium gap). State goes out at `rate` Hz with time_boot_ms.
+    """
+
+    port: int
+    rate: float = 100.0
+    faults: Faults = field(default_factory=Faults)
+    commands: list[Command] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}",
+                                                  source_system=1, source_component=1)
+        self.lead = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}",
+                                               source_system=2, source_component=1)
+        self.plant = LongitudinalVehicle(VehicleParams(), (0.0, 1.5, 0.0))
+        self.throttle = 0.0
+        self.last_sent_at = math.nan
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> ScriptedVehicle:
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.vehicle.close()
+        self.lead.close()
+
+    def _run(self) -> None:
+        dt, k = 1.0 / self.rate, 0
+        next_at = time.monotonic()
+        while not self._stop.is_set():
+            self._receive()
+            t = k * dt
+            if not self.faults.silent:
+                self._send_state(k, t)
+                self.last_sent_at = time.monotonic()
+            self.plant.advance(self.throttle * U_MAX, t, dt, Disturbance(), 2)
+            k += 1
+            next_at += dt
+            self._stop.wait(max(0.0, next_at - time.monotonic()))
+
+    def _send_state(self, k: int, t: float) -> None:
+        mav, ms = self.vehicle.mav, int(round(t * 1000))
+        f = self.faults
+        if k % 20 == 0:
+            base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                mavlink.MAV_MODE_FLAG_SAFETY_ARMED if f.armed else 0)
+            mav.heartbeat_send(mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                               base, f.mode, mavlink.MAV_STATE_ACTIVE)
+        x, v, a = self.plant.state
+        mav.attitude_send(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        mav.highres_imu_send(ms * 1000, a, 0.0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0b111, 0)
+        if not f.no_lead:
+            self.lead.mav.local_position_ned_send(ms, 2.5 + 1.5 * t, 0.0, 0.0, 1.5, 0.0, 0.0)
+        mav.local_position_ned_send(ms, math.nan if f.nan_position else x, 0.0, 0.0, v, 0.0, 0.0)
+
+    def _receive(self) -> None:
+        while (msg := self.vehicle.recv_msg()) is not None:
+            if msg.get_type() == "MANUAL_CONTROL":
+                self.throttle = msg.z / 1000.0
+                self.commands.append(Command(time.monotonic(), msg.z))
+
+    def commands_since(self, at: float) -> list[Command]:
+        """Commands received at or after monotonic time `at`."""
+        return [c for c in list(self.commands) if c.at >= at]
+
+
+def wait_for(condition, timeout: float, step: float = 0.01) -> bool:
+    """Poll `condition` until true or `timeout` s passed."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(step)
+    return condition()
+
+
+def service_config(port: int, *overrides: str) -> ServiceConfig:
+    """The service's defaults on a loopback port, with the test's vehicle id."""
+    return load_service_config(None, [f'mavlink.endpoint="udpin:127.0.0.1:{port}"',
+                                      f"telemetry.vehicle_id={VEHICLE_ID}", *overrides])
+
+
+@dataclass
+class Rig:
+    """A running service, its scripted vehicle, and a telemetry subscriber."""
+
+    service: ControlService
+    vehicle: ScriptedVehicle
+    telemetry: TelemetrySubscriber
+    thread: threading.Thread
+
+
+@contextmanager
+def running_service(*overrides: str) -> Iterator[Rig]:
+    """The service in a thread against a scripted vehicle, with telemetry on loopback."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    service = ControlService(service_config(port, *overrides),
+                             zenoh_config=peer_config(listen=(endpoint,)))
+    thread = threading.Thread(target=service.run, daemon=True)
+    thread.start()
+    telemetry = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
+    vehicle = ScriptedVehicle(port).start()
+    try:
+        yield Rig(service, vehicle, telemetry, thread)
+    finally:
+        service.stop()
+        thread.join(timeout=5)
+        vehicle.close()
+        telemetry.close()
+
+
+def transitions(rig: Rig) -> list[tuple[str, str]]:
+    """(from, to) of every transition event received so far."""
+    return [(e["from_state"], e["to_state"]) for e in rig.telemetry.events()
+            if e["kind"] == "transition"]
