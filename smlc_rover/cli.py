@@ -71,7 +71,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures: controller step time and simulator speed."""
     from smlc_rover.sim.bench import run_benchmarks
 
-    results = run_benchmarks()
+    results = run_benchmarks(args.service_seconds)
     if args.json:
         print_json(results)
         return 0
@@ -184,8 +184,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     sim.set_defaults(func=cmd_simulate)
 
-    bench = sub.add_parser("bench", help="print speed figures (controller step, simulator)")
+    bench = sub.add_parser("bench", help="print speed figures: controller step, simulator, "
+                                         "lockstep SITL, service loop latency")
     bench.add_argument("--json", action="store_true")
+    bench.add_argument("--service-seconds", type=float, default=60.0, metavar="S",
+                       help="length of the real-time service latency run (0: skip; 60)")
     bench.set_defaults(func=cmd_bench)
 
     compare = sub.add_parser("compare", help="smlc vs pid vs smc on nominal and perturbed runs")

@@ -51,7 +51,7 @@ def free_port(kind: int = socket.SOCK_DGRAM, preferred: int | None = None) -> in
     raise OSError("no free loopback port")
 
 
-def demo_service_config(scenario_name: str, mavlink_port: int) -> ServiceConfig:
+def demo_service_config(scenario_name: str) -> ServiceConfig:
     """The service's defaults with the scenario's spacing, controller and estimator settings."""
     from sitl.scenarios import get_scenario
     from smlc_rover.sim.config import scenario_defaults
@@ -67,7 +67,6 @@ def demo_service_config(scenario_name: str, mavlink_port: int) -> ServiceConfig:
                 data[key][sub].update(value)
             else:
                 data[key][sub] = value
-    data["mavlink"]["endpoint"] = f"udpin:127.0.0.1:{mavlink_port}"
     data["control"]["trigger"] = "ego_position"
     data["control"]["slew_rate"] = 0.0  # the paper's plant has no slew limit
     data["cruise"]["cap_follow"] = not scenario.paper
@@ -92,20 +91,33 @@ def _arm(gcs_port: int, stop: threading.Event) -> None:
         conn.close()
 
 
-def run_demo(scenario: str, duration: float | None = None,
-             zenoh_config: str | None = None) -> DemoResult:
-    """Run the scenario end to end and return what the telemetry subscriber saw."""
-    from sitl.scenarios import get_scenario
-    from smlc_rover.consumers.columns import samples_to_columns
+@dataclass
+class RigRun:
+    """What a SITL + service run left behind: telemetry received and wall time."""
+
+    samples: list[dict[str, Any]]
+    events: list[dict[str, Any]]
+    wall_s: float
+    zenoh_endpoint: str
+    service_counters: dict[str, int]
+
+
+def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
+            zenoh_config: str | None = None) -> RigRun:
+    """The service (in a thread) against `smlc-sitl` (a process) with a subscriber, on loopback.
+
+    `sitl_clock` is the SITL's clock options (e.g. ["--lockstep"]); the service's MAVLink
+    endpoint is rewritten to a free loopback port.
+    """
     from smlc_rover.service.loop import ControlService
-    from smlc_rover.sim.metrics import compute_metrics
     from smlc_rover.telemetry.subscriber import TelemetrySubscriber
     from smlc_rover.telemetry.zconfig import consumer_config, peer_config
 
-    duration = duration if duration is not None else get_scenario(scenario).duration
     mavlink_port, gcs_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM, ZENOH_DEFAULT_PORT)}"
-    config = demo_service_config(scenario, mavlink_port)
+    data = to_mapping(config)
+    data["mavlink"]["endpoint"] = f"udpin:127.0.0.1:{mavlink_port}"
+    config = from_mapping(ServiceConfig, data)
     service = ControlService(config, zenoh_config=zenoh_config or peer_config(listen=(endpoint,)))
     service_thread = threading.Thread(target=service.run, name="smlc-service", daemon=True)
     service_thread.start()
@@ -114,8 +126,8 @@ def run_demo(scenario: str, duration: float | None = None,
                                      prefix=config.telemetry.prefix)
     subscriber.wait_alive(config.telemetry.vehicle_id, timeout=10.0)
     sitl = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--scenario", scenario, "--lockstep",
-         "--lockstep-timeout", "0.5", "--duration", str(duration), "--quiet",
+        [sys.executable, "-m", "sitl", "--scenario", scenario, *sitl_clock,
+         "--duration", str(duration), "--quiet",
          "--mavlink", f"udpin:127.0.0.1:{gcs_port}",
          "--mavlink", f"udpout:127.0.0.1:{mavlink_port}"],
         env={**os.environ, "MAVLINK20": "1"})
@@ -136,13 +148,27 @@ def run_demo(scenario: str, duration: float | None = None,
         time.sleep(0.2)  # the last samples in flight
         samples, events = subscriber.samples(), subscriber.events()
         subscriber.close()
-    active = [s for s in samples if s["state"] == "ACTIVE" and s.get("u") is not None]
+    return RigRun(samples, events, wall, endpoint, dict(service.counters))
+
+
+def run_demo(scenario: str, duration: float | None = None,
+             zenoh_config: str | None = None) -> DemoResult:
+    """Run the scenario in lockstep end to end; metrics from what the subscriber saw."""
+    from sitl.scenarios import get_scenario
+    from smlc_rover.consumers.columns import samples_to_columns
+    from smlc_rover.sim.metrics import compute_metrics
+
+    duration = duration if duration is not None else get_scenario(scenario).duration
+    config = demo_service_config(scenario)
+    run = run_rig(config, scenario, duration, ["--lockstep", "--lockstep-timeout", "0.5"],
+                  zenoh_config)
+    active = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
     cols = samples_to_columns(active)
     # The spacing error whatever the regime: e = gap - d0 - h v from the sampled gap and speed.
     cols["e_true"] = config.spacing.error(cols["gap"], cols["ego_v"])
     duration_seen = float(cols["t"][-1]) if active else 0.0
-    metrics = compute_metrics(cols, duration_seen, wall) if active else {}
-    metrics["samples_received"] = len(samples)
+    metrics = compute_metrics(cols, duration_seen, run.wall_s) if active else {}
+    metrics["samples_received"] = len(run.samples)
     metrics["samples_active"] = len(active)
     metrics["simulated_s"] = duration_seen
-    return DemoResult(metrics, active, events, wall, endpoint)
+    return DemoResult(metrics, active, run.events, run.wall_s, run.zenoh_endpoint)

@@ -208,7 +208,7 @@ class ControlService:
             self.counters["intervals_accepted"] += 1
         else:
             self.counters["intervals_refused"] += 1
-            log.warning("vehicle refused or ignored the rate of message %d (result %s)",
+            log.info("vehicle refused or ignored the rate of message %d (result %s)",
                         result.message_id, result.result)
 
     def _step(self, received_at: float, now: float) -> None:

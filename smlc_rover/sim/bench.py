@@ -41,8 +41,14 @@ def simulate_speed(repeats: int = 3) -> dict[str, float]:
     return {"realtime_factor": max(factors), "simulated_s": config.duration}
 
 
-def run_benchmarks() -> dict[str, dict[str, float]]:
-    """Every figure of `smlc-rover bench`."""
+def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, float]]:
+    """Every figure of `smlc-rover bench`; service_seconds 0 skips the real-time service run."""
+    from sitl.bench import bench_lockstep
+    from smlc_rover.service.bench import service_latency
+
     results = {f"step_{kind}": controller_step_times(kind) for kind in ("smlc", "pid", "smc")}
     results["simulate_paper_acc"] = simulate_speed()
+    results["sitl_lockstep_paper_acc"] = bench_lockstep("paper-acc")
+    if service_seconds > 0:
+        results["service_loop_realtime"] = service_latency(service_seconds)
     return results
