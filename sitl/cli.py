@@ -1,4 +1,5 @@
-"""`smlc-sitl`: the rover and its lead as a MAVLink endpoint; `smlc-sitl bench-lockstep`."""
+"""`smlc-sitl`: the rover and its lead as a MAVLink endpoint, or as ArduPilot SITL's JSON physics
+backend (`--ardupilot-json`); `smlc-sitl bench-lockstep`."""
 
 from __future__ import annotations
 
@@ -8,12 +9,16 @@ import logging
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from sitl.config import load_config
+from sitl.config import SitlConfig, load_config
 from sitl.faults import NAN_SENSORS
 from sitl.scenarios import SCENARIOS
 from smlc_rover.settings import ConfigError, to_mapping
+
+if TYPE_CHECKING:
+    from sitl.endpoint import Endpoint
+    from sitl.json_backend import JsonBackend
 
 EPILOG = """\
 Lockstep: the endpoint holds the simulation at t=0 until it hears a peer, sends the
@@ -26,6 +31,15 @@ SIM_BRAKE_GAIN SIM_SUBSTEPS, disturbance SIM_DIST_OFS/AMP/FREQ/PHASE/STEP_T/STEP
 SIM_SNR_DB (inf: no noise), faults SIM_DROP_PROB SIM_LATENCY SIM_OUTAGE SIM_LEAD_DROP
 SIM_NAN_SENSOR SIM_NAN_TIME, RCMAP_THROTTLE RC_OVERRIDE_TIME SYSID_MYGCS SYSID_ENFORCE,
 read-only SYSID_THISMAV and STAT_* counters of ignored input.
+
+ArduPilot JSON backend (--ardupilot-json): answers ArduPilot SITL's servo frames
+(`ardurover --model JSON:127.0.0.1`, UDP --port 9002) with the plant's state, one step
+of 1/frame_rate s per frame; the throttle is servo output ardupilot.throttle_channel (3,
+PWM 1000..2000, 1500 = 0) and rng_1 the forward range to the lead (RNGFND1_TYPE 100).
+The scenario waits at t=0 until ArduPilot's throttle leaves neutral
+(ardupilot.start, ardupilot.start_timeout). The lead keeps its own MAVLink system on
+--mavlink (default udpin:127.0.0.1:14560: point ardurover's --serial2 at it).
+Parameter file config/ardupilot-rover.parm, service config config/rover-ardupilot.toml.
 
 Windows are START:END in simulated seconds. Every config key can be set with
 --set section.key=value (see config/sitl.toml); --set is applied after the options.
@@ -54,11 +68,16 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", type=Path, help="TOML file (defaults: config/sitl.toml's values)")
+    p.add_argument("--ardupilot-json", action="store_true",
+                   help="be ArduPilot SITL's JSON physics backend (ardupilot.enabled)")
+    p.add_argument("--port", type=int,
+                   help="with --ardupilot-json: UDP port of ArduPilot's frames (9002)")
     p.add_argument("--mavlink", action="append", metavar="URL",
                    help="pymavlink connection string, repeatable (udpin:HOST:PORT, "
                    "udpout:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT, a serial device); "
                    "replaces link.mavlink (default udpin:127.0.0.1:14550 and "
-                   "udpout:127.0.0.1:14551)")
+                   "udpout:127.0.0.1:14551), or with --ardupilot-json the lead's "
+                   "ardupilot.lead_links (default udpin:127.0.0.1:14560)")
     p.add_argument("--scenario", choices=[n for n, s in SCENARIOS.items() if s.plant == "vehicle"],
                    help="lead trajectory and ego start (default paper-acc)")
     p.add_argument("--lead-csv", metavar="PATH", help="lead trajectory from a CSV (t,x[,v,a])")
@@ -90,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 OPTION_KEYS = {
+    "port": "ardupilot.port",
     "mavlink": "link.mavlink",
     "scenario": "scenario",
     "lead_csv": "lead_csv",
@@ -114,32 +134,52 @@ def overrides_of(args: argparse.Namespace) -> list[str]:
     given: dict[str, Any] = {k: getattr(args, a) for a, k in OPTION_KEYS.items()}
     if args.lockstep:
         given["clock.lockstep"] = True
+    if args.ardupilot_json:
+        given["ardupilot.enabled"] = True
+        given["ardupilot.lead_links"] = given.pop("link.mavlink")
     return [f"{k}={json.dumps(v)}" for k, v in given.items() if v is not None] + args.set
 
 
+def _server(config: SitlConfig) -> Endpoint | JsonBackend:
+    """The MAVLink endpoint or, with ardupilot.enabled, the JSON backend; logs where it is."""
+    from sitl.endpoint import Endpoint
+    from sitl.json_backend import JsonBackend
+
+    if config.ardupilot.enabled:
+        backend = JsonBackend(config)
+        home = config.home
+        logging.info("ArduPilot JSON backend on udp %s:%d; lead %d on %s; scenario %s. Start "
+                     "ardurover with --model JSON:%s --home %.7f,%.7f,%g,%g", config.ardupilot.address,
+                     backend.local_port, config.lead.sysid,
+                     ", ".join(link.url for link in backend.endpoint.links) or "no link",
+                     config.scenario, config.ardupilot.address, home.lat, home.lon, home.alt,
+                     home.heading)
+        return backend
+    endpoint = Endpoint(config)
+    clock = "lockstep" if config.clock.lockstep else f"real time x{config.clock.speedup:g}"
+    logging.info("vehicle 1 and lead %d on %s; scenario %s; %s", config.lead.sysid,
+                 ", ".join(link.url for link in endpoint.links), config.scenario, clock)
+    return endpoint
+
+
 def run(argv: list[str]) -> int:
-    """Parse the options, build the endpoint and run it until stopped or done."""
+    """Parse the options, build the endpoint (or JSON backend) and run it until stopped or done."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="smlc-sitl: %(message)s")
-    from sitl.endpoint import Endpoint
-
     try:
         config = load_config(args.config, overrides_of(args))
         if args.print_config:
             print(json.dumps(to_mapping(config), indent=2))
             return 0
-        endpoint = Endpoint(config)
+        server = _server(config)
     except ConfigError as exc:
         print(f"smlc-sitl: error: {exc}", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, lambda *_: endpoint.stop())
-    clock = "lockstep" if config.clock.lockstep else f"real time x{config.clock.speedup:g}"
-    logging.info("vehicle 1 and lead %d on %s; scenario %s; %s", config.lead.sysid,
-                 ", ".join(link.url for link in endpoint.links), config.scenario, clock)
-    with endpoint:
+    signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    with server:
         try:
-            endpoint.run()
+            server.run()
         except KeyboardInterrupt:
             pass
     return 0

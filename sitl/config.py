@@ -183,6 +183,36 @@ class FaultConfig:
             _check_windows(key, getattr(self, key))
 
 
+ArdupilotStart = Literal["throttle", "immediately"]
+
+
+@dataclass(frozen=True)
+class ArdupilotConfig:
+    """ArduPilot SITL's JSON physics backend (`--ardupilot-json`): socket, throttle servo, start.
+
+    The scenario waits at t = 0 (ego parked, lead at its start) until ArduPilot's throttle
+    output first leaves neutral, or `start_timeout` physics seconds (0: wait for the
+    throttle), unless `start` is "immediately". `lead_links` carry the lead's own MAVLink
+    system; `rc_neutral` sends RC channels 1-4 at 1500 us (a transmitter at rest).
+    """
+
+    enabled: bool = False
+    address: str = "127.0.0.1"
+    port: int = 9002
+    throttle_channel: int = 3
+    start: ArdupilotStart = "throttle"
+    start_timeout: float = 30.0
+    rc_neutral: bool = True
+    lead_links: tuple[str, ...] = ("udpin:127.0.0.1:14560",)
+
+    def __post_init__(self) -> None:
+        require(0 <= self.port <= 65535, "port", "must be in 0..65535 (0: any free port)")
+        require(1 <= self.throttle_channel <= 32, "throttle_channel",
+                "must be a servo output in 1..32")
+        require(math.isfinite(self.start_timeout) and self.start_timeout >= 0, "start_timeout",
+                "must be >= 0 s (0: wait for the throttle)")
+
+
 @dataclass(frozen=True)
 class SitlConfig:
     """Everything `smlc-sitl` runs with; `config/sitl.toml` ships these defaults."""
@@ -199,10 +229,14 @@ class SitlConfig:
     link: LinkConfig = field(default_factory=LinkConfig)
     clock: ClockConfig = field(default_factory=ClockConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
+    ardupilot: ArdupilotConfig = field(default_factory=ArdupilotConfig)
 
     def __post_init__(self) -> None:
         require(self.lead.sysid != self.link.gcs_sysid, "lead.sysid",
                 f"must differ from link.gcs_sysid ({self.link.gcs_sysid})")
+        paced = self.ardupilot.enabled and (self.clock.lockstep or self.clock.speedup != 1.0)
+        require(not paced, "clock", "ArduPilot paces the JSON backend (use its --speedup, "
+                "SIM_SPEEDUP); drop --lockstep and --speedup with --ardupilot-json")
 
 
 def load_config(path: Path | None = None, overrides: list[str] | None = None) -> SitlConfig:

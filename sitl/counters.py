@@ -50,8 +50,13 @@ class InputCounters:
 
     def summary(self) -> str:
         """The non-zero counters as `name=count` words."""
-        counts = ((f.name, getattr(self, f.name)) for f in fields(self))
-        return " ".join(f"{name}={count}" for name, count in counts if count)
+        return nonzero_summary(self)
+
+
+def nonzero_summary(counters: object) -> str:
+    """The non-zero int fields of a counters dataclass as `name=count` words."""
+    counts = ((f.name, getattr(counters, f.name)) for f in fields(counters))
+    return " ".join(f"{name}={count}" for name, count in counts if count)
 
 
 def classify_bad(msg: mavutil.mavlink.MAVLink_message) -> str:

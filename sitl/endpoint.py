@@ -4,6 +4,10 @@ Each control period: emit the messages due (lead first, then the vehicle, whose
 LOCAL_POSITION_NED ends the batch), handle input until the period ends (wall time,
 or in lockstep the period's throttle command or the timeout), then step the world
 with the autopilot's output. Single-threaded: `run` owns everything but `stop`.
+
+Lead only (`lead_only=True`), the endpoint is the lead's MAVLink system alone, on the
+`ardupilot.lead_links`: the ArduPilot JSON backend steps the world and calls
+`emit_period` and `poll` itself (a real autopilot is the vehicle).
 """
 
 from __future__ import annotations
@@ -63,21 +67,27 @@ def make_lead(config: SitlConfig) -> tuple[LeadTrajectory, tuple[float, ...]]:
     return lead, scenario.ego_initial
 
 
+def make_world(
+    config: SitlConfig, dt: float, lead: LeadTrajectory, ego_initial: tuple[float, ...]
+) -> World:
+    """A world at t = 0 with the configured vehicle, disturbance, seeded noise and sensor faults."""
+    snr = config.sensor.snr_db
+    noise = SnrNoise(None if math.isinf(snr) else snr, config.seed)
+    return World(
+        config.vehicle, config.disturbance, lead, ego_initial, noise,
+        SensorFaults(config.faults), dt,
+    )
+
+
 class Endpoint:
     """The emulated rover and its lead as MAVLink systems on the configured links."""
 
     vehicle_sysid = VEHICLE_SYSID
 
-    def __init__(self, config: SitlConfig) -> None:
+    def __init__(self, config: SitlConfig, lead_only: bool = False) -> None:
         self.config = config
         dt = config.clock.dt
-        lead, ego_initial = make_lead(config)
-        snr = config.sensor.snr_db
-        noise = SnrNoise(None if math.isinf(snr) else snr, config.seed)
-        self.world = World(
-            config.vehicle, config.disturbance, lead, ego_initial, noise,
-            SensorFaults(config.faults), dt,
-        )
+        self.world = make_world(config, dt, *make_lead(config))
         self.link_faults = LinkFaults(config.faults, config.seed + 1)
         self.autopilot = Autopilot(config.link.override_timeout)
         self.counters = InputCounters()
@@ -85,26 +95,33 @@ class Endpoint:
         self.handlers = Handlers(
             self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel)
         )
-        self.vehicle = EmulatedSystem(
-            VEHICLE_SYSID, VEHICLE_COMPID, StreamSet(_rates(config.rates), dt),
-            {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST}, vehicle_params(self), VEHICLE_COMMANDS,
-            frozenset({"DISTANCE_SENSOR"}),
-        )
         self.lead = EmulatedSystem(
             config.lead.sysid, config.lead.compid, StreamSet(_rates(config.lead.rates), dt),
             dict(LEAD_STREAMS), lead_params(config.lead.sysid), COMMON_COMMANDS,
             frozenset(LEAD_SENSED),
         )
+        self.vehicle: EmulatedSystem | None = None
+        identities = [(config.lead.sysid, config.lead.compid)]
+        links_key, urls = "ardupilot.lead_links", config.ardupilot.lead_links
+        if not lead_only:
+            self.vehicle = EmulatedSystem(
+                VEHICLE_SYSID, VEHICLE_COMPID, StreamSet(_rates(config.rates), dt),
+                {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST}, vehicle_params(self),
+                VEHICLE_COMMANDS, frozenset({"DISTANCE_SENSOR"}),
+            )
+            identities.insert(0, (VEHICLE_SYSID, VEHICLE_COMPID))
+            links_key, urls = "link.mavlink", link.mavlink
+        self.systems = [s for s in (self.lead, self.vehicle) if s is not None]
+        """Emission order: the lead first, the vehicle (whose LOCAL_POSITION_NED ends it) last."""
         self.clock = make_clock(config.clock)
         key = load_signing_key(link.signing_key) if link.signing_key else None
-        identities = [(VEHICLE_SYSID, VEHICLE_COMPID), (config.lead.sysid, config.lead.compid)]
         self.links: list[Link] = []
         try:
-            for i, url in enumerate(link.mavlink):
+            for i, url in enumerate(urls):
                 self.links.append(Link(url, identities, key, i + 1))
         except (OSError, ValueError, OverflowError) as exc:
             self.close()
-            raise ConfigError(f"link.mavlink: cannot open {url}: {exc}") from exc
+            raise ConfigError(f"{links_key}: cannot open {url}: {exc}") from exc
         self.epoch_us = round(time.time() * 1e6)
         self._inbox: deque[tuple[Link, Message]] = deque()
         self._commanded = False
@@ -135,7 +152,14 @@ class Endpoint:
                 target.queue(system.sysid, msg, t + self.link_faults.latency)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
-        """Send STATUSTEXT from the vehicle, in MAVLink 2 chunks when longer than 50 chars."""
+        """Send STATUSTEXT from the vehicle, in MAVLink 2 chunks when longer than 50 chars.
+
+        Lead only there is no vehicle to speak: the text is only logged (at debug level,
+        since the autopilot's own traffic on the lead's link counts as foreign input).
+        """
+        if self.vehicle is None:
+            log.debug("lead link: %s", text)
+            return
         log.info("%s", text)
         chunks = [text[i:i + STATUSTEXT_LEN] for i in range(0, len(text), STATUSTEXT_LEN)]
         if len(chunks) > 1:
@@ -150,11 +174,11 @@ class Endpoint:
         for link in self.links:
             link.flush(self.t)
 
-    def _emit_period(self) -> None:
+    def emit_period(self) -> None:
         """Send the messages due this period; withhold sensed lead data during a dropout."""
         view = self.view()
         visible = view.sample.lead_visible
-        for system in (self.lead, self.vehicle):
+        for system in self.systems:
             for name in system.streams.due(self.t):
                 if visible or name not in system.sensed:
                     self.send(system, system.builders[name](view))
@@ -204,6 +228,14 @@ class Endpoint:
 
     # -- the loop -------------------------------------------------------------------------
 
+    def restart(self, world: World) -> None:
+        """Continue with a new world from its t: fresh link faults, every stream due at once."""
+        self.world = world
+        self.link_faults = LinkFaults(self.config.faults, self.config.seed + 1)
+        for system in self.systems:
+            system.streams.rewind(world.t)
+        self._reported = (self.counters.bad_total() + self.counters.refused, -math.inf)
+
     def step(self) -> None:
         """Advance the world one period with the autopilot's output."""
         throttle, braking = self.autopilot.output(self.t)
@@ -223,7 +255,7 @@ class Endpoint:
                 self.poll(POLL_MAX)
         clock.start()
         while not self._stop.is_set():
-            self._emit_period()
+            self.emit_period()
             if self._finished():
                 break
             clock.begin_period()

@@ -77,9 +77,13 @@ class Handlers:
         setattr(self.ep.counters, cause, getattr(self.ep.counters, cause) + 1)
 
     def _addressee(self, msg: Message) -> EmulatedSystem | None:
-        """The system a message is for: its target_system, the vehicle for broadcast or none."""
+        """The system a message is for: its target_system, the vehicle for broadcast or none.
+
+        With no emulated vehicle (the lead beside a real autopilot) broadcasts are the
+        autopilot's to answer.
+        """
         target = getattr(msg, "target_system", getattr(msg, "target", 0))
-        for system in (self.ep.vehicle, self.ep.lead):
+        for system in self.ep.systems:
             if target == system.sysid:
                 return system
         return self.ep.vehicle if target == 0 else None
@@ -217,7 +221,8 @@ class Handlers:
 
     def _manual_control(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         """MANUAL_CONTROL.z is the throttle; `target` must be the vehicle; INT16_MAX releases."""
-        if msg.target != self.ep.vehicle.sysid:
+        vehicle = self.ep.vehicle
+        if vehicle is None or msg.target != vehicle.sysid:
             self._count("not_for_us")
             return
         if self._throttle_source_ok(system, msg):

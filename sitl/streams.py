@@ -45,6 +45,11 @@ class StreamSet:
                 s.next_due = max(s.next_due + s.interval, t + 0.5 * self.dt)
         return names
 
+    def rewind(self, t: float) -> None:
+        """Make every stream due at t (the world restarted at t), keeping the intervals."""
+        for s in self._streams.values():
+            s.next_due = t
+
     def interval_us(self, name: str) -> int:
         """The current interval in microseconds (-1: off), as MESSAGE_INTERVAL reports it."""
         interval = self._streams[name].interval

@@ -1,0 +1,100 @@
+"""`smlc-sitl --ardupilot-json`: the plant as ArduPilot SITL's JSON physics backend, on UDP.
+
+ArduPilot (`ardurover --model JSON:ADDRESS`) sends a servo frame per physics step to
+ardupilot.address:port and waits for the answer; each datagram is answered to its sender
+(SIM_JSON.cpp replies nowhere else). After every frame the lead's own MAVLink system
+(sitl.endpoint in lead-only mode) emits what is due on ardupilot.lead_links, so ArduPilot,
+connected there by a serial port, routes the lead to the service and ground stations.
+Single-threaded: `run` owns everything but `stop`.
+"""
+
+from __future__ import annotations
+
+import logging
+import select
+import socket
+import threading
+
+from sitl.config import SitlConfig
+from sitl.endpoint import POLL_MAX, Endpoint
+from sitl.json_session import JsonSession
+from smlc_rover.settings import ConfigError
+
+log = logging.getLogger("sitl")
+
+MAX_DATAGRAM = 65536
+READS_PER_WAKE = 64
+"""Datagrams read per wake-up before the lead link gets its turn (a flood cannot starve it)."""
+
+
+class JsonBackend:
+    """ArduPilot's physics on a UDP socket and the lead on its MAVLink links."""
+
+    def __init__(self, config: SitlConfig) -> None:
+        self.config = config
+        self.endpoint = Endpoint(config, lead_only=True)
+        cfg = config.ardupilot
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((cfg.address, cfg.port))
+        except (OSError, OverflowError) as exc:
+            self.close()
+            raise ConfigError(f"ardupilot.port: cannot listen on udp {cfg.address}:{cfg.port}: "
+                              f"{exc}") from exc
+        self.sock.setblocking(False)
+        self.session = JsonSession(config, on_world=self.endpoint.restart)
+        self._stop = threading.Event()
+
+    @property
+    def local_port(self) -> int:
+        """The UDP port ArduPilot's frames come to (the one the OS chose for port 0)."""
+        return self.sock.getsockname()[1]
+
+    def run(self) -> None:
+        """Answer frames and serve the lead until `stop` or the scenario's duration."""
+        while not self._stop.is_set() and not self.session.finished:
+            links = [fd for fd in (link.fileno() for link in self.endpoint.links) if fd is not None]
+            ready, _, _ = select.select([self.sock, *links], [], [], POLL_MAX)
+            if self.sock in ready:
+                self._serve()
+            if any(fd in links for fd in ready):
+                self.endpoint.poll(0.0)
+        log.info("ArduPilot frames: %s; lead link ignored: %s",
+                 self.session.counters.summary() or "none",
+                 self.endpoint.counters.summary() or "nothing")
+
+    def _serve(self) -> None:
+        """Answer the frames that have arrived, then emit the lead's messages now due."""
+        for _ in range(READS_PER_WAKE):
+            try:
+                data, peer = self.sock.recvfrom(MAX_DATAGRAM)
+            except BlockingIOError:
+                break
+            except OSError as exc:  # e.g. ICMP port unreachable from a vanished peer
+                log.debug("JSON socket: %s", exc)
+                continue
+            reply = self.session.handle(data, peer)
+            if reply is None:
+                continue
+            try:
+                self.sock.sendto(reply, peer)
+            except OSError as exc:
+                log.debug("JSON reply to %s failed: %s", peer, exc)
+            self.endpoint.emit_period()
+            if self.session.finished:
+                break
+
+    def stop(self) -> None:
+        """Ask `run` to return (safe from another thread)."""
+        self._stop.set()
+
+    def close(self) -> None:
+        """Close the socket and the lead's links."""
+        self.sock.close()
+        self.endpoint.close()
+
+    def __enter__(self) -> JsonBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

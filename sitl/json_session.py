@@ -1,0 +1,171 @@
+"""One ArduPilot SITL session of the JSON backend: frames sequenced, the world stepped, states out.
+
+Pure: datagrams and the sender's address in, reply lines out; the caller owns the socket.
+Sequencing, as SIM_JSON.cpp counts frames (see sitl.ardupilot_json):
+
+- the first frame, a frame_count lower than the last, a jump of more than MAX_GAP_S of
+  frames, or a frame from another address is a (re)start: a new world at the frame's rate
+  (dt = 1 / frame_rate, kept until the next restart), stepped once;
+- the same frame_count again (ArduPilot resending while it waits) is answered with the
+  same reply, without stepping;
+- a frame_count ahead by n steps n frames under its throttle (n - 1 are counted lost).
+
+Until the scenario starts (`ardupilot.start`), the ego is parked at its start position and
+the lead waits in its t = 0 state; the scenario then begins at t = 0 in a fresh world, so a
+run does not depend on how long ArduPilot took to boot. Physics time (the timestamp
+ArduPilot runs on) counts every frame since the restart.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sitl.ardupilot_json import PacketError, ServoFrame, decode_servo, state_line
+from sitl.config import SitlConfig
+from sitl.counters import nonzero_summary
+from sitl.endpoint import make_lead, make_world
+from sitl.scenarios import LeadState, LeadTrajectory
+from sitl.world import World
+
+log = logging.getLogger("sitl")
+
+MAX_GAP_S = 1.0
+"""A frame_count jump of more frames than this many seconds' worth is a restart, not a loss."""
+
+
+@dataclass
+class JsonCounters:
+    """Frames answered, and the frames and datagrams handled otherwise, by cause."""
+
+    frames: int = 0
+    duplicates: int = 0
+    lost: int = 0
+    restarts: int = 0
+    other_rate: int = 0
+    no_throttle_channel: int = 0
+    foreign: int = 0
+    malformed: int = 0
+
+    def summary(self) -> str:
+        """The non-zero counters as `name=count` words."""
+        return nonzero_summary(self)
+
+
+class HeldLead:
+    """A lead waiting in its t = 0 state until the scenario starts."""
+
+    def __init__(self, lead: LeadTrajectory) -> None:
+        self._state = lead.state(0.0)
+
+    def state(self, t: float) -> LeadState:
+        return self._state
+
+
+class JsonSession:
+    """The world as ArduPilot's frames drive it; `on_world` hears of every new world."""
+
+    def __init__(self, config: SitlConfig, on_world: Callable[[World], None]) -> None:
+        self.config = config
+        self.on_world = on_world
+        self.counters = JsonCounters()
+        self.lead, self.ego_initial = make_lead(config)
+        self.world: World | None = None
+        self.started = False
+        self.peer: object = None
+        self.frame_rate = 0
+        self.dt = 0.0
+        self.frames = 0
+        self._last_count = -1
+        self._reply = b""
+
+    @property
+    def timestamp(self) -> float:
+        """Physics time [s] since ArduPilot (re)started: what ArduPilot's clock follows."""
+        return self.frames * self.dt
+
+    @property
+    def finished(self) -> bool:
+        """Whether the scenario has run the configured duration (0: never)."""
+        duration = self.config.clock.duration
+        world = self.world
+        return self.started and duration > 0 and world is not None and world.t >= duration - 1e-9
+
+    def handle(self, data: bytes, peer: object) -> bytes | None:
+        """The reply to one datagram from `peer`, or None (counted) if it is not a servo frame."""
+        try:
+            frame = decode_servo(data)
+        except PacketError as exc:
+            setattr(self.counters, exc.kind, getattr(self.counters, exc.kind) + 1)
+            log.debug("ignored datagram from %s: %s", peer, exc)
+            return None
+        steps = self._sequence(frame, peer)
+        if steps:
+            throttle = frame.throttle(self.config.ardupilot.throttle_channel)
+            if throttle is None:
+                self.counters.no_throttle_channel += 1
+            for _ in range(steps):
+                self._advance(0.0 if throttle is None else throttle)
+            self._reply = self._state()
+        self.counters.frames += 1
+        return self._reply
+
+    def _sequence(self, frame: ServoFrame, peer: object) -> int:
+        """How many frames to step for this one (0: a duplicate), restarting when it is due."""
+        gap = frame.frame_count - self._last_count
+        if self.world is None or peer != self.peer or gap < 0 or gap > MAX_GAP_S * self.frame_rate:
+            if self.world is not None:
+                self.counters.restarts += 1
+                log.info("ArduPilot restarted (frame %d from %s): the world restarts",
+                         frame.frame_count, peer)
+            self._restart(frame, peer)
+            return 1
+        if gap == 0:
+            self.counters.duplicates += 1
+            return 0
+        if frame.frame_rate != self.frame_rate:
+            self.counters.other_rate += 1
+            if self.counters.other_rate == 1:
+                log.warning("ArduPilot now asks for %d Hz; stepping on at %d Hz until it restarts",
+                            frame.frame_rate, self.frame_rate)
+        self.counters.lost += gap - 1
+        self._last_count = frame.frame_count
+        return gap
+
+    def _restart(self, frame: ServoFrame, peer: object) -> None:
+        """A new session: ArduPilot's rate, physics time 0, the scenario held unless immediate."""
+        self.peer, self.frame_rate, self.dt = peer, frame.frame_rate, 1.0 / frame.frame_rate
+        self._last_count = frame.frame_count
+        self.frames = 0
+        self.started = self.config.ardupilot.start == "immediately"
+        if self.started:
+            self._new_world(self.lead, self.ego_initial)
+        else:
+            parked = (self.ego_initial[0],) + (0.0,) * (len(self.ego_initial) - 1)
+            self._new_world(HeldLead(self.lead), parked)
+
+    def _new_world(self, lead: LeadTrajectory, ego_initial: tuple[float, ...]) -> None:
+        self.world = make_world(self.config, self.dt, lead, ego_initial)
+        self.on_world(self.world)
+
+    def _advance(self, throttle: float) -> None:
+        """One physics frame: start the scenario when it is due, then step (or stay parked)."""
+        self.frames += 1
+        timeout = self.config.ardupilot.start_timeout
+        if not self.started and (throttle != 0.0 or 0 < timeout <= self.timestamp + 1e-9):
+            self.started = True
+            log.info("scenario %s starts at physics time %.3f s", self.config.scenario,
+                     self.timestamp)
+            self._new_world(self.lead, self.ego_initial)
+        assert self.world is not None
+        if self.started:
+            self.world.step(throttle)
+        else:
+            self.world.step(0.0, braking=True)
+
+    def _state(self) -> bytes:
+        assert self.world is not None
+        cfg = self.config
+        return state_line(self.timestamp, self.world.sample, cfg.home, cfg.sensor,
+                          cfg.ardupilot.rc_neutral)
