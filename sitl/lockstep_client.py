@@ -1,6 +1,6 @@
 """A minimal lockstep client: one period's state in, one MANUAL_CONTROL out.
 
-The protocol (see sitl/README_SECTION.md): the endpoint sends a period's batch,
+The protocol (README, "Lockstep"): the endpoint sends a period's batch,
 ending with the vehicle's LOCAL_POSITION_NED; the client answers with exactly one
 throttle command; the endpoint then steps and sends the next batch. Used by the
 benchmark and the tests, and a template for controllers in other processes.

@@ -68,7 +68,7 @@ SAMPLE_FIELDS: tuple[Field, ...] = (
     _num("e", _ERR_UNIT, "control error: spacing error (follow, m) or speed error (cruise, m/s)"),
     _num("e_dot", f"({_ERR_UNIT})/s", "first derivative of e"),
     _num("e_ddot", f"({_ERR_UNIT})/s^2", "second derivative of e"),
-    _num("s", f"({_ERR_UNIT})/s^2", "sliding surface e'' + 2 lambda e' + lambda^2 e (eq. 12)"),
+    _num("s", f"({_ERR_UNIT})/s^2", "sliding surface (d/dt + lambda)^(n-1) e (eq. 12)"),
     _num("u", _U_UNIT, "control command u = u_c + u_n before saturation (eq. 1)"),
     _num("u_c", _U_UNIT, "sliding-mode part k sgn(s) (eq. 2)"),
     _num("u_n", _U_UNIT, "type-2 neuro-fuzzy part (eqs. 10-11)"),
@@ -76,8 +76,8 @@ SAMPLE_FIELDS: tuple[Field, ...] = (
     Field("saturated", "boolean", "", "true when u exceeded the actuator full scale",
           nullable=True),
     _num("k", _U_UNIT, "sliding-mode gain (eq. 3); null for controllers without it"),
-    _num("alpha", "", "learning rate of the fuzzy network (eq. 22); null without it"),
-    _num("q", "", "lower/upper blending weight in [0, 1] (eq. 11); null without it"),
+    _num("alpha", "", "learning rate of the fuzzy network (eq. 23); null without it"),
+    _num("q", "", "lower/upper blending weight in [0, 1] (eqs. 10, 22); null without it"),
     _num("step_latency_us", "us", "time from state received to throttle sent"),
 )
 

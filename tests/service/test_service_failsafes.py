@@ -114,15 +114,18 @@ def test_hostile_traffic_is_ignored_and_counted():
 
         intruder = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=77)
         try:
-            for _ in range(200):
+            for i in range(200):
                 intruder.port.sendto(os.urandom(rng.randint(1, 300)), ("127.0.0.1", port))
                 intruder.mav.command_long_send(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)
                 intruder.mav.heartbeat_send(10, 3, 0, 4, 0)
+                if i % 10 == 9:
+                    time.sleep(0.002)  # paced: a burst would overflow the socket buffer
         finally:
             intruder.close()
         time.sleep(0.3)
         assert active(rig)
         counters = rig.service._link.counters
-        assert counters.foreign.get(77, 0) >= 200 and counters.bad_data > 0
+        # Both messages of every round are counted as foreign (a few may be lost in the kernel).
+        assert counters.foreign.get(77, 0) >= 360 and counters.bad_data > 0
         before = len(rig.vehicle.commands)
         assert wait_for(lambda: len(rig.vehicle.commands) > before + 10, 1.0)

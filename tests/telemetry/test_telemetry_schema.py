@@ -146,8 +146,6 @@ def test_json_schema_requires_every_field_and_allows_null_where_documented():
 
 
 def test_documented_table_is_current():
-    root = Path(__file__).resolve().parents[2]
-    docs = [root / "README.md", root / "smlc_rover" / "telemetry" / "README_SECTION.md"]
-    texts = [doc.read_text() for doc in docs if doc.is_file()]
-    assert any(markdown_table() in text for text in texts), (
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert markdown_table() in readme, (
         "the sample table in the README is stale: paste markdown_table() output")
