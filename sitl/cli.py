@@ -143,17 +143,15 @@ def overrides_of(args: argparse.Namespace) -> list[str]:
 def _server(config: SitlConfig) -> Endpoint | JsonBackend:
     """The MAVLink endpoint or, with ardupilot.enabled, the JSON backend; logs where it is."""
     from sitl.endpoint import Endpoint
-    from sitl.json_backend import JsonBackend
+    from sitl.json_backend import JsonBackend, home_argument
 
     if config.ardupilot.enabled:
         backend = JsonBackend(config)
-        home = config.home
         logging.info("ArduPilot JSON backend on udp %s:%d; lead %d on %s; scenario %s. Start "
-                     "ardurover with --model JSON:%s --home %.7f,%.7f,%g,%g", config.ardupilot.address,
+                     "ardurover with --model JSON:%s --home %s", config.ardupilot.address,
                      backend.local_port, config.lead.sysid,
                      ", ".join(link.url for link in backend.endpoint.links) or "no link",
-                     config.scenario, config.ardupilot.address, home.lat, home.lon, home.alt,
-                     home.heading)
+                     config.scenario, config.ardupilot.address, home_argument(config.home))
         return backend
     endpoint = Endpoint(config)
     clock = "lockstep" if config.clock.lockstep else f"real time x{config.clock.speedup:g}"

@@ -10,12 +10,13 @@ Single-threaded: `run` owns everything but `stop`.
 
 from __future__ import annotations
 
+import errno
 import logging
 import select
 import socket
 import threading
 
-from sitl.config import SitlConfig
+from sitl.config import HomeConfig, SitlConfig
 from sitl.endpoint import POLL_MAX, Endpoint
 from sitl.json_session import JsonSession
 from smlc_rover.settings import ConfigError
@@ -25,6 +26,11 @@ log = logging.getLogger("sitl")
 MAX_DATAGRAM = 65536
 READS_PER_WAKE = 64
 """Datagrams read per wake-up before the lead link gets its turn (a flood cannot starve it)."""
+
+
+def home_argument(home: HomeConfig) -> str:
+    """ardurover's --home LAT,LON,ALT,YAW for this home: its origin is then ours."""
+    return f"{home.lat},{home.lon},{home.alt:g},{home.heading:g}"
 
 
 class JsonBackend:
@@ -37,9 +43,11 @@ class JsonBackend:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((cfg.address, cfg.port))
-        except (OSError, OverflowError) as exc:
+        except OSError as exc:
             self.close()
-            raise ConfigError(f"ardupilot.port: cannot listen on udp {cfg.address}:{cfg.port}: "
+            key = "ardupilot.port" if exc.errno in (errno.EADDRINUSE, errno.EACCES) else (
+                "ardupilot.address")
+            raise ConfigError(f"{key}: cannot listen on udp {cfg.address}:{cfg.port}: "
                               f"{exc}") from exc
         self.sock.setblocking(False)
         self.session = JsonSession(config, on_world=self.endpoint.restart)

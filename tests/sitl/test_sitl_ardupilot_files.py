@@ -12,6 +12,7 @@ import sitl  # noqa: F401  (selects MAVLink 2: must come before pymavlink)
 
 # isort: split
 from sitl.config import SitlConfig, load_config
+from sitl.json_backend import home_argument
 from smlc_rover.service.config import load_service_config
 from smlc_rover.service.demo import demo_service_config
 from smlc_rover.settings import to_mapping
@@ -102,8 +103,7 @@ def test_readme_commands_match_the_configs() -> None:
     (sim_vehicle,) = _commands(readme, "sim_vehicle.py")
     backend = load_config(None, [])
     service = load_service_config(SERVICE, [])
-    home = backend.home
-    location = f"{home.lat},{home.lon},{home.alt:g},{home.heading:g}"
+    location = home_argument(backend.home)
     assert _option(ardurover, "--home") == location
     assert f"--custom-location={location}" in sim_vehicle
     assert _option(ardurover, "--model") == f"JSON:{backend.ardupilot.address}"
