@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, WILDCARD_VEHICLE
+
+if TYPE_CHECKING:  # the feed imports zenoh: only the live commands load it, when they run
+    from smlc_rover.consumers.feed import LiveFeed
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -45,7 +48,7 @@ def _say(command: str, text: str) -> None:
 
 
 def _open_feed(args: argparse.Namespace, command: str,
-               on_refused: Callable[[str], None] | None = None) -> Any:
+               on_refused: Callable[[str], None] | None = None) -> LiveFeed:
     """The live feed the options ask for, or CommandError saying why it cannot open."""
     import zenoh
 
