@@ -2,11 +2,23 @@
 
 import os
 import random
+import threading
 import time
 
 import pytest
-from service_helpers import VEHICLE_ID, Faults, running_service, transitions, wait_for
+from service_helpers import (
+    VEHICLE_ID,
+    Faults,
+    ScriptedVehicle,
+    mavutil,
+    running_service,
+    service_config,
+    transitions,
+    wait_for,
+)
 
+from smlc_rover.service.demo import free_port
+from smlc_rover.service.loop import ControlService
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS
 
 STATE_TIMEOUT = 0.2
@@ -110,8 +122,6 @@ def test_hostile_traffic_is_ignored_and_counted():
         assert wait_for(lambda: active(rig), 5.0)
         port = int(rig.service.config.mavlink.endpoint.rsplit(":", 1)[1])
         rng = random.Random(0)
-        from pymavlink import mavutil
-
         intruder = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=77)
         try:
             for i in range(200):
@@ -129,3 +139,23 @@ def test_hostile_traffic_is_ignored_and_counted():
         assert counters.foreign.get(77, 0) >= 360 and counters.bad_data > 0
         before = len(rig.vehicle.commands)
         assert wait_for(lambda: len(rig.vehicle.commands) > before + 10, 1.0)
+
+
+def test_without_zenoh_the_service_still_controls_and_says_so(tmp_path, caplog):
+    bad = tmp_path / "zenoh.json5"
+    bad.write_text("{ this is not json5")
+    port = free_port()
+    service = ControlService(service_config(port), zenoh_config=str(bad))
+    thread = threading.Thread(target=service.run, daemon=True)
+    vehicle = ScriptedVehicle(port)
+    with caplog.at_level("WARNING"):
+        thread.start()
+        vehicle.start()
+        try:
+            assert wait_for(lambda: service.state.value == "ACTIVE", 5.0)
+            assert wait_for(lambda: sum(c.z != 0 for c in vehicle.commands) > 20, 3.0)
+        finally:
+            service.stop()
+            thread.join(timeout=5)
+            vehicle.close()
+    assert any("telemetry unavailable" in r.getMessage() for r in caplog.records)
