@@ -140,11 +140,15 @@ class ControlService:
                             self._telemetry.error)
         log.info("smlc-rover %s: link %s, waiting for vehicle %d", __version__,
                  cfg.mavlink.endpoint, cfg.mavlink.vehicle_system)
+        code = 0
         try:
             self._loop()
+        except Exception:  # a bug must still end in throttle 0 and a restart by systemd
+            log.exception("control loop failed")
+            code = 1
         finally:
             self._shutdown()
-        return 0
+        return code
 
     def _shutdown(self) -> None:
         """Throttle 0 and release if we were driving, save, tell systemd, close everything."""
@@ -228,8 +232,14 @@ class ControlService:
                 self._last_control_time = None
             dt = self._control_dt(snap, new_position)
             if dt is not None:
-                acc_step = self.acc.step(snap.ego, self._lead(snap), dt, self.speed_limit)
-                throttle = acc_step.throttle
+                try:
+                    acc_step = self.acc.step(snap.ego, self._lead(snap), dt, self.speed_limit)
+                except (ValueError, ArithmeticError) as exc:  # e.g. non-finite errors
+                    self._transition(Decision(State.FAILSAFE, f"controller error: {exc}"))
+                    self.counters["controller_errors"] += 1
+                    self.acc.reset_command(0.0)
+                    acc_step = None
+                throttle = acc_step.throttle if acc_step is not None else 0.0
                 link.send_throttle(throttle)
                 self.counters["steps"] += 1
         elif self.state is State.FAILSAFE:
