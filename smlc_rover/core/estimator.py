@@ -70,20 +70,26 @@ def _process_noise(order: int, dt: float, psd: float) -> np.ndarray:
 
 
 def steady_state_gain(
-    a: np.ndarray, q: np.ndarray, h: np.ndarray, r: np.ndarray, iterations: int = 10000
+    a: np.ndarray, q: np.ndarray, h: np.ndarray, r: np.ndarray, iterations: int = 60
 ) -> np.ndarray:
-    """The Kalman gain the filter converges to, by iterating the Riccati recursion."""
-    p = np.eye(a.shape[0])
-    gain = np.zeros((a.shape[0], h.shape[0]))
-    identity = np.eye(a.shape[0])
+    """The Kalman gain the filter converges to: K = P H' (H P H' + R)^-1 with P the
+    stabilising solution of the filter Riccati equation
+    P = A P A' - A P H' (H P H' + R)^-1 H P A' + Q, found by the structure-preserving
+    doubling algorithm (quadratic convergence: a few dozen iterations at most).
+    """
+    n = a.shape[0]
+    identity = np.eye(n)
+    a_k, g_k, p_k = a.T.copy(), h.T @ np.linalg.solve(r, h), q.copy()
     for _ in range(iterations):
-        p_prior = a @ p @ a.T + q
-        new_gain = p_prior @ h.T @ np.linalg.inv(h @ p_prior @ h.T + r)
-        p = (identity - new_gain @ h) @ p_prior
-        if np.max(np.abs(new_gain - gain)) <= 1e-12 * np.max(np.abs(new_gain)):
-            return new_gain
-        gain = new_gain
-    return gain
+        w = np.linalg.inv(identity + g_k @ p_k)
+        a_next = a_k @ w @ a_k
+        g_k = g_k + a_k @ w @ g_k @ a_k.T
+        p_next = p_k + a_k.T @ p_k @ w @ a_k
+        converged = np.max(np.abs(p_next - p_k)) <= 1e-13 * np.max(np.abs(p_next))
+        a_k, p_k = a_next, p_next
+        if converged:
+            break
+    return p_k @ h.T @ np.linalg.inv(h @ p_k @ h.T + r)
 
 
 class KinematicFilter:

@@ -3,10 +3,17 @@
 import math
 import random
 
+import numpy as np
 import pytest
 
 from smlc_rover.core.baselines import PID, SMC, PIDConfig, SMCConfig
-from smlc_rover.core.estimator import FilterConfig, KinematicFilter
+from smlc_rover.core.estimator import (
+    FilterConfig,
+    KinematicFilter,
+    _process_noise,
+    _transition,
+    steady_state_gain,
+)
 from smlc_rover.core.spacing import SpacingPolicy, speed_errors
 from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
 from smlc_rover.core.types import Kinematics, Measurement, saturate
@@ -101,3 +108,18 @@ def test_smc_is_the_conventional_term_alone():
     s = 0.0 + 2 * 0.1 + 0.3
     assert out.u == pytest.approx(cfg.k0 * s / (s + cfg.chi)) and out.u_n == 0.0
     assert smc.k == pytest.approx(cfg.k0 + 0.01 * cfg.gamma_k * s / 2)
+
+
+@pytest.mark.parametrize("order, measured", [(4, (0, 1, 2)), (3, (0, 1)), (3, (0,)), (4, (0,))])
+def test_steady_state_gain_is_the_limit_of_the_riccati_recursion(order, measured):
+    """The doubling algorithm agrees with 20000 plain Kalman updates."""
+    a, q = _transition(order, 0.01), _process_noise(order, 0.01, 10.0)
+    h = np.zeros((len(measured), order))
+    h[np.arange(len(measured)), list(measured)] = 1.0
+    r = np.diag([0.02**2] * len(measured))
+    p = np.eye(order)
+    for _ in range(20000):
+        prior = a @ p @ a.T + q
+        gain = prior @ h.T @ np.linalg.inv(h @ prior @ h.T + r)
+        p = (np.eye(order) - gain @ h) @ prior
+    assert np.allclose(steady_state_gain(a, q, h, r), gain, rtol=1e-9, atol=1e-12)
