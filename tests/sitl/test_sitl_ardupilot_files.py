@@ -20,7 +20,7 @@ from smlc_rover.settings import to_mapping
 ROOT = Path(__file__).resolve().parents[2]
 PARM = ROOT / "config" / "ardupilot-rover.parm"
 SERVICE = ROOT / "config" / "rover-ardupilot.toml"
-README = ROOT / "sitl" / "README_ARDUPILOT.md"
+README = ROOT / "README.md"
 AP_MAX_NAME = 16
 AP_LINE = 100
 """AP_Param reads a defaults file in 100-byte lines (fgets) and names of at most 16 chars."""
@@ -89,7 +89,8 @@ def test_service_config_is_the_demos_paper_acc_against_the_backend() -> None:
 
 
 def _commands(readme: str, program: str) -> list[list[str]]:
-    return [shlex.split(line) for line in readme.splitlines() if line.startswith(program + " ")]
+    return [shlex.split(line, comments=True) for line in readme.splitlines()
+            if line.startswith(program + " ")]
 
 
 def _option(argv: list[str], name: str) -> str:
