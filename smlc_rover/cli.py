@@ -149,7 +149,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     m = result.metrics
     print(f"demo {args.scenario}: {m['samples_received']} telemetry samples over "
           f"{m['simulated_s']:.1f} s simulated in {result.wall_s:.1f} s wall "
-          f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on {result.zenoh_endpoint}")
+          f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on "
+          f"{args.zenoh_config or result.zenoh_endpoint}")
     for key in ("rms_error_late", "max_abs_error_late", "uc_share_late", "min_gap_m",
                 "k_final", "alpha_final", "q_final"):
         print(f"  {key:20s} {m.get(key)}")
@@ -210,7 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="simulated seconds (default: the scenario's)")
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     demo.add_argument("--plot", metavar="FILE.png", help="the paper's panels, from telemetry")
-    demo.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config for telemetry")
+    demo.add_argument("--zenoh-config", metavar="FILE",
+                      help="Zenoh JSON5 config for the service and the demo's subscriber alike "
+                           "(a client of a router, e.g. config/zenoh-client.json5)")
     demo.set_defaults(func=cmd_demo)
 
     tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")

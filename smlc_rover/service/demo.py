@@ -43,6 +43,7 @@ def free_port(kind: int = socket.SOCK_DGRAM, preferred: int | None = None) -> in
     """A loopback port that is free now (the preferred one if it is)."""
     for port in ((preferred,) if preferred else ()) + (0,):
         with socket.socket(socket.AF_INET, kind) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as listeners do
             try:
                 probe.bind(("127.0.0.1", port))
             except OSError:
@@ -67,6 +68,9 @@ def demo_service_config(scenario_name: str) -> ServiceConfig:
                 data[key][sub].update(value)
             else:
                 data[key][sub] = value
+    # The SITL's track runs north from home; knowing it, the lead's first position (sent
+    # before the rover's ATTITUDE in each period) needs no heading yet.
+    data["mavlink"]["track_heading_deg"] = 0.0
     data["control"]["trigger"] = "ego_position"
     data["control"]["slew_rate"] = 0.0  # the paper's plant has no slew limit
     data["cruise"]["cap_follow"] = not scenario.paper

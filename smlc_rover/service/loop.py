@@ -250,7 +250,8 @@ class ControlService:
             link.send_throttle(0.0)
             link.release_throttle()
         latency_us = (self.clock() - received_at) * 1e6
-        self._publish(snap, acc_step, throttle, latency_us)
+        if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
+            self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
 
     def _control_dt(self, snap: Snapshot, new_position: bool) -> float | None:
         """The controller's dt: the period (timer) or the vehicle-time step (ego_position);
