@@ -151,9 +151,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
           f"{m['simulated_s']:.1f} s simulated in {result.wall_s:.1f} s wall "
           f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on "
           f"{args.zenoh_config or result.zenoh_endpoint}")
-    for key in ("rms_error_late", "max_abs_error_late", "uc_share_late", "min_gap_m",
-                "k_final", "alpha_final", "q_final"):
-        print(f"  {key:20s} {m.get(key)}")
+    for key, value in m.items():  # the figures of `simulate --json`, from the telemetry
+        print(f"  {key:22s} {value}")
     if args.plot:
         print(f"  plot written to {args.plot}")
     return 0 if result.samples else 1

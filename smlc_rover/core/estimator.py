@@ -18,6 +18,7 @@ from smlc_rover.core.types import Kinematics, Measurement
 from smlc_rover.settings import require
 
 _CHANNELS = ("position", "speed", "accel")
+MODEL_CACHE_SIZE = 64
 
 
 @dataclass(frozen=True)
@@ -115,11 +116,14 @@ class KinematicFilter:
     def _model(self, dt: float, measured: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """(M, K) with x+ = M x + K z, M = (I - K H) A, for this dt and set of measured channels.
 
-        Computed once per (dt to the microsecond, channels) and cached.
+        Computed once per (dt to 0.1 ms, channels) and cached; the cache keeps the
+        MODEL_CACHE_SIZE most recent, so a jittery clock cannot grow it without bound.
         """
-        key = (round(dt * 1e6), measured)
+        key = (round(dt * 1e4), measured)
         model = self._cache.get(key)
         if model is None:
+            if len(self._cache) >= MODEL_CACHE_SIZE:
+                del self._cache[next(iter(self._cache))]
             cfg = self.config
             a = _transition(cfg.order, dt)
             h = np.zeros((len(measured), cfg.order))

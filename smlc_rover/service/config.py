@@ -61,15 +61,18 @@ class LeadConfig:
 @dataclass(frozen=True)
 class FailsafeConfig:
     """Timeouts [s]: ego state older than state_timeout -> FAILSAFE (throttle 0); a lead older
-    than lead_timeout -> cruise; no vehicle heartbeat for heartbeat_timeout -> WAITING."""
+    than lead_timeout -> cruise; no vehicle heartbeat for heartbeat_timeout -> WAITING.
+    FAILSAFE ends after recovery_steps good control steps in a row (no flapping)."""
 
     state_timeout: float = 0.2
     lead_timeout: float = 0.5
     heartbeat_timeout: float = 3.0
+    recovery_steps: int = 10
 
     def __post_init__(self) -> None:
         for key in ("state_timeout", "lead_timeout", "heartbeat_timeout"):
             require(getattr(self, key) > 0, key, "must be > 0 s")
+        require(self.recovery_steps >= 1, "recovery_steps", "must be >= 1")
 
 
 @dataclass(frozen=True)

@@ -64,13 +64,14 @@ class ControlService:
         self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
                                   config.actuator.u_max, config.control.slew_rate)
         self.vehicle = VehicleState(config.estimator, config.mavlink.vehicle_system,
-                                    config.lead.source == "range")
+                                    config.lead.source == "range", config.failsafe.state_timeout)
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
         self.speed_limit = math.inf
         self._lead_present = False
         self._last_control_time: float | None = None
         self._ready_sent = False
+        self._good_steps = 0
         self._link: VehicleLink | None = None
         self._telemetry: Telemetry | None = None
         self._status: dict[str, Any] = {"state": self.state.value}
@@ -218,8 +219,17 @@ class ControlService:
     def _step(self, received_at: float, now: float) -> None:
         """One control step: estimate, decide the state, act, publish."""
         new_position = self.vehicle.new_ego_position
-        snap = self.vehicle.snapshot(now)
-        decision = decide(snap, self.config.failsafe, self.config.control.enabled)
+        try:
+            snap = self.vehicle.snapshot(now)
+        except (ValueError, ArithmeticError) as exc:  # the estimator refused the data
+            self.vehicle.forget_ego()
+            self.counters["estimator_errors"] += 1
+            log.error("estimator error: %s", exc)
+            snap = self.vehicle.snapshot(now)
+        decision = self._hold_failsafe(decide(snap, self.config.failsafe,
+                                              self.config.control.enabled, self.config.mavlink))
+        if decision.reason.startswith("implausible"):
+            self.vehicle.forget_ego()
         previous = self.state
         self._transition(decision)
         link = self._link
@@ -252,6 +262,16 @@ class ControlService:
         latency_us = (self.clock() - received_at) * 1e6
         if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
             self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
+
+    def _hold_failsafe(self, decision: Decision) -> Decision:
+        """Leave FAILSAFE for ACTIVE only after failsafe.recovery_steps good steps in a row."""
+        if self.state is State.FAILSAFE and decision.state is State.ACTIVE:
+            self._good_steps += 1
+            if self._good_steps < self.config.failsafe.recovery_steps:
+                return Decision(State.FAILSAFE, "recovering")
+        else:
+            self._good_steps = 0
+        return decision
 
     def _control_dt(self, snap: Snapshot, new_position: bool) -> float | None:
         """The controller's dt: the period (timer) or the vehicle-time step (ego_position);
@@ -291,10 +311,11 @@ class ControlService:
             log.log(level, "%s -> %s: %s", previous.value, decision.state.value, decision.reason)
             self.counters[f"entered_{decision.state.value.lower()}"] += 1
             self.notifier.status(f"{decision.state.value}: {decision.reason}")
-        if decision.state is not State.WAITING and not self._ready_sent:
-            self._ready_sent = True
-            self.notifier.ready("vehicle link up")
-            if self._link is not None:
+        if previous is State.WAITING and decision.state is not State.WAITING:
+            if not self._ready_sent:
+                self._ready_sent = True
+                self.notifier.ready("vehicle link up")
+            if self._link is not None:  # again after every reconnect: rates are not stored
                 self._link.request_intervals(requested_rates(self.config))
         if self._telemetry is not None:
             self._telemetry.publish_event({

@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from smlc_rover.mavlink import MavlinkSettings
 from smlc_rover.service.config import FailsafeConfig
 from smlc_rover.service.vehicle_state import Snapshot
 
@@ -34,8 +35,13 @@ class Decision:
     reason: str
 
 
-def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool) -> Decision:
-    """The state the service must be in, given what it knows now."""
+def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
+           limits: MavlinkSettings) -> Decision:
+    """The state the service must be in, given what it knows now.
+
+    `limits` (max_speed, max_accel, max_position) bound the estimate as well as the samples:
+    alternating junk within the sample limits can still drive an estimate beyond them.
+    """
     status = snapshot.status
     if status is None or snapshot.status_age > failsafe.heartbeat_timeout:
         return Decision(State.WAITING, "no vehicle heartbeat")
@@ -49,6 +55,11 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool) -> Decis
         return Decision(State.FAILSAFE, "vehicle time went backwards")
     if snapshot.invalid is not None:
         return Decision(State.FAILSAFE, f"invalid state: {snapshot.invalid}")
-    if snapshot.ego is None or snapshot.ego_age > failsafe.state_timeout:
+    ego = snapshot.ego
+    if ego is None or snapshot.ego_age > failsafe.state_timeout:
         return Decision(State.FAILSAFE, f"state stale for {snapshot.ego_age:.2f} s")
+    if not (abs(ego.speed) <= limits.max_speed and abs(ego.accel) <= limits.max_accel
+            and abs(ego.position) <= limits.max_position):
+        return Decision(State.FAILSAFE, f"implausible estimate: speed {ego.speed:.3g} m/s, "
+                        f"accel {ego.accel:.3g} m/s^2, position {ego.position:.3g} m")
     return Decision(State.ACTIVE, "state fresh and valid")

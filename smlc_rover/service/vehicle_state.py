@@ -3,7 +3,8 @@
 Pure: samples and the companion's monotonic time are passed in. Samples that arrive
 within one control period are merged per channel (the newest value of each) and fed to
 the estimators once, at the newest timestamp of the sender's own clock. Freshness is
-judged on the companion's clock, from when samples arrived.
+judged on the companion's clock, from when a sample carrying a *newer* position arrived
+(an IMU alone, or a repeated timestamp, does not keep the state fresh).
 """
 
 from __future__ import annotations
@@ -11,11 +12,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from smlc_rover.core.estimator import EstimatorConfig, KinematicFilter
+from smlc_rover.core.estimator import EstimatorConfig, FilterConfig, KinematicFilter
 from smlc_rover.core.types import Kinematics, Measurement
 from smlc_rover.mavlink import EgoSample, Invalid, LeadSample, RangeSample, VehicleStatus
 
 _NAN_MEASUREMENT = (math.nan, math.nan, math.nan)
+
+# Messages whose invalid values make the ego state unusable (they feed the estimate, or
+# the heading it is projected on); others (VFR_HUD, GPS_GLOBAL_ORIGIN, ...) are only counted.
+EGO_MESSAGES = frozenset({"LOCAL_POSITION_NED", "HIGHRES_IMU", "SCALED_IMU", "ATTITUDE"})
 
 
 def _merge(pending: tuple[float, float, float], new: Measurement) -> tuple[float, float, float]:
@@ -25,33 +30,47 @@ def _merge(pending: tuple[float, float, float], new: Measurement) -> tuple[float
 
 
 class _Track:
-    """One vehicle's estimator fed with merged samples on its sender's clock."""
+    """One vehicle's estimator fed with merged samples on its sender's clock.
 
-    def __init__(self, filter_config) -> None:
+    The filter starts only from a sample with the `required` channels (index 0: position,
+    1: speed): a start from acceleration alone would leave position and speed at 0.
+    Time going backwards is judged per message type (a sender stamps different messages
+    with clocks of different resolution, e.g. ms and us).
+    """
+
+    def __init__(self, filter_config: FilterConfig, required: tuple[int, ...]) -> None:
         self.filter = KinematicFilter(filter_config)
+        self.required = required
         self.pending = _NAN_MEASUREMENT
         self.pending_time: float | None = None
         self.last_time: float | None = None
-        self.arrived_at: float | None = None
+        self.fresh_at: float | None = None
         self.estimate: Kinematics | None = None
         self.went_backwards = False
+        self._last_by_message: dict[str, float] = {}
 
-    def add(self, time: float, measurement: Measurement, now: float) -> None:
-        """Queue a sample; a timestamp older than the last one used marks time as gone backwards."""
-        if self.last_time is not None and time < self.last_time:
+    def add(self, time: float, measurement: Measurement, message: str, now: float) -> None:
+        """Queue a sample; it refreshes the track only if it brings a newer position."""
+        previous = self._last_by_message.get(message)
+        if previous is not None and time < previous:
             self.went_backwards = True
+        self._last_by_message[message] = time
+        if self.last_time is not None and time <= self.last_time and not self.went_backwards:
+            return  # already covered by the estimate (or a repeated timestamp)
         self.pending = _merge(self.pending, measurement)
         self.pending_time = time if self.pending_time is None else max(self.pending_time, time)
-        self.arrived_at = now
+        if math.isfinite(measurement.position):
+            self.fresh_at = now
 
     def update(self) -> bool:
         """Feed the merged sample to the filter; True if there was a new one."""
         if self.pending_time is None:
             return False
         if self.went_backwards:  # the sender restarted: start the estimate afresh
-            self.filter.reset()
-            self.last_time = None
-            self.went_backwards = False
+            self.reset()
+        if not self.filter.initialised and not all(
+                math.isfinite(self.pending[i]) for i in self.required):
+            return False  # keep the channels seen so far until the required ones arrive
         dt = 0.0 if self.last_time is None else self.pending_time - self.last_time
         if self.last_time is None or dt > 0:
             self.estimate = self.filter.update(Measurement(*self.pending), dt)
@@ -59,9 +78,17 @@ class _Track:
         self.pending, self.pending_time = _NAN_MEASUREMENT, None
         return True
 
+    def reset(self) -> None:
+        """Forget the estimate and the clock: the next complete sample starts afresh."""
+        self.filter.reset()
+        self.estimate = None
+        self.last_time = None
+        self.went_backwards = False
+        self._last_by_message.clear()
+
     def age(self, now: float) -> float:
-        """Seconds since the last sample arrived (inf if none ever did)."""
-        return math.inf if self.arrived_at is None else now - self.arrived_at
+        """Seconds since a sample with a newer position arrived (inf if none ever did)."""
+        return math.inf if self.fresh_at is None else now - self.fresh_at
 
 
 @dataclass(frozen=True)
@@ -80,16 +107,22 @@ class Snapshot:
 
 
 class VehicleState:
-    """Ego and lead tracks, the vehicle's last heartbeat, and open sensor faults."""
+    """Ego and lead tracks, the vehicle's last heartbeat, and open sensor faults.
 
-    def __init__(self, estimator: EstimatorConfig, vehicle_system: int, lead_from_range: bool) -> None:
+    A fault (an invalid ego message) holds for `fault_hold` seconds after the last invalid
+    message of that type, and clears at once with a valid sample of that type.
+    """
+
+    def __init__(self, estimator: EstimatorConfig, vehicle_system: int, lead_from_range: bool,
+                 fault_hold: float) -> None:
         self.vehicle_system = vehicle_system
         self.lead_from_range = lead_from_range
-        self.ego = _Track(estimator.ego)
-        self.lead = _Track(estimator.lead)
+        self.fault_hold = fault_hold
+        self.ego = _Track(estimator.ego, required=(0, 1))
+        self.lead = _Track(estimator.lead, required=(0,))
         self.status: VehicleStatus | None = None
         self.status_at: float | None = None
-        self.faults: dict[str, str] = {}
+        self.faults: dict[str, tuple[str, float]] = {}
         self._range: tuple[float, float | None, float] | None = None  # (time, distance, arrived)
         self.new_ego_position = False
 
@@ -100,16 +133,17 @@ class VehicleState:
                 self.status, self.status_at = event, now
         elif isinstance(event, EgoSample):
             self.faults.pop(event.message, None)
-            was_backwards = self.ego.went_backwards
-            self.ego.add(event.time, event.measurement, now)
-            if event.message == "LOCAL_POSITION_NED" and not was_backwards:
+            last = self.ego.last_time
+            self.ego.add(event.time, event.measurement, event.message, now)
+            if event.message == "LOCAL_POSITION_NED" and (last is None or event.time > last):
                 self.new_ego_position = True
         elif isinstance(event, LeadSample) and not self.lead_from_range:
-            self.lead.add(event.time, event.measurement, now)
+            self.lead.add(event.time, event.measurement, event.message, now)
         elif isinstance(event, RangeSample) and self.lead_from_range:
             self._range = (event.time, event.distance, now)
-        elif isinstance(event, Invalid) and event.system_id == self.vehicle_system:
-            self.faults[event.message] = event.reason
+        elif (isinstance(event, Invalid) and event.system_id == self.vehicle_system
+              and event.message in EGO_MESSAGES):
+            self.faults[event.message] = (event.reason, now)
 
     def snapshot(self, now: float) -> Snapshot:
         """Update the estimators with what arrived since the last call and report their health."""
@@ -117,16 +151,17 @@ class VehicleState:
         self.ego.update()
         self.new_ego_position = False
         if self.lead_from_range:
-            self._lead_from_range(now)
+            self._lead_from_range()
         self.lead.update()
-        invalid = next(iter(self.faults.values()), None)
+        invalid = next((reason for reason, at in self.faults.values()
+                        if now - at <= self.fault_hold), None)
         return Snapshot(
             self.ego.last_time, self.ego.estimate, self.lead.estimate, self.ego.age(now),
             self.lead.age(now), invalid, backwards, self.status,
             math.inf if self.status_at is None else now - self.status_at,
         )
 
-    def _lead_from_range(self, now: float) -> None:
+    def _lead_from_range(self) -> None:
         """A forward range becomes a lead position: ego position + range (vehicle clock)."""
         if self._range is None or self.ego.estimate is None:
             return
@@ -134,10 +169,12 @@ class VehicleState:
         self._range = None
         if distance is not None:
             gap_position = self.ego.estimate.position + distance
-            self.lead.add(time, Measurement(position=gap_position), arrived)
+            self.lead.add(time, Measurement(position=gap_position), "DISTANCE_SENSOR", arrived)
 
     def forget_lead(self) -> None:
         """Drop the lead estimate (it went stale): a new lead starts a fresh track."""
-        self.lead.filter.reset()
-        self.lead.estimate = None
-        self.lead.last_time = None
+        self.lead.reset()
+
+    def forget_ego(self) -> None:
+        """Drop the ego estimate (it became implausible): restart from the next full sample."""
+        self.ego.reset()

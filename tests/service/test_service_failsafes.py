@@ -95,8 +95,9 @@ def test_lead_dropout_falls_back_to_cruise_at_the_current_speed():
         time.sleep(0.5)
         rig.vehicle.faults.no_lead = True
         assert wait_for(lambda: rig.service.acc.regime == "cruise", 2.0)
+        speed_at_loss = rig.vehicle.plant.state[1]  # when the service declared the lead lost
         assert rig.service.state.value == "ACTIVE"
-        assert rig.service.speed_limit < 3.0
+        assert rig.service.speed_limit == pytest.approx(speed_at_loss, abs=0.05)
         assert wait_for(lambda: any(e.get("message", "").startswith("lead lost")
                                     for e in rig.telemetry.events()), 2.0)
         rig.vehicle.faults.no_lead = False
@@ -109,6 +110,7 @@ def test_disarm_or_mode_change_stops_the_override():
         rig.vehicle.faults.mode = 4  # HOLD
         assert wait_for(lambda: rig.service.state.value == "STANDBY", 2.0)
         time.sleep(0.1)
+        assert [c.z for c in rig.vehicle.commands[-2:]] == [0, 0x7FFF]  # zero, then release
         count = len(rig.vehicle.commands)
         time.sleep(0.3)
         assert len(rig.vehicle.commands) == count  # nothing sent in STANDBY
