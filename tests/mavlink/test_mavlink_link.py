@@ -116,11 +116,12 @@ def test_unacked_interval_request_is_resent_then_acked(connected: Connected) -> 
 
 
 def test_interval_request_gives_up_without_blocking(connected: Connected) -> None:
-    link, vehicle = connected(command_timeout=0.05, command_retries=1)
+    link, vehicle = connected(command_timeout=0.5, command_retries=1)
     start = time.monotonic()
     link.request_intervals({mavlink.MAVLINK_MSG_ID_VFR_HUD: 4.0})
-    assert time.monotonic() - start < 0.05  # request_intervals does not wait for the ack
-    events = poll_until(link, lambda e: bool(of_type(e, IntervalResult)), timeout=2.0)
+    # Far less than the 0.5 s ack timeout: request_intervals does not wait for the ack.
+    assert time.monotonic() - start < 0.25
+    events = poll_until(link, lambda e: bool(of_type(e, IntervalResult)), timeout=3.0)
     (result,) = of_type(events, IntervalResult)
     assert result.result is None and result.attempts == 2 and not result.accepted
     assert len(vehicle.collect("COMMAND_LONG", count=3, timeout=0.3)) == 2
