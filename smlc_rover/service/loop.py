@@ -33,7 +33,7 @@ log = logging.getLogger("smlc_rover.service")
 mavlink = mavutil.mavlink
 
 SENDING_STATES = (State.ACTIVE, State.FAILSAFE)
-PARAMS_REFRESH_STEPS = 10
+SNAPSHOT_REFRESH_STEPS = 10  # status and params answers are refreshed every 10 steps
 
 
 def requested_rates(config: ServiceConfig) -> dict[int, float]:
@@ -74,6 +74,7 @@ class ControlService:
         self._good_steps = 0
         self._link: VehicleLink | None = None
         self._telemetry: Telemetry | None = None
+        self._fingerprint = config.learning_fingerprint()
         self._status: dict[str, Any] = {"state": self.state.value}
         self._params: dict[str, Any] = {}
         self._warm_start()
@@ -90,7 +91,7 @@ class ControlService:
             return
         backup = self.learned_states()
         try:
-            states = load_checkpoint(cfg.path, self.config.learning_fingerprint())
+            states = load_checkpoint(cfg.path, self._fingerprint)
             for regime, controller in self.acc.controllers.items():
                 controller.load_state_dict(states[regime])
         except (CheckpointError, KeyError, ValueError) as exc:
@@ -112,7 +113,7 @@ class ControlService:
         if path is None:
             return
         try:
-            save_checkpoint(path, self.config.learning_fingerprint(), self.learned_states())
+            save_checkpoint(path, self._fingerprint, self.learned_states())
             self.counters["checkpoints"] += 1
         except OSError as exc:
             log.error("checkpoint to %s failed: %s", path, exc)
@@ -336,8 +337,8 @@ class ControlService:
         """Refresh the status/params answers and publish this step's sample (decimated)."""
         self.counters["samples"] += 1
         n = self.counters["samples"]
-        self._status = self._status_body()
-        if n % PARAMS_REFRESH_STEPS == 1:
+        if n % SNAPSHOT_REFRESH_STEPS == 1 or self.state is not State.ACTIVE:
+            self._status = self._status_body()
             self._params = self.learned_states()
         if self._telemetry is None or snap.time is None or n % self.config.telemetry.decimation:
             return
@@ -360,7 +361,7 @@ class ControlService:
                        "rate_hz": cfg.control.rate_hz, "trigger": cfg.control.trigger,
                        "headway": cfg.spacing.headway, "standstill": cfg.spacing.standstill,
                        "set_speed": cfg.cruise.set_speed, "lead_source": cfg.lead.source,
-                       "fingerprint": cfg.learning_fingerprint()},
+                       "fingerprint": self._fingerprint},
         }
 
 
