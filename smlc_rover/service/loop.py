@@ -21,6 +21,7 @@ from pymavlink import mavutil
 
 from smlc_rover import __version__
 from smlc_rover.core.acc import AccStep, AdaptiveCruise
+from smlc_rover.core.types import Kinematics
 from smlc_rover.mavlink import IntervalResult, LinkError, VehicleLink
 from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from smlc_rover.service.config import ServiceConfig
@@ -215,7 +216,7 @@ class ControlService:
         else:
             self.counters["intervals_refused"] += 1
             log.info("vehicle refused or ignored the rate of message %d (result %s)",
-                        result.message_id, result.result)
+                     result.message_id, result.result)
 
     def _step(self, received_at: float, now: float) -> None:
         """One control step: estimate, decide the state, act, publish."""
@@ -287,7 +288,7 @@ class ControlService:
         dt = snap.time - last
         return dt if 0 < dt <= 1.0 else None
 
-    def _lead(self, snap: Snapshot):
+    def _lead(self, snap: Snapshot) -> Kinematics | None:
         """The lead if fresh; on losing it, hold the current speed as the cruise limit."""
         fresh = snap.lead is not None and snap.lead_age <= self.config.failsafe.lead_timeout
         if fresh and not self._lead_present:
