@@ -139,9 +139,14 @@ class Handlers:
     def _command(self, link: Link, system: EmulatedSystem, msg: Message, params: tuple) -> None:
         """Run a command and acknowledge it (UNSUPPORTED when the system lacks it)."""
         command = system.commands.get(msg.command)
-        result, follow = (
-            command(self.ep, system, params) if command else (mavlink.MAV_RESULT_UNSUPPORTED, [])
-        )
+        try:
+            result, follow = (
+                command(self.ep, system, params) if command
+                else (mavlink.MAV_RESULT_UNSUPPORTED, [])
+            )
+        except (ValueError, OverflowError):  # NaN or infinite where a number is needed
+            self._count("malformed")
+            result, follow = mavlink.MAV_RESULT_DENIED, []
         self._ack(link, system, msg, msg.command, result)
         for reply in follow:
             self._reply(link, system, reply)

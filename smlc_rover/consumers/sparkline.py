@@ -15,12 +15,12 @@ def sparkline(values: Iterable[float | None], width: int) -> str:
     if not finite:
         return " " * len(recent)
     low, high = min(finite), max(finite)
-    span = high - low
+    span = high / 2 - low / 2  # halved: finite for any two finite values
     top = len(BARS) - 1
     out = []
     for v in recent:
         if v is None or not math.isfinite(v):
             out.append(" ")
         else:
-            out.append(BARS[round((v - low) / span * top) if span > 0 else top // 2])
+            out.append(BARS[round((v / 2 - low / 2) / span * top) if span > 0 else top // 2])
     return "".join(out)

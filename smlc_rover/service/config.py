@@ -62,16 +62,21 @@ class LeadConfig:
 class FailsafeConfig:
     """Timeouts [s]: ego state older than state_timeout -> FAILSAFE (throttle 0); a lead older
     than lead_timeout -> cruise; no vehicle heartbeat for heartbeat_timeout -> WAITING.
-    FAILSAFE ends after recovery_steps good control steps in a row (no flapping)."""
+    FAILSAFE ends after recovery_steps good control steps in a row (no flapping).
+    An ego sample whose position (speed) is more than position_jump m (speed_jump m/s)
+    from the estimate's prediction is rejected; a stream of them fails the state."""
 
     state_timeout: float = 0.2
     lead_timeout: float = 0.5
     heartbeat_timeout: float = 3.0
     recovery_steps: int = 10
+    position_jump: float = 2.0
+    speed_jump: float = 5.0
 
     def __post_init__(self) -> None:
-        for key in ("state_timeout", "lead_timeout", "heartbeat_timeout"):
-            require(getattr(self, key) > 0, key, "must be > 0 s")
+        for key in ("state_timeout", "lead_timeout", "heartbeat_timeout", "position_jump",
+                    "speed_jump"):
+            require(getattr(self, key) > 0, key, "must be > 0")
         require(self.recovery_steps >= 1, "recovery_steps", "must be >= 1")
 
 

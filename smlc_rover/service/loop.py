@@ -64,8 +64,10 @@ class ControlService:
         self.stop_event = threading.Event()
         self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
                                   config.actuator.u_max, config.control.slew_rate)
-        self.vehicle = VehicleState(config.estimator, config.mavlink.vehicle_system,
-                                    config.lead.source == "range", config.failsafe.state_timeout)
+        self.vehicle = VehicleState(
+            config.estimator, (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
+            config.lead.source == "range", config.failsafe.state_timeout,
+            (config.failsafe.position_jump, config.failsafe.speed_jump))
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
         self.speed_limit = math.inf
@@ -135,12 +137,7 @@ class ControlService:
             log.error("cannot open the MAVLink link: %s", exc)
             return 1
         if cfg.telemetry.enabled:
-            t = cfg.telemetry
-            self._telemetry = Telemetry(t.prefix, t.vehicle_id, zenoh_config=self.zenoh_config,
-                                        status=lambda: self._status, params=lambda: self._params)
-            if not self._telemetry.start():
-                log.warning("telemetry unavailable (%s): controlling without it",
-                            self._telemetry.error)
+            self._start_telemetry()
         log.info("smlc-rover %s: link %s, waiting for vehicle %d", __version__,
                  cfg.mavlink.endpoint, cfg.mavlink.vehicle_system)
         code = 0
@@ -152,6 +149,21 @@ class ControlService:
         finally:
             self._shutdown()
         return code
+
+    def _start_telemetry(self) -> None:
+        """Telemetry if Zenoh starts; otherwise a warning, and control goes on without it."""
+        t = self.config.telemetry
+        try:
+            self._telemetry = Telemetry(t.prefix, t.vehicle_id, zenoh_config=self.zenoh_config,
+                                        status=lambda: self._status, params=lambda: self._params)
+            started = self._telemetry.start()
+        except Exception as exc:  # Telemetry.start never raises; this guards the constructor
+            log.warning("telemetry unavailable (%s): controlling without it", exc)
+            self._telemetry = None
+            return
+        if not started:
+            log.warning("telemetry unavailable (%s): controlling without it",
+                        self._telemetry.error)
 
     def _shutdown(self) -> None:
         """Throttle 0 and release if we were driving, save, tell systemd, close everything."""

@@ -17,6 +17,10 @@ from smlc_rover.core.types import Kinematics, Measurement
 from smlc_rover.mavlink import EgoSample, Invalid, LeadSample, RangeSample, VehicleStatus
 
 _NAN_MEASUREMENT = (math.nan, math.nan, math.nan)
+# Each sample rejected by the gate adds 1 to a track's suspicion and each accepted one
+# takes this off: an isolated glitch fades, a stream of inconsistent samples fails the state.
+SUSPICION_DECAY = 0.1
+SUSPICION_LIMIT = 3.0
 
 # Messages whose invalid values make the ego state unusable (they feed the estimate, or
 # the heading it is projected on); others (VFR_HUD, GPS_GLOBAL_ORIGIN, ...) are only counted.
@@ -38,9 +42,13 @@ class _Track:
     with clocks of different resolution, e.g. ms and us).
     """
 
-    def __init__(self, filter_config: FilterConfig, required: tuple[int, ...]) -> None:
+    def __init__(self, filter_config: FilterConfig, required: tuple[int, ...],
+                 gate: tuple[float, float] | None = None) -> None:
+        """gate = (position, speed) jumps beyond the prediction that reject a sample."""
         self.filter = KinematicFilter(filter_config)
         self.required = required
+        self.gate = gate
+        self.suspicion = 0.0
         self.pending = _NAN_MEASUREMENT
         self.pending_time: float | None = None
         self.last_time: float | None = None
@@ -57,17 +65,32 @@ class _Track:
         self._last_by_message[message] = time
         if self.last_time is not None and time <= self.last_time and not self.went_backwards:
             return  # already covered by the estimate (or a repeated timestamp)
+        if not self.went_backwards and self._implausible(time, measurement):
+            self.suspicion += 1.0
+            return
+        self.suspicion = max(0.0, self.suspicion - SUSPICION_DECAY)
         self.pending = _merge(self.pending, measurement)
         self.pending_time = time if self.pending_time is None else max(self.pending_time, time)
         if math.isfinite(measurement.position):
             self.fresh_at = now
 
+    def _implausible(self, time: float, m: Measurement) -> bool:
+        """Whether a sample jumps further from the estimate's prediction than the gate allows."""
+        if self.gate is None or self.estimate is None or self.last_time is None:
+            return False
+        est, dt = self.estimate, time - self.last_time
+        position_jump = abs(m.position - (est.position + est.speed * dt))
+        speed_jump = abs(m.speed - (est.speed + est.accel * dt))
+        return position_jump > self.gate[0] or speed_jump > self.gate[1]  # NaN compares False
+
     def update(self) -> bool:
         """Feed the merged sample to the filter; True if there was a new one."""
         if self.pending_time is None:
             return False
-        if self.went_backwards:  # the sender restarted: start the estimate afresh
+        if self.went_backwards:  # the sender restarted: start afresh from what it sent since
+            pending, pending_time = self.pending, self.pending_time
             self.reset()
+            self.pending, self.pending_time = pending, pending_time
         if not self.filter.initialised and not all(
                 math.isfinite(self.pending[i]) for i in self.required):
             return False  # keep the channels seen so far until the required ones arrive
@@ -81,6 +104,7 @@ class _Track:
     def reset(self) -> None:
         """Forget the estimate and the clock: the next complete sample starts afresh."""
         self.filter.reset()
+        self.pending, self.pending_time = _NAN_MEASUREMENT, None
         self.estimate = None
         self.last_time = None
         self.went_backwards = False
@@ -113,12 +137,14 @@ class VehicleState:
     message of that type, and clears at once with a valid sample of that type.
     """
 
-    def __init__(self, estimator: EstimatorConfig, vehicle_system: int, lead_from_range: bool,
-                 fault_hold: float) -> None:
-        self.vehicle_system = vehicle_system
+    def __init__(self, estimator: EstimatorConfig, vehicle: tuple[int, int], lead_from_range: bool,
+                 fault_hold: float, ego_gate: tuple[float, float]) -> None:
+        """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
+        ego_gate = the (position, speed) jumps that make an ego sample inconsistent."""
+        self.vehicle_system, self.vehicle_component = vehicle
         self.lead_from_range = lead_from_range
         self.fault_hold = fault_hold
-        self.ego = _Track(estimator.ego, required=(0, 1))
+        self.ego = _Track(estimator.ego, required=(0, 1), gate=ego_gate)
         self.lead = _Track(estimator.lead, required=(0,))
         self.status: VehicleStatus | None = None
         self.status_at: float | None = None
@@ -129,7 +155,9 @@ class VehicleState:
     def ingest(self, event: object, now: float) -> None:
         """Take one decoded event from the link."""
         if isinstance(event, VehicleStatus):
-            if event.system_id == self.vehicle_system:
+            # A camera or gimbal on the vehicle's system id must not arm or disarm us.
+            if (event.system_id, event.component_id) == (self.vehicle_system,
+                                                         self.vehicle_component):
                 self.status, self.status_at = event, now
         elif isinstance(event, EgoSample):
             self.faults.pop(event.message, None)
@@ -140,6 +168,11 @@ class VehicleState:
         elif isinstance(event, LeadSample) and not self.lead_from_range:
             self.lead.add(event.time, event.measurement, event.message, now)
         elif isinstance(event, RangeSample) and self.lead_from_range:
+            # The nearest reading of the period: a sensor that flickers between the lead and
+            # the background must not make the lead look farther than it is.
+            if self._range is not None and event.distance is not None and (
+                    self._range[1] is not None and self._range[1] < event.distance):
+                return
             self._range = (event.time, event.distance, now)
         elif (isinstance(event, Invalid) and event.system_id == self.vehicle_system
               and event.message in EGO_MESSAGES):
@@ -155,6 +188,9 @@ class VehicleState:
         self.lead.update()
         invalid = next((reason for reason, at in self.faults.values()
                         if now - at <= self.fault_hold), None)
+        if self.ego.suspicion >= SUSPICION_LIMIT:
+            invalid = "ego samples inconsistent with the estimate (jumps beyond the gate)"
+            self.ego.reset()  # if the estimate itself is the odd one out, restart it
         return Snapshot(
             self.ego.last_time, self.ego.estimate, self.lead.estimate, self.ego.age(now),
             self.lead.age(now), invalid, backwards, self.status,

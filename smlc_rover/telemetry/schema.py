@@ -138,8 +138,8 @@ def _parse(payload: bytes | str | Mapping[str, Any]) -> dict[str, Any]:
         return dict(payload)
     try:
         data = json.loads(payload)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise SchemaError(f"payload is not JSON: {exc}") from exc
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise SchemaError(f"payload is not JSON (or nested too deep): {exc!r}") from exc
     if not isinstance(data, dict):
         raise SchemaError(f"payload must be a JSON object, got {type(data).__name__}")
     return data

@@ -19,6 +19,7 @@ import zenoh
 from smlc_rover.telemetry.keys import (
     DEFAULT_PREFIX,
     WILDCARD_VEHICLE,
+    KeyExprError,
     subscription_keys,
     vehicle_keys,
     vehicle_of,
@@ -72,11 +73,14 @@ class TelemetrySubscriber:
                    ) -> Callable[[zenoh.Sample], None]:
         """A subscriber callback that decodes into `store`, or records why it could not."""
         def on_sample(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
             try:
                 item = decode(sample.payload.to_bytes())
-            except SchemaError as exc:
+                if item.get("vehicle") != vehicle_of(self.keys.prefix, key):
+                    raise SchemaError(f"vehicle {item.get('vehicle')!r} does not match the key")
+            except (SchemaError, KeyExprError) as exc:
                 with self._cond:
-                    self.rejected.append(f"{sample.key_expr}: {exc}")
+                    self.rejected.append(f"{key}: {exc}")
                 return
             with self._cond:
                 store.append(item)

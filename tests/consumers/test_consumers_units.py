@@ -60,3 +60,8 @@ def test_events_read_as_one_line():
     start = {"kind": "transition", "from_state": None, "to_state": "WAITING", "reason": "started"}
     assert describe_event(start) == "start -> WAITING: started"
     assert describe_event({"kind": "log", "level": "error", "message": "x"}) == "error: x"
+
+
+def test_sparkline_survives_the_extremes_of_double_precision():
+    line = sparkline([-1.7e308, 0.0, 1.7e308, float("inf"), None], 5)
+    assert line == BARS[0] + BARS[len(BARS) // 2] + BARS[-1] + "  "

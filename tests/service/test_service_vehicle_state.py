@@ -16,7 +16,8 @@ MANUAL_ARMED = VehicleStatus(1, 1, True, 0, 4, 10, 3)
 
 
 def state() -> VehicleState:
-    vs = VehicleState(EstimatorConfig(), vehicle_system=1, lead_from_range=False, fault_hold=HOLD)
+    vs = VehicleState(EstimatorConfig(), vehicle=(1, 1), lead_from_range=False, fault_hold=HOLD,
+                      ego_gate=(2.0, 5.0))
     vs.ingest(MANUAL_ARMED, 0.0)
     return vs
 
@@ -115,3 +116,25 @@ def test_the_state_rule(changes, expected, reason):
 
 def test_disabled_service_stands_by():
     assert decide(snap(), FailsafeConfig(), False, MavlinkSettings()).state is State.STANDBY
+
+
+def test_only_the_autopilot_component_heartbeat_counts():
+    vs = state()
+    camera = VehicleStatus(1, 100, False, 4, 3, 30, 0)  # disarmed, HOLD, on the vehicle's id
+    vs.ingest(camera, 0.5)
+    status = vs.snapshot(0.5).status
+    assert status.armed and status.mode == 0 and status.component_id == 1
+
+
+def test_a_glitch_is_rejected_and_a_stream_of_inconsistent_samples_fails_the_state():
+    vs = state()
+    for k in range(50):
+        vs.ingest(position(0.01 * k, 1.0 + 0.01 * k), 0.01 * k)
+        vs.snapshot(0.01 * k)
+    vs.ingest(position(0.50, 40.0), 0.50)  # one glitch: 39 m away from the prediction
+    snap = vs.snapshot(0.50)
+    assert snap.invalid is None and snap.ego.position == pytest.approx(1.49, abs=0.01)
+    for k in range(51, 61):  # +-10 m alternating: within the limits, but not a trajectory
+        vs.ingest(position(0.01 * k, 10.0 if k % 2 else -10.0), 0.01 * k)
+        snap = vs.snapshot(0.01 * k)
+    assert snap.invalid is not None and "inconsistent" in snap.invalid

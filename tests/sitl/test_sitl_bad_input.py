@@ -93,3 +93,16 @@ def test_signing_rejects_unsigned_and_wrongly_signed_input(start_sitl, tmp_path)
     hb = wait_for(signed, "HEARTBEAT")
     assert hb._signed and hb.get_msgbuf()[2] & mavlink.MAVLINK_IFLAG_SIGNED
     assert ep.autopilot.armed
+
+
+def test_non_finite_command_parameters_are_denied_not_a_crash(start_sitl) -> None:
+    running = start_sitl()
+    conn = running.client()
+    wait_for(conn, "HEARTBEAT")
+    nan, inf = float("nan"), float("inf")
+    for cmd, params in ((mavlink.MAV_CMD_REQUEST_MESSAGE, (nan,)),
+                        (mavlink.MAV_CMD_DO_SET_MODE, (1, nan)),
+                        (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (inf, 1000))):
+        assert command(conn, cmd, *params) == mavlink.MAV_RESULT_DENIED
+    assert running.endpoint.counters.malformed >= 3
+    assert command(conn, ARM, 1) == mavlink.MAV_RESULT_ACCEPTED  # still serving

@@ -52,14 +52,17 @@ def test_subscriber_rejects_unknown_schema_with_the_reason(endpoint):
         assert sub.wait_until(lambda: publisher.matching_status.matching, timeout=5.0)
         publisher.put(encode({**full_sample(), "schema": "v9", "seq": 0, "vehicle": VEHICLE}))
         publisher.put(b"{not json")
-        assert sub.wait_until(lambda: len(sub.rejected) == 2, timeout=5.0)
+        publisher.put(encode({**full_sample(), "schema": "v1", "seq": 0, "vehicle": "other"}))
+        assert sub.wait_until(lambda: len(sub.rejected) == 3, timeout=5.0)
     finally:
         publisher.undeclare()
         sub.close()
         foreign.close()
-    first, second = sub.rejected
+    first, second, third = sub.rejected
     assert "unknown telemetry schema 'v9'" in first and key in first
     assert "payload is not JSON" in second
+    assert "does not match the key" in third  # filed under its key, never under 'other'
+
     assert sub.samples() == []
 
 

@@ -104,7 +104,8 @@ def test_missing_field_is_named():
         decode_sample(data)
 
 
-@pytest.mark.parametrize("payload", [b"\xff\xfe", b"[1, 2]", b"not json", b""])
+@pytest.mark.parametrize("payload", [b"\xff\xfe", b"[1, 2]", b"not json", b"",
+                                     b"[" * 100_000 + b"]" * 100_000])
 def test_non_object_payloads_are_refused(payload):
     with pytest.raises(SchemaError, match="payload"):
         decode_sample(payload)
