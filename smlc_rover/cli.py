@@ -121,6 +121,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.zenoh_config:
         overrides.append(f"telemetry.zenoh_config={json.dumps(args.zenoh_config)}")
     config = load_service_config(args.config, overrides)
+    if args.print_config:
+        print_json(to_mapping(config))
+        return 0
     logging.basicConfig(level=args.log_level.upper(),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     service = ControlService(config)
@@ -201,6 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a config key, e.g. cruise.set_speed=1.5 (repeatable)")
     run.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config for telemetry")
     run.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    run.add_argument("--print-config", action="store_true",
+                     help="print the effective configuration as JSON and exit")
     run.set_defaults(func=cmd_run)
 
     demo = sub.add_parser("demo", help="SITL in lockstep + service + telemetry, nothing to set up")

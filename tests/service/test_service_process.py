@@ -147,3 +147,14 @@ def test_missing_config_file_is_a_clear_error(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config",
                            str(tmp_path / "absent.toml")], capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2 and "absent.toml" in proc.stderr
+
+
+def test_print_config_shows_the_effective_configuration(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config",
+                           write_config(tmp_path, 14999), "--set", "cruise.set_speed=1.25",
+                           "--print-config"], capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    config = json.loads(proc.stdout)
+    assert config["cruise"]["set_speed"] == 1.25
+    assert config["mavlink"]["endpoint"] == "udpin:127.0.0.1:14999"
+    assert config["failsafe"]["state_timeout"] == 0.2 and config["telemetry"]["enabled"] is False
