@@ -50,18 +50,11 @@ class Plant:
     order: int
 
     def __init__(self, initial: State) -> None:
-        self.initial: State = tuple(float(v) for v in initial)
-        self.state: State = self.initial
+        self.state: State = tuple(float(v) for v in initial)
 
     def derivative(self, x: Sequence[float], u: float, d: float) -> State:
         """x' for state x, input u and disturbance d."""
         raise NotImplementedError
-
-    def reset(self, initial: State | None = None) -> None:
-        """Return to the initial state (or a new one)."""
-        if initial is not None:
-            self.initial = tuple(float(v) for v in initial)
-        self.state = self.initial
 
     def advance(
         self, u: float, t: float, dt: float, disturbance: Callable[[float], float], substeps: int

@@ -36,10 +36,6 @@ class PID:
         self.u_max = u_max
         self.integral = 0.0
 
-    def reset(self) -> None:
-        """Clear the integral."""
-        self.integral = 0.0
-
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
         """One control period on (e, e', ...); learn=False leaves the integral alone."""
         e, de = derivatives[0], derivatives[1]
@@ -94,10 +90,6 @@ class SMC:
         self.u_max = u_max
         self.k = config.k0
         self._coefficients = surface_coefficients(config.order, config.lam)
-
-    def reset(self) -> None:
-        """Back to the initial gain."""
-        self.k = self.config.k0
 
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
         """One control period on (e, e', e'', ...); learn=False leaves k alone."""

@@ -171,10 +171,6 @@ class SMLC:
             reach=config.centre_offset_max,
         )
 
-    def reset(self) -> None:
-        """Forget everything learned."""
-        self.state = SMLCState.initial(self.config)
-
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
         """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long.
 

@@ -36,10 +36,6 @@ class NetworkParams:
     f: list[float]
     q: float
 
-    def copy(self) -> NetworkParams:
-        """An independent copy."""
-        return NetworkParams(list(self.centres), list(self.sigmas), list(self.f), self.q)
-
 
 def input_offsets(params: NetworkParams, e: float, de: float) -> list[float]:
     """x - c for every MF, with x = e for input 0's MFs and x = e' for input 1's."""
