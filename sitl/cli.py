@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sitl.clock import LockstepStalled
 from sitl.config import SitlConfig, load_config
 from sitl.faults import NAN_SENSORS
 from sitl.scenarios import SCENARIOS
@@ -21,10 +22,13 @@ if TYPE_CHECKING:
     from sitl.json_backend import JsonBackend
 
 EPILOG = """\
-Lockstep: the endpoint holds the simulation at t=0 until it hears a peer, sends the
-period's messages (the vehicle's LOCAL_POSITION_NED last), and steps one period when
-the period's throttle command (MANUAL_CONTROL or RC_CHANNELS_OVERRIDE from the GCS id)
-arrives or --lockstep-timeout expires. time_boot_ms is simulation time.
+Lockstep: the endpoint holds the simulation at t=0 until it hears the GCS id, sends
+the period's messages (the vehicle's LOCAL_POSITION_NED last), and steps one period
+when the controller acknowledges that position: SYSTEM_TIME from the GCS id with
+time_boot_ms >= the position's (send the throttle first). The wall clock never steps
+the simulation: an unacknowledged batch is re-sent every clock.lockstep_resend s, and a
+controller silent for --lockstep-timeout s after its first acknowledgement ends the run
+with an error (exit 3). time_boot_ms is simulation time.
 
 Parameters (PARAM_SET applies at once): SIM_MASS SIM_DRAG SIM_TAU SIM_UMAX
 SIM_BRAKE_GAIN SIM_SUBSTEPS, disturbance SIM_DIST_OFS/AMP/FREQ/PHASE/STEP_T/STEP,
@@ -83,9 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lead-csv", metavar="PATH", help="lead trajectory from a CSV (t,x[,v,a])")
     p.add_argument("--seed", type=int, help="seed of the sensor noise and link faults")
     p.add_argument("--speedup", type=float, help="run real time times X")
-    p.add_argument("--lockstep", action="store_true", help="step on each throttle command")
+    p.add_argument("--lockstep", action="store_true",
+                   help="step when the controller acknowledges each period (SYSTEM_TIME)")
     p.add_argument("--lockstep-timeout", type=float, metavar="S",
-                   help="step anyway after S wall seconds without a command (0: never; 1)")
+                   help="fail after S wall seconds without an acknowledgement (0: never; 10)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="stop after S simulated seconds (default: run until stopped)")
     p.add_argument("--signing-key", metavar="PATH",
@@ -180,6 +185,9 @@ def run(argv: list[str]) -> int:
             server.run()
         except KeyboardInterrupt:
             pass
+        except LockstepStalled as exc:
+            print(f"smlc-sitl: error: {exc}", file=sys.stderr)
+            return 3
     return 0
 
 

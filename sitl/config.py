@@ -145,18 +145,22 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class ClockConfig:
-    """Control period [s], real-time speed-up, lockstep and its wall timeout [s], duration [s]."""
+    """Control period [s], real-time speed-up, lockstep, its dead-peer timeout and re-send
+    interval [wall s], duration [s] (see sitl.clock for the lockstep protocol)."""
 
     dt: float = 0.01
     speedup: float = 1.0
     lockstep: bool = False
-    lockstep_timeout: float = 1.0
+    lockstep_timeout: float = 10.0
+    lockstep_resend: float = 0.5
     duration: float = 0.0
 
     def __post_init__(self) -> None:
         require(0 < self.dt <= 1.0, "dt", "must be in (0, 1] s")
         require(self.speedup > 0 and math.isfinite(self.speedup), "speedup", "must be > 0")
-        require(self.lockstep_timeout >= 0, "lockstep_timeout", "must be >= 0 s (0: wait forever)")
+        require(0 <= self.lockstep_timeout < math.inf, "lockstep_timeout",
+                "must be >= 0 s (0: wait forever)")
+        require(0 < self.lockstep_resend < math.inf, "lockstep_resend", "must be > 0 s")
         require(self.duration >= 0, "duration", "must be >= 0 s (0: run until stopped)")
 
 

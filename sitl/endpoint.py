@@ -2,8 +2,9 @@
 
 Each control period: emit the messages due (lead first, then the vehicle, whose
 LOCAL_POSITION_NED ends the batch), handle input until the period ends (wall time,
-or in lockstep the period's throttle command or the timeout), then step the world
-with the autopilot's output. Single-threaded: `run` owns everything but `stop`.
+or in lockstep the controller's acknowledgement of that position: sitl.clock), then
+step the world with the autopilot's output. Single-threaded: `run` owns everything
+but `stop`.
 
 Lead only (`lead_only=True`), the endpoint is the lead's MAVLink system alone, on the
 `ardupilot.lead_links`: the ArduPilot JSON backend steps the world and calls
@@ -124,7 +125,9 @@ class Endpoint:
             raise ConfigError(f"{links_key}: cannot open {url}: {exc}") from exc
         self.epoch_us = round(time.time() * 1e6)
         self._inbox: deque[tuple[Link, Message]] = deque()
-        self._commanded = False
+        self._acknowledged = False
+        self.controller_link: Link | None = None
+        """The link a lockstep controller acknowledges on (latched on its first SYSTEM_TIME)."""
         self._stop = threading.Event()
         self._reported = (0, -math.inf)
         self._statustext_id = 0
@@ -144,12 +147,18 @@ class Endpoint:
 
     # -- output ---------------------------------------------------------------------------
 
-    def send(self, system: EmulatedSystem, msg: Message, link: Link | None = None) -> None:
-        """Queue `msg` from `system` on one link (or all), through the link faults."""
+    def send(
+        self, system: EmulatedSystem, msg: Message, link: Link | None = None,
+        marker: int | None = None,
+    ) -> None:
+        """Queue `msg` from `system` on one link (or all), through the link faults.
+
+        `marker`: the lockstep acknowledgement this frame asks for, once written.
+        """
         t = self.t
         for target in (link,) if link is not None else self.links:
             if self.link_faults.passes(t):
-                target.queue(system.sysid, msg, t + self.link_faults.latency)
+                target.queue(system.sysid, msg, t + self.link_faults.latency, marker)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
         """Send STATUSTEXT from the vehicle, in MAVLink 2 chunks when longer than 50 chars.
@@ -175,15 +184,30 @@ class Endpoint:
             link.flush(self.t)
 
     def emit_period(self) -> None:
-        """Send the messages due this period; withhold sensed lead data during a dropout."""
+        """Send the messages due this period; withhold sensed lead data during a dropout.
+
+        The vehicle's LOCAL_POSITION_NED is marked with its time_boot_ms: in lockstep the
+        period waits for the controller to acknowledge it (if it was delivered).
+        """
+        for link in self.links:
+            link.new_period()
         view = self.view()
         visible = view.sample.lead_visible
         for system in self.systems:
             for name in system.streams.due(self.t):
                 if visible or name not in system.sensed:
-                    self.send(system, system.builders[name](view))
+                    msg = system.builders[name](view)
+                    ends_batch = system is self.vehicle and name == "LOCAL_POSITION_NED"
+                    self.send(system, msg, marker=msg.time_boot_ms if ends_batch else None)
         self._report_counters()
         self.flush()
+
+    def awaited_ms(self) -> int | None:
+        """The position this period must see acknowledged: the newest delivered to the
+        controller's link (before it is known, to any link); None if none was delivered."""
+        links = [self.controller_link] if self.controller_link is not None else self.links
+        delivered = [link.delivered_ms for link in links if link.delivered_ms is not None]
+        return max(delivered) if delivered else None
 
     def _report_counters(self) -> None:
         """A STATUSTEXT with the counters of ignored input, at most once a simulated second."""
@@ -201,15 +225,21 @@ class Endpoint:
 
     # -- input ----------------------------------------------------------------------------
 
-    def command_arrived(self) -> None:
-        """A throttle command from the GCS arrived: in lockstep it ends the period."""
-        self._commanded = self.clock.lockstep
+    def acknowledge(self, link: Link, time_boot_ms: int) -> None:
+        """The GCS's SYSTEM_TIME: in lockstep, the controller is done up to `time_boot_ms`."""
+        if not self.clock.lockstep:
+            return
+        if self.controller_link is None:
+            self.controller_link = link
+            self.clock.peer = f"system {self.handlers.policy.gcs_sysid} on {link.url}"
+        self.clock.acknowledge(time_boot_ms)
+        self._acknowledged = True
 
     def poll(self, timeout: float) -> None:
         """Read what has arrived (waiting up to `timeout` s) and handle it.
 
-        In lockstep, handling stops at the period's throttle command; later input waits
-        in the inbox for the next period.
+        In lockstep, handling stops at an acknowledgement; later input waits in the inbox
+        for the next period, so each period sees exactly the input sent before its end.
         """
         if not self._inbox:
             by_fd = {link.fileno(): link for link in self.links if link.fileno() is not None}
@@ -217,7 +247,7 @@ class Endpoint:
             for fd in ready:
                 link = by_fd[fd]
                 self._inbox.extend((link, msg) for msg in link.read())
-        while self._inbox and not self._commanded:
+        while self._inbox and not self._acknowledged:
             link, msg = self._inbox.popleft()
             if self.link_faults.passes(self.t):
                 self.handlers.handle(link, msg)
@@ -240,7 +270,7 @@ class Endpoint:
         """Advance the world one period with the autopilot's output."""
         throttle, braking = self.autopilot.output(self.t)
         self.world.step(throttle, braking)
-        self._commanded = False
+        self._acknowledged = False
         self._drain_events()
 
     def _finished(self) -> bool:
@@ -248,20 +278,32 @@ class Endpoint:
         return duration > 0 and self.t >= duration - 1e-9
 
     def run(self) -> None:
-        """Run until `stop` or the configured duration (lockstep: from the first peer heard)."""
+        """Run until `stop` or the configured duration (lockstep: from when the GCS is heard).
+
+        Raises LockstepStalled when a lockstep controller stops acknowledging.
+        """
         clock = self.clock
         if clock.lockstep:
-            while not self._stop.is_set() and not any(link.heard for link in self.links):
+            while not self._stop.is_set() and not self.handlers.gcs_heard:
                 self.poll(POLL_MAX)
         clock.start()
         while not self._stop.is_set():
             self.emit_period()
             if self._finished():
                 break
-            clock.begin_period()
-            while not self._stop.is_set() and not clock.period_over(self._commanded):
+            clock.begin_period(self.awaited_ms())
+            self._acknowledged = False
+            while not self._stop.is_set() and not clock.period_over():
+                if clock.resend_due():
+                    self._resend()
                 self.poll(min(POLL_MAX, clock.remaining()))
+                self._acknowledged = False
             self.step()
+
+    def _resend(self) -> None:
+        """Send the unacknowledged period's batch again, to the controller (or every link)."""
+        for link in [self.controller_link] if self.controller_link else self.links:
+            link.resend()
 
     def stop(self) -> None:
         """Ask `run` to return (safe from another thread)."""

@@ -4,7 +4,8 @@ Screening, in order: parser rejects and unknown ids are counted by cause; with
 SYSID_ENFORCE, anything not from SYSID_MYGCS is counted `foreign`; a message for
 another system is counted `not_for_us`. Throttle (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE)
 is taken only from SYSID_MYGCS whatever SYSID_ENFORCE says, as ArduPilot does.
-Broadcast (target 0) messages are answered by the vehicle only.
+Broadcast (target 0) messages are answered by the vehicle only. SYSTEM_TIME from
+SYSID_MYGCS is the lockstep acknowledgement (sitl.clock).
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ class Handlers:
     def __init__(self, ep: Endpoint, policy: InputPolicy) -> None:
         self.ep = ep
         self.policy = policy
+        self.gcs_heard = False
+        """Whether a valid message from SYSID_MYGCS has arrived (lockstep starts on it)."""
         self._table: dict[str, Handler] = {
             "PARAM_REQUEST_LIST": self._param_list,
             "PARAM_REQUEST_READ": self._param_read,
@@ -71,6 +74,7 @@ class Handlers:
             "MANUAL_CONTROL": self._manual_control,
             "RC_CHANNELS_OVERRIDE": self._rc_override,
             "FILE_TRANSFER_PROTOCOL": self._ftp,
+            "SYSTEM_TIME": self._system_time,
         }
 
     def _count(self, cause: str) -> None:
@@ -94,7 +98,9 @@ class Handlers:
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
             self._count(classify_bad(msg))
             return
-        if self.policy.sysid_enforce and msg.get_srcSystem() != self.policy.gcs_sysid:
+        from_gcs = msg.get_srcSystem() == self.policy.gcs_sysid
+        self.gcs_heard = self.gcs_heard or from_gcs
+        if self.policy.sysid_enforce and not from_gcs:
             self._count("foreign")
             return
         system = self._addressee(msg)
@@ -219,10 +225,14 @@ class Handlers:
         return True
 
     def _throttle(self, throttle: float | None) -> None:
-        """Offer a throttle override; every one from the GCS ends a lockstep period."""
+        """Offer a throttle override to the autopilot."""
         if not self.ep.autopilot.throttle_input(throttle, self.ep.t):
             self._count("refused")
-        self.ep.command_arrived()
+
+    def _system_time(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
+        """SYSTEM_TIME from the GCS id: the lockstep controller's clock reached time_boot_ms."""
+        if msg.get_srcSystem() == self.policy.gcs_sysid:
+            self.ep.acknowledge(link, msg.time_boot_ms)
 
     def _manual_control(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         """MANUAL_CONTROL.z is the throttle; `target` must be the vehicle; INT16_MAX releases."""

@@ -53,7 +53,10 @@ class Link:
         self.datagram = isinstance(self.conn, mavutil.mavudp)
         self.encoders = {s: mavlink.MAVLink(self.conn, s, c) for s, c in systems}
         self.heard = False
-        self._pending: list[tuple[float, bytes]] = []
+        self.delivered_ms: int | None = None
+        """The newest lockstep marker (an ego position's time_boot_ms) written this period."""
+        self._pending: list[tuple[float, bytes, int | None]] = []
+        self._written: list[bytes] = []
         if key is not None:
             self._setup_signing(key, link_id)
 
@@ -112,21 +115,38 @@ class Link:
             self.conn.port = None
             self.conn.fd = listen.fileno()
 
-    def queue(self, sysid: int, msg: mavlink.MAVLink_message, release: float) -> None:
-        """Encode `msg` as system `sysid` now; write it at simulation time `release`."""
+    def queue(
+        self, sysid: int, msg: mavlink.MAVLink_message, release: float, marker: int | None = None
+    ) -> None:
+        """Encode `msg` as system `sysid` now; write it at simulation time `release`.
+
+        `marker` tags the frame that a lockstep controller must acknowledge once written.
+        """
         encoder = self.encoders[sysid]
         frame = msg.pack(encoder)
         encoder.seq = (encoder.seq + 1) % 256
-        self._pending.append((release, frame))
+        self._pending.append((release, frame, marker))
+
+    def new_period(self) -> None:
+        """Forget what the last period wrote (its marker and frames)."""
+        self.delivered_ms = None
+        self._written.clear()
+
+    def resend(self) -> None:
+        """Write this period's frames again (for a lockstep controller that missed them)."""
+        for data in self._written:
+            self._send(data)
 
     def flush(self, now: float) -> None:
         """Write every queued frame released by `now`, several frames per write."""
         if not self._pending:
             return
-        due = [f for r, f in self._pending if r <= now + 1e-9]
-        self._pending = [(r, f) for r, f in self._pending if r > now + 1e-9]
+        due = [(f, m) for r, f, m in self._pending if r <= now + 1e-9]
+        self._pending = [p for p in self._pending if p[0] > now + 1e-9]
         chunk = bytearray()
-        for frame in due:
+        for frame, marker in due:
+            if marker is not None:
+                self.delivered_ms = max(marker, self.delivered_ms or 0)
             if len(chunk) + len(frame) > MAX_DATAGRAM:
                 self._write(bytes(chunk))
                 chunk = bytearray()
@@ -135,6 +155,10 @@ class Link:
             self._write(bytes(chunk))
 
     def _write(self, data: bytes) -> None:
+        self._written.append(data)
+        self._send(data)
+
+    def _send(self, data: bytes) -> None:
         try:
             self.conn.write(data)
         except OSError:

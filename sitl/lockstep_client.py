@@ -1,9 +1,10 @@
-"""A minimal lockstep client: one period's state in, one MANUAL_CONTROL out.
+"""A minimal lockstep client: one period's state in, one MANUAL_CONTROL and its acknowledgement out.
 
-The protocol (README, "Lockstep"): the endpoint sends a period's batch,
-ending with the vehicle's LOCAL_POSITION_NED; the client answers with exactly one
-throttle command; the endpoint then steps and sends the next batch. Used by the
-benchmark and the tests, and a template for controllers in other processes.
+The protocol (sitl.clock; docs/sitl.md, "Lockstep"): the endpoint sends a period's
+batch, ending with the vehicle's LOCAL_POSITION_NED; the client answers with its
+throttle command, then SYSTEM_TIME carrying that position's time_boot_ms; the endpoint
+then steps and sends the next batch. Used by the benchmark and the tests, and a
+template for controllers in other processes.
 """
 
 from __future__ import annotations
@@ -120,6 +121,10 @@ class LockstepClient:
         z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
         self.conn.mav.manual_control_send(self.vehicle, 0, 0, z, 0, 0)
 
+    def acknowledge(self) -> None:
+        """End the period: SYSTEM_TIME with the time_boot_ms of the position just answered."""
+        self.conn.mav.system_time_send(0, self._answered_ms)
+
     def run(self, controller: Callable[[PeriodState], float], duration: float) -> list[PeriodState]:
         """Answer every period with controller(state) until `duration` s; return the states."""
         states = []
@@ -129,6 +134,7 @@ class LockstepClient:
             if state.t >= duration - 1e-9:
                 return states
             self.send_throttle(controller(state))
+            self.acknowledge()
 
     def close(self) -> None:
         """Close the connection."""

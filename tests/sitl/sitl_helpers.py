@@ -27,6 +27,8 @@ class Running:
 
     endpoint: Endpoint
     thread: threading.Thread
+    errors: list[BaseException]
+    """What `run` raised, if it did."""
 
     @property
     def port(self) -> int:
@@ -49,9 +51,17 @@ def start_sitl() -> Iterator[Callable[..., Running]]:
     def start(*overrides: str) -> Running:
         config = load_config(None, ['link.mavlink=["udpin:127.0.0.1:0"]', *overrides])
         endpoint = Endpoint(config)
-        thread = threading.Thread(target=endpoint.run, daemon=True)
+        errors: list[BaseException] = []
+
+        def run() -> None:
+            try:
+                endpoint.run()
+            except Exception as exc:  # kept for the test to assert on
+                errors.append(exc)
+
+        thread = threading.Thread(target=run, daemon=True)
         thread.start()
-        started.append(Running(endpoint, thread))
+        started.append(Running(endpoint, thread, errors))
         return started[-1]
 
     yield start

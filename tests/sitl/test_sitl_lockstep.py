@@ -1,13 +1,13 @@
-"""Lockstep: one period per throttle command, deterministic per seed, timeout, sensor faults."""
+"""Lockstep: one period per acknowledgement, deterministic per seed, a dead peer, sensor faults."""
 
 from __future__ import annotations
 
 import math
-import time
 
-from sitl_helpers import wait_for
+from sitl_helpers import until, wait_for
 
 from sitl.bench import pd_throttle
+from sitl.clock import LockstepStalled
 from sitl.lockstep_client import LockstepClient
 
 
@@ -34,20 +34,47 @@ def test_same_seed_same_states_period_by_period(start_sitl) -> None:
     assert first[-1].t == 2.0 and first[-1].ego[0] > 1.0  # it drove
 
 
-def test_lockstep_holds_at_zero_until_a_peer_is_heard(start_sitl) -> None:
-    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.02")
-    time.sleep(0.3)
-    assert running.endpoint.t == 0.0
-    conn = running.client()
-    first = wait_for(conn, "LOCAL_POSITION_NED")
-    assert first.time_boot_ms == 0
+def test_lockstep_holds_at_zero_until_the_gcs_is_heard(start_sitl) -> None:
+    running = start_sitl("clock.lockstep=true")
+    stranger = running.client(sysid=77)  # not SYSID_MYGCS: does not start the clock
+    try:
+        assert until(lambda: running.endpoint.counters.foreign >= 1)
+        assert running.endpoint.t == 0.0
+        conn = running.client()
+        first = wait_for(conn, "LOCAL_POSITION_NED")
+        assert first.time_boot_ms == 0
+    finally:
+        stranger.close()
 
 
-def test_lockstep_timeout_steps_without_commands(start_sitl) -> None:
-    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.02")
+def test_only_the_acknowledgement_ends_a_period(start_sitl) -> None:
+    """Throttle commands and the wall clock never step the world: the batch is re-sent."""
+    running = start_sitl("clock.lockstep=true", "clock.lockstep_resend=0.05")
     conn = running.client()
-    stamps = [wait_for(conn, "LOCAL_POSITION_NED").time_boot_ms for _ in range(5)]
-    assert stamps == [0, 10, 20, 30, 40]
+    stamps = [wait_for(conn, "LOCAL_POSITION_NED").time_boot_ms for _ in range(4)]
+    assert stamps == [0, 0, 0, 0]  # re-sent, never advanced
+    conn.mav.manual_control_send(1, 0, 0, 300, 0, 0)  # a throttle command is not an ack
+    assert wait_for(conn, "LOCAL_POSITION_NED").time_boot_ms == 0
+    conn.mav.system_time_send(0, 0)
+    assert wait_for(conn, "LOCAL_POSITION_NED", where=lambda m: m.time_boot_ms > 0).time_boot_ms == 10
+    assert running.endpoint.t == 0.01
+    conn.mav.system_time_send(0, 0)  # a stale acknowledgement does not end t = 0.01
+    assert wait_for(conn, "LOCAL_POSITION_NED").time_boot_ms == 10
+    assert running.endpoint.t == 0.01
+
+
+def test_a_silent_controller_ends_the_run_with_an_error_naming_it(start_sitl) -> None:
+    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.3",
+                         "clock.lockstep_resend=0.05")
+    conn = running.client()
+    wait_for(conn, "LOCAL_POSITION_NED")
+    conn.mav.system_time_send(0, 0)  # alive once, then silent
+    running.thread.join(10)
+    assert not running.thread.is_alive()
+    assert running.endpoint.t == 0.01
+    [error] = running.errors
+    assert isinstance(error, LockstepStalled)
+    assert "system 255 on udpin:127.0.0.1:0" in str(error) and "t=0.010 s" in str(error)
 
 
 def test_lead_dropout_and_nan_sensor_in_lockstep(start_sitl) -> None:
