@@ -13,12 +13,16 @@ from smlc_rover.settings import to_mapping
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
-def test_rover_toml_is_the_built_in_defaults_but_the_checkpoint_path():
+def test_rover_toml_is_the_built_in_defaults():
     shipped = to_mapping(load_service_config(CONFIG / "rover.toml", []))
-    defaults = to_mapping(ServiceConfig())
-    assert shipped["checkpoint"].pop("path") == "/var/lib/smlc-rover/learned.json"
-    defaults["checkpoint"].pop("path")
-    assert shipped == defaults
+    assert shipped == to_mapping(ServiceConfig())
+    assert shipped["checkpoint"]["path"] is None  # works outside systemd: nothing to write
+
+
+def test_the_unit_checkpoints_in_its_state_directory():
+    unit = (CONFIG / "smlc-rover.service").read_text()
+    assert "StateDirectory=smlc-rover" in unit
+    assert "--set checkpoint.path=%S/smlc-rover/learned.json" in unit
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="needs systemd-analyze")
