@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from smlc_rover.mavlink.pinning import parse_address
 from smlc_rover.settings import ConfigError, require
 
 ThrottleOutput = Literal["manual_control", "rc_override"]
@@ -90,6 +91,13 @@ class MavlinkSettings:
     unset, positions and velocities are projected on the vehicle's ATTITUDE yaw.
     origin_lat_deg/origin_lon_deg place global lead positions in the vehicle's local frame;
     unset, the vehicle's GPS_GLOBAL_ORIGIN (its EKF origin) is used.
+
+    On UDP the link talks to one autopilot address: autopilot_address (HOST:PORT) if set,
+    else the first sender of a valid heartbeat from vehicle_system/vehicle_component; the
+    lead's data come through it or from lead_address (else the first sender of the lead
+    system once the autopilot is known). Everything else is dropped and counted. A proven
+    (not configured) peer silent for peer_release_timeout s is released so that a
+    restarted one is found again (0: never; 1..3600 s otherwise).
     """
 
     endpoint: str = "udpin:127.0.0.1:14551"
@@ -115,6 +123,9 @@ class MavlinkSettings:
     max_position: float = 1.0e5
     command_timeout: float = 0.5
     command_retries: int = 5
+    autopilot_address: str | None = None
+    lead_address: str | None = None
+    peer_release_timeout: float = 10.0
 
     def __post_init__(self) -> None:
         try:
@@ -150,6 +161,16 @@ class MavlinkSettings:
             value = getattr(self, key)
             require(math.isfinite(value) and value > 0, key, f"must be finite and > 0, got {value}")
         require(self.command_retries >= 0, "command_retries", "must be >= 0")
+        for key in ("autopilot_address", "lead_address"):
+            text = getattr(self, key)
+            if text is not None:
+                try:
+                    parse_address(text)
+                except ValueError as exc:
+                    raise ConfigError(f"{key}: {exc}") from None
+        require(self.peer_release_timeout == 0 or 1.0 <= self.peer_release_timeout <= 3600.0,
+                "peer_release_timeout", f"must be 0 (never) or in 1..3600 s, got "
+                f"{self.peer_release_timeout}")
 
     @property
     def parsed_endpoint(self) -> Endpoint:

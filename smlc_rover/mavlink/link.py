@@ -38,6 +38,8 @@ from smlc_rover.mavlink.config import MavlinkSettings
 from smlc_rover.mavlink.connection import open_connection
 from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
 from smlc_rover.mavlink.messages import Decoder, Invalid, Sample, VehicleStatus
+from smlc_rover.mavlink.pinning import PeerPins, resolve_address
+from smlc_rover.mavlink.udp import Address, PinnedUdp
 
 mavlink = mavutil.mavlink
 log = logging.getLogger(__name__)
@@ -64,6 +66,10 @@ class LinkCounters:
     nonfinite_throttle: int
     receive_errors: int
     send_errors: int
+    strangers: int
+    unsent: int
+    peers_pinned: int
+    peers_released: int
 
     @property
     def foreign_total(self) -> int:
@@ -89,6 +95,9 @@ class VehicleLink:
         self._foreign: Counter[int] = Counter()
         self._errors: Counter[str] = Counter()
         self._backlog: list[Event] = []  # results produced outside poll, returned by it
+        self._pins = _pins(settings, connection)
+        self.throttle_sent_at: float | None = None
+        """When (link clock) the last throttle command left (None: never)."""
 
     @classmethod
     def open(cls, settings: MavlinkSettings,
@@ -118,7 +127,21 @@ class VehicleLink:
             unknown_messages=e["unknown"], invalid_samples=e["invalid"],
             stray_acks=e["stray_ack"], nonfinite_throttle=e["nonfinite_throttle"],
             receive_errors=e["receive"], send_errors=e["send"],
+            strangers=e["stranger"] + getattr(self._conn, "strangers_dropped", 0),
+            unsent=getattr(self._conn, "unsent", 0),
+            peers_pinned=self._pins.pinned if self._pins else 0,
+            peers_released=self._pins.released if self._pins else 0,
         )
+
+    @property
+    def peer(self) -> Address | None:
+        """The autopilot's address this UDP link sends to (None: not proven yet, or not UDP)."""
+        return self._pins.addresses["vehicle"] if self._pins else None
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """The (host, port) a UDP link is bound to (the OS's choice for port 0); else None."""
+        return getattr(self._conn, "local_address", None)
 
     @property
     def pending_intervals(self) -> int:
@@ -127,21 +150,32 @@ class VehicleLink:
 
     # ---- sending ---------------------------------------------------------------------
 
-    def _send(self, msg: Any) -> None:
-        """Send one message; transport errors are counted, never raised."""
+    def _send(self, msg: Any) -> bool:
+        """Send one message; transport errors are counted, never raised. True if it left."""
+        unsent = getattr(self._conn, "unsent", 0)
         try:
             self._conn.mav.send(msg)
         except OSError as exc:
             self._errors["send"] += 1
             log.warning("MAVLink send of %s failed: %s", msg.get_type(), exc)
-            return
+            return False
+        if getattr(self._conn, "unsent", 0) != unsent:
+            return False  # no autopilot proven yet: nowhere to send it
         self._sent[msg.get_type()] += 1
+        return True
 
     def send_heartbeat(self, system_status: int = mavlink.MAV_STATE_ACTIVE) -> None:
         """Announce this onboard controller (type 18, autopilot 8); send at 1 Hz."""
         self._send(self._conn.mav.heartbeat_encode(
             mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
             system_status))
+
+    def send_lockstep_ack(self, time_boot_ms: int) -> None:
+        """Tell a lockstep SITL this step is done: SYSTEM_TIME at the vehicle time it acted on.
+
+        time_unix_usec 0 (unknown) so that no autopilot takes it as a clock to set.
+        """
+        self._send(self._conn.mav.system_time_encode(0, time_boot_ms))
 
     def send_throttle(self, throttle: float) -> None:
         """Command throttle in [-1, 1] (clipped; NaN/inf sends 0 and is counted)."""
@@ -173,7 +207,8 @@ class VehicleLink:
             msg = self._conn.mav.rc_channels_override_encode(
                 s.vehicle_system, s.vehicle_component,
                 *rc_override_channels(s.rc_throttle_channel, pwm))
-        self._send(msg)
+        if self._send(msg) and throttle is not None:
+            self.throttle_sent_at = self._clock()
 
     def request_intervals(self, rates: Mapping[int, float]) -> None:
         """Ask for message rates {message id: Hz}; sent and resent by `poll` until acked.
@@ -202,7 +237,14 @@ class VehicleLink:
     def poll(self, max_messages: int = 1000) -> list[Event]:
         """Decode everything that has arrived (up to max_messages) and resend due requests."""
         events, self._backlog = self._backlog, []
-        for msg in self._receive(max_messages):
+        if self._pins is not None:
+            for name in self._pins.expire(self._clock()):
+                log.warning("MAVLink %s peer silent for %g s: released, waiting for it to prove "
+                            "itself again", name, self._pins.release_after)
+        for msg, sender in self._receive(max_messages):
+            if not self._admit(msg, sender):
+                self._errors["stranger"] += 1
+                continue
             event = self._handle(msg)
             if event is not None:
                 events.append(event)
@@ -230,10 +272,46 @@ class VehicleLink:
                 return status
             self.wait_readable(min(0.05, deadline - now))
 
-    def _receive(self, limit: int) -> list[Any]:
-        """Parsed messages from what the transport has ready: at most `limit` reads (a flood
-        of junk cannot hold the loop) and stopping once about `limit` messages are in."""
-        messages: list[Any] = []
+    def _admit(self, msg: Any, sender: Address | None) -> bool:
+        """Whether a message comes from where its system may speak; pins a peer on its proof.
+
+        From the autopilot's address: anything (the lead routed by it too). From the lead's
+        own address: only the lead system. From a stranger: the vehicle autopilot's heartbeat
+        pins the autopilot; once it is pinned, the lead system pins the lead's address.
+        """
+        pins = self._pins
+        if pins is None or sender is None or msg.get_type() in ("BAD_DATA",):
+            return True
+        s, now, system = self._s, self._clock(), msg.get_srcSystem()
+        name = pins.name_of(sender)
+        if name == "vehicle":
+            pins.heard("vehicle", now)
+            if system == s.lead_system and pins.unpinned("lead"):
+                pins.pin("lead", sender, now)  # routed by the autopilot: no one else may claim it
+            elif system == s.lead_system and pins.addresses["lead"] == sender:
+                pins.heard("lead", now)
+            return True
+        if name == "lead":
+            pins.heard("lead", now)
+            return system == s.lead_system
+        if pins.unpinned("vehicle"):
+            if msg.get_type() == "HEARTBEAT" and (system, msg.get_srcComponent()) == (
+                    s.vehicle_system, s.vehicle_component):
+                pins.pin("vehicle", sender, now)
+                log.info("MAVLink autopilot %d proved itself at %s:%d", system, *sender)
+                return True
+            return False
+        if "lead" in pins.addresses and pins.unpinned("lead") and system == s.lead_system:
+            pins.pin("lead", sender, now)
+            log.info("MAVLink lead %d heard at %s:%d", system, *sender)
+            return True
+        return False
+
+    def _receive(self, limit: int) -> list[tuple[Any, Address | None]]:
+        """Parsed messages and their senders from what the transport has ready: at most
+        `limit` reads (a flood of junk cannot hold the loop) and stopping once about `limit`
+        messages are in."""
+        messages: list[tuple[Any, Address | None]] = []
         for _ in range(limit):
             if len(messages) >= limit:
                 break
@@ -245,7 +323,8 @@ class VehicleLink:
                 break
             if not data:
                 break
-            messages.extend(self._parse(data))
+            sender = getattr(self._conn, "last_sender", None)
+            messages.extend((msg, sender) for msg in self._parse(data))
         return messages
 
     def _parse(self, data: bytes) -> list[Any]:
@@ -302,6 +381,16 @@ class VehicleLink:
         if result is None and msg.result != mavlink.MAV_RESULT_IN_PROGRESS:
             self._errors["stray_ack"] += 1
         return result
+
+
+def _pins(settings: MavlinkSettings, connection: Any) -> PeerPins | None:
+    """The autopilot's (and the lead's) address on a PinnedUdp link; None on other transports."""
+    if not isinstance(connection, PinnedUdp):
+        return None
+    fixed: dict[str, Address | None] = {"vehicle": resolve_address(settings.autopilot_address)}
+    if settings.lead_system is not None:
+        fixed["lead"] = resolve_address(settings.lead_address)
+    return PeerPins(connection, "vehicle", fixed, settings.peer_release_timeout)
 
 
 def _reset_parser(mav: Any) -> None:

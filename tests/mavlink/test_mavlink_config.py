@@ -68,17 +68,24 @@ def test_settings_errors_name_the_key(table: dict[str, object], message: str) ->
     assert message in str(error.value)
 
 
-def test_signing_key_file_must_exist_and_hold_32_bytes(tmp_path: Path) -> None:
+def test_signing_key_file_must_exist_and_hold_32_bytes_or_64_hex_digits(tmp_path: Path) -> None:
     missing = tmp_path / "missing.key"
     with pytest.raises(LinkError, match=r"signing_key_file '.*missing\.key': cannot read it"):
         load_signing_key(str(missing))
     short = tmp_path / "short.key"
     short.write_bytes(b"x" * 31)
-    with pytest.raises(LinkError, match=r"short\.key'.*32 raw bytes, this file has 31"):
+    with pytest.raises(LinkError, match=r"short\.key'.*32 raw bytes or 64 hex digits, this file "
+                                        "has 31 bytes"):
         load_signing_key(str(short))
     good = tmp_path / "good.key"
     good.write_bytes(bytes(range(32)))
     assert load_signing_key(str(good)) == bytes(range(32))
+    hexed = tmp_path / "hex.key"
+    hexed.write_text(bytes(range(32)).hex() + "\n")
+    assert load_signing_key(str(hexed)) == bytes(range(32))
+    hexed.write_text("zz" * 32)
+    with pytest.raises(LinkError, match="64 hex digits"):
+        load_signing_key(str(hexed))
 
 
 def test_missing_key_file_fails_the_open(tmp_path: Path) -> None:

@@ -230,10 +230,12 @@ def test_hostile_traffic_is_dropped_and_counted(connected: Connected,
     unknown = bytes([0xFD, 3, 0, 0, 0, VEHICLE, 1]) + unknown_id + b"abc\0\0"
     vehicle.raw(unknown)
     vehicle.raw(bytes(m.attitude_encode(1, 0, 0, 0.5, 0, 0, 0).pack(m, force_mavlink1=True)))
+    foreign = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
     for _ in range(3):
         intruder.send(intruder.mav.manual_control_encode(VEHICLE, 0, 0, 1000, 0, 0))
         intruder.send(intruder.mav.command_long_encode(VEHICLE, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0))
         rover_heartbeat(intruder)
+        vehicle.raw(bytes(foreign.manual_control_encode(VEHICLE, 0, 0, 1000, 0, 0).pack(foreign)))
     vehicle.send(m.attitude_encode(100, 0, 0, 0.0, 0, 0, 0))  # the link still works after it
     vehicle.send(m.local_position_ned_encode(110, 4.0, 0, 0, 1.0, 0, 0))
     events = poll_until(link, lambda e: bool(of_type(e, EgoSample)))
@@ -241,7 +243,8 @@ def test_hostile_traffic_is_dropped_and_counted(connected: Connected,
     assert sample.measurement.position == pytest.approx(4.0)
     assert not of_type(events, VehicleStatus)  # no intruder heartbeat got through
     counters = link.counters
-    assert counters.foreign == {7: 9}
+    assert counters.foreign == {7: 3}  # another system id on the autopilot's own address
+    assert counters.strangers == 9  # the intruder's own address: dropped, whatever it says
     assert counters.unknown_messages >= 1 and counters.mavlink1_dropped == 1
     assert counters.bad_data >= 22  # 20 random datagrams, the truncated frame, the bad CRC
     assert counters.received["ATTITUDE"] == 1

@@ -57,7 +57,8 @@ def test_unsigned_link_accepts_signed_and_unsigned(
     signed = make_peer(port, VEHICLE)
     signed.conn.setup_signing(KEY, sign_outgoing=True)
     heartbeat(signed)
-    heartbeat(make_peer(port, VEHICLE))
+    signed.conn.mav.signing.sign_outgoing = False
+    heartbeat(signed)
     events = poll_until(link, lambda e: len(e) >= 2)
     assert len([e for e in events if isinstance(e, VehicleStatus)]) == 2
     assert link.counters.signing_rejected == 0

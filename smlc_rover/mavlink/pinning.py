@@ -1,0 +1,96 @@
+"""Which addresses a PinnedUdp link talks to: named peers, fixed or pinned on proof, released on silence.
+
+Each peer (the service's "vehicle" and "lead", the SITL's "gcs") is either fixed by
+configuration or pinned to the first sender that proves itself (the caller decides
+what proof is); while any peer is unpinned, strangers' datagrams are still read (one
+of them may be the peer), afterwards they are dropped unread. A pinned peer silent for
+`release_after` seconds is released, so a restarted peer on a new port is found again
+(0: never released). Frames go to the `destination` peer only.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+from collections.abc import Mapping
+
+from smlc_rover.mavlink.udp import Address, PinnedUdp
+
+
+class PeerPins:
+    """The named peers of one PinnedUdp, kept in step with its destination and admitted set."""
+
+    def __init__(self, conn: PinnedUdp, destination: str, fixed: Mapping[str, Address | None],
+                 release_after: float) -> None:
+        """fixed: every peer's name and configured address (None: pinned on proof)."""
+        self.conn = conn
+        self.destination = destination
+        self.fixed = {name: addr for name, addr in fixed.items() if addr is not None}
+        self.release_after = release_after
+        self.addresses: dict[str, Address | None] = dict(fixed)
+        self.heard_at: dict[str, float] = {name: -math.inf for name in fixed}
+        self.pinned = 0
+        self.released = 0
+        if conn.destination is not None:  # udpout: the configured destination is the peer
+            self.fixed.setdefault(destination, conn.destination)
+            self.addresses[destination] = self.fixed[destination]
+        self._apply()
+
+    def name_of(self, sender: Address) -> str | None:
+        """The peer `sender` is, if any."""
+        return next((n for n, a in self.addresses.items() if a == sender), None)
+
+    def pin(self, name: str, sender: Address, now: float) -> None:
+        """Pin peer `name` to `sender` (if it is still unpinned)."""
+        if self.addresses[name] is None:
+            self.addresses[name] = sender
+            self.pinned += 1
+            self.heard(name, now)
+            self._apply()
+
+    def heard(self, name: str, now: float) -> None:
+        """Peer `name` sent something valid at `now`."""
+        self.heard_at[name] = now
+
+    def unpinned(self, name: str) -> bool:
+        """Whether peer `name` is still waiting for its proof."""
+        return self.addresses[name] is None
+
+    def expire(self, now: float) -> list[str]:
+        """Release the peers silent for release_after seconds (never the fixed ones)."""
+        if self.release_after <= 0:
+            return []
+        gone = [n for n, a in self.addresses.items() if a is not None and n not in self.fixed
+                and now - self.heard_at[n] > self.release_after]
+        for name in gone:
+            self.addresses[name] = None
+            self.released += 1
+        if gone:
+            self._apply()
+        return gone
+
+    def _apply(self) -> None:
+        """Point the transport at the destination peer; read strangers while one is unpinned."""
+        conn = self.conn
+        conn.destination = self.addresses[self.destination]
+        conn.admitted = {a for a in self.addresses.values() if a is not None}
+        conn.open = any(a is None for a in self.addresses.values())
+
+
+def parse_address(text: str) -> Address:
+    """HOST:PORT as an address, or ValueError saying what is wrong."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        raise ValueError(f"{text!r} is not HOST:PORT with a port in 1..65535")
+    return host, int(port)
+
+
+def resolve_address(text: str | None) -> Address | None:
+    """HOST:PORT with the host as the IP address recvfrom reports (None stays None)."""
+    if text is None:
+        return None
+    host, port = parse_address(text)
+    try:
+        return socket.gethostbyname(host), port
+    except OSError as exc:
+        raise ValueError(f"{text!r}: cannot resolve {host!r} ({exc})") from None
