@@ -218,6 +218,22 @@ class ArdupilotConfig:
 
 
 @dataclass(frozen=True)
+class TruthConfig:
+    """The true state on Zenoh (sitl.truth): key `{prefix}/{vehicle_id}/v1/truth`, a record
+    every `period` scenario seconds, from a peer with these listen/connect endpoints."""
+
+    enabled: bool = False
+    prefix: str = "smlc"
+    vehicle_id: str = "rover1"
+    period: float = 0.01
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+
+    def __post_init__(self) -> None:
+        require(self.period > 0, "period", "must be > 0 s")
+
+
+@dataclass(frozen=True)
 class SitlConfig:
     """Everything `smlc-sitl` runs with; `config/sitl.toml` ships these defaults."""
 
@@ -234,6 +250,7 @@ class SitlConfig:
     clock: ClockConfig = field(default_factory=ClockConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
     ardupilot: ArdupilotConfig = field(default_factory=ArdupilotConfig)
+    truth: TruthConfig = field(default_factory=TruthConfig)
 
     def __post_init__(self) -> None:
         require(self.lead.sysid != self.link.gcs_sysid, "lead.sysid",

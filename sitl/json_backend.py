@@ -5,6 +5,7 @@ ardupilot.address:port and waits for the answer; each datagram is answered to it
 (SIM_JSON.cpp replies nowhere else). After every frame the lead's own MAVLink system
 (sitl.endpoint in lead-only mode) emits what is due on ardupilot.lead_links, so ArduPilot,
 connected there by a serial port, routes the lead to the service and ground stations.
+With `truth.enabled` the true state goes out on Zenoh after every frame (sitl.truth).
 Single-threaded: `run` owns everything but `stop`.
 """
 
@@ -19,6 +20,7 @@ import threading
 from sitl.config import HomeConfig, SitlConfig
 from sitl.endpoint import POLL_MAX, Endpoint
 from sitl.json_session import JsonSession
+from sitl.truth import TruthPublisher
 from smlc_rover.settings import ConfigError
 
 log = logging.getLogger("sitl")
@@ -39,6 +41,7 @@ class JsonBackend:
     def __init__(self, config: SitlConfig) -> None:
         self.config = config
         self.endpoint = Endpoint(config, lead_only=True)
+        self.truth: TruthPublisher | None = None
         cfg = config.ardupilot
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -50,7 +53,9 @@ class JsonBackend:
             raise ConfigError(f"{key}: cannot listen on udp {cfg.address}:{cfg.port}: "
                               f"{exc}") from exc
         self.sock.setblocking(False)
-        self.session = JsonSession(config, on_world=self.endpoint.restart)
+        self.truth = TruthPublisher(config.truth) if config.truth.enabled else None
+        self.session = JsonSession(config, on_world=self.endpoint.restart,
+                                   on_truth=self.truth.publish if self.truth else None)
         self._stop = threading.Event()
 
     @property
@@ -92,14 +97,21 @@ class JsonBackend:
             if self.session.finished:
                 break
 
+    def bound_urls(self) -> list[str]:
+        """The JSON socket (udpin:HOST:PORT) and the lead's links, with the ports bound."""
+        host, port = self.sock.getsockname()[:2]
+        return [f"udpin:{host}:{port}", *self.endpoint.bound_urls()]
+
     def stop(self) -> None:
         """Ask `run` to return (safe from another thread)."""
         self._stop.set()
 
     def close(self) -> None:
-        """Close the socket and the lead's links."""
+        """Close the socket, the lead's links and the truth publisher."""
         self.sock.close()
         self.endpoint.close()
+        if self.truth is not None:
+            self.truth.close()
 
     def __enter__(self) -> JsonBackend:
         return self

@@ -4,16 +4,20 @@ Pure: datagrams and the sender's address in, reply lines out; the caller owns th
 Sequencing, as SIM_JSON.cpp counts frames (see sitl.ardupilot_json):
 
 - the first frame, a frame_count lower than the last, a jump of more than MAX_GAP_S of
-  frames, or a frame from another address is a (re)start: a new world at the frame's rate
-  (dt = 1 / frame_rate, kept until the next restart), stepped once;
+  frames, or a frame from another address is a (re)start: a new world, stepped once;
+- every frame is stepped by dt = 1 / (its own frame_rate): ArduPilot starts at 1200 Hz and
+  moves toward SIM_RATE_HZ by at most 1 Hz per frame, judging the rate from the physics'
+  time steps (SIM_JSON.cpp), so a backend that kept the first rate would keep it at 1200;
 - the same frame_count again (ArduPilot resending while it waits) is answered with the
   same reply, without stepping;
 - a frame_count ahead by n steps n frames under its throttle (n - 1 are counted lost).
 
 Until the scenario starts (`ardupilot.start`), the ego is parked at its start position and
-the lead waits in its t = 0 state; the scenario then begins at t = 0 in a fresh world, so a
+the lead waits at its t = 0 position, standing still (a held lead that reported its start
+speed would be extrapolated ahead by any estimator); the scenario then begins at t = 0 in a fresh world, so a
 run does not depend on how long ArduPilot took to boot. Physics time (the timestamp
-ArduPilot runs on) counts every frame since the restart.
+ArduPilot runs on) adds up every frame's dt since the restart. After every frame of a started
+scenario `on_truth` hears the true state (sitl.truth publishes it).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from sitl.config import SitlConfig
 from sitl.counters import nonzero_summary
 from sitl.endpoint import make_lead, make_world
 from sitl.scenarios import LeadState, LeadTrajectory
-from sitl.world import World
+from sitl.world import Sample, World
 
 log = logging.getLogger("sitl")
 
@@ -43,7 +47,7 @@ class JsonCounters:
     duplicates: int = 0
     lost: int = 0
     restarts: int = 0
-    other_rate: int = 0
+    rate_changes: int = 0
     no_throttle_channel: int = 0
     foreign: int = 0
     malformed: int = 0
@@ -54,10 +58,10 @@ class JsonCounters:
 
 
 class HeldLead:
-    """A lead waiting in its t = 0 state until the scenario starts."""
+    """A lead standing still at its t = 0 position until the scenario starts."""
 
     def __init__(self, lead: LeadTrajectory) -> None:
-        self._state = lead.state(0.0)
+        self._state = (lead.state(0.0)[0], 0.0, 0.0)
 
     def state(self, t: float) -> LeadState:
         return self._state
@@ -66,24 +70,23 @@ class HeldLead:
 class JsonSession:
     """The world as ArduPilot's frames drive it; `on_world` hears of every new world."""
 
-    def __init__(self, config: SitlConfig, on_world: Callable[[World], None]) -> None:
+    def __init__(self, config: SitlConfig, on_world: Callable[[World], None],
+                 on_truth: Callable[[float, Sample], None] | None = None) -> None:
+        """on_truth(physics time, sample) after every frame of a started scenario."""
         self.config = config
         self.on_world = on_world
+        self.on_truth = on_truth
         self.counters = JsonCounters()
         self.lead, self.ego_initial = make_lead(config)
         self.world: World | None = None
         self.started = False
         self.peer: object = None
         self.frame_rate = 0
-        self.dt = 0.0
         self.frames = 0
+        self.timestamp = 0.0
+        """Physics time [s] since ArduPilot (re)started: what ArduPilot's clock follows."""
         self._last_count = -1
         self._reply = b""
-
-    @property
-    def timestamp(self) -> float:
-        """Physics time [s] since ArduPilot (re)started: what ArduPilot's clock follows."""
-        return self.frames * self.dt
 
     @property
     def finished(self) -> bool:
@@ -125,19 +128,26 @@ class JsonSession:
             self.counters.duplicates += 1
             return 0
         if frame.frame_rate != self.frame_rate:
-            self.counters.other_rate += 1
-            if self.counters.other_rate == 1:
-                log.warning("ArduPilot now asks for %d Hz; stepping on at %d Hz until it restarts",
-                            frame.frame_rate, self.frame_rate)
+            self._follow_rate(frame.frame_rate)
         self.counters.lost += gap - 1
         self._last_count = frame.frame_count
         return gap
 
+    def _follow_rate(self, rate: int) -> None:
+        """Step at ArduPilot's new frame rate from this frame on (the first change is logged)."""
+        if not self.counters.rate_changes:
+            log.info("ArduPilot moves its frame rate from %d Hz: following it", self.frame_rate)
+        self.counters.rate_changes += 1
+        self.frame_rate = rate
+        assert self.world is not None
+        self.world.retime(1.0 / rate)
+
     def _restart(self, frame: ServoFrame, peer: object) -> None:
         """A new session: ArduPilot's rate, physics time 0, the scenario held unless immediate."""
-        self.peer, self.frame_rate, self.dt = peer, frame.frame_rate, 1.0 / frame.frame_rate
+        self.peer, self.frame_rate = peer, frame.frame_rate
         self._last_count = frame.frame_count
         self.frames = 0
+        self.timestamp = 0.0
         self.started = self.config.ardupilot.start == "immediately"
         if self.started:
             self._new_world(self.lead, self.ego_initial)
@@ -146,21 +156,24 @@ class JsonSession:
             self._new_world(HeldLead(self.lead), parked)
 
     def _new_world(self, lead: LeadTrajectory, ego_initial: tuple[float, ...]) -> None:
-        self.world = make_world(self.config, self.dt, lead, ego_initial)
+        self.world = make_world(self.config, 1.0 / self.frame_rate, lead, ego_initial)
         self.on_world(self.world)
 
     def _advance(self, throttle: float) -> None:
         """One physics frame: start the scenario when it is due, then step (or stay parked)."""
+        assert self.world is not None
         self.frames += 1
+        self.timestamp += self.world.dt
         timeout = self.config.ardupilot.start_timeout
         if not self.started and (throttle != 0.0 or 0 < timeout <= self.timestamp + 1e-9):
             self.started = True
             log.info("scenario %s starts at physics time %.3f s", self.config.scenario,
                      self.timestamp)
             self._new_world(self.lead, self.ego_initial)
-        assert self.world is not None
         if self.started:
-            self.world.step(throttle)
+            sample = self.world.step(throttle)
+            if self.on_truth is not None:
+                self.on_truth(self.timestamp, sample)
         else:
             self.world.step(0.0, braking=True)
 

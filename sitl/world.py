@@ -67,12 +67,18 @@ class World:
         self.dt = dt
         self.plant = LongitudinalVehicle(vehicle.params(), ego_initial)
         self.periods = 0
+        self._t0 = 0.0
         self.sample = self._measure(0.0, 0.0, False)
 
     @property
     def t(self) -> float:
-        """Simulation time [s] of the current period (periods * dt, no accumulated rounding)."""
-        return self.periods * self.dt
+        """Simulation time [s] of the current period (periods * dt since the last `retime`)."""
+        return self._t0 + self.periods * self.dt
+
+    def retime(self, dt: float) -> None:
+        """Step by `dt` from now on (ArduPilot moved its frame rate); t carries on from here."""
+        if dt != self.dt:
+            self._t0, self.periods, self.dt = self.t, 0, dt
 
     def set_vehicle(self, vehicle: VehicleConfig) -> None:
         """Change the vehicle's parameters from the next step on (mass, drag, tau, u_max...)."""

@@ -296,3 +296,29 @@ def test_command_runs_and_stops_after_the_duration() -> None:
         ap.close()
         if proc.poll() is None:
             proc.kill()
+
+
+def test_each_frame_steps_by_its_own_rate_as_ardupilot_moves_it(start_json, peer) -> None:
+    """ArduPilot starts at 1200 Hz and moves 1 Hz per frame toward SIM_RATE_HZ: follow it."""
+    backend = start_json()
+    ap = peer(backend, rate=1200)
+    rates = [1200 - k for k in range(300)]
+    config = SitlConfig()
+    plant = LongitudinalVehicle(config.vehicle.params(), (0.0, 0.0, 0.0))
+    t = 0.0
+    for count, rate in enumerate(rates):
+        reply = ap.exchange(count, FULL, rate=rate)
+        dt = 1.0 / rate
+        plant.advance(config.vehicle.u_max, t, dt, config.disturbance, config.vehicle.substeps)
+        t += dt
+        assert reply["timestamp"] == pytest.approx(t, abs=1e-9)
+        assert reply["position"][0] == pytest.approx(plant.state[0], abs=1e-9)
+    assert backend.session.counters.rate_changes == len(rates) - 1
+
+
+def test_the_held_lead_stands_still_at_its_start(start_json, peer) -> None:
+    """A held lead that reported its start speed would be extrapolated ahead by estimators."""
+    backend = start_json('ardupilot.start="throttle"', "ardupilot.start_timeout=0")
+    peer(backend).drive(range(20), NEUTRAL)
+    held = backend.session.world.sample.lead
+    assert held == (get_scenario("paper-acc").make_lead().state(0.0)[0], 0.0, 0.0)
