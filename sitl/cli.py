@@ -110,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override any config key, e.g. --set vehicle.mass=12")
     p.add_argument("--print-config", action="store_true", help="print the config and exit")
     p.add_argument("--quiet", action="store_true", help="log warnings only")
+    p.add_argument("--ready", action="store_true",
+                   help="print 'READY URL...' on stdout once the links are open, with the "
+                   "ports the OS chose for port 0 (for programs that start the SITL)")
     return p
 
 
@@ -180,6 +183,8 @@ def run(argv: list[str]) -> int:
         print(f"smlc-sitl: error: {exc}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    if args.ready:
+        print("READY", *server.bound_urls(), flush=True)
     with server:
         try:
             server.run()

@@ -305,6 +305,10 @@ class Endpoint:
         for link in [self.controller_link] if self.controller_link else self.links:
             link.resend()
 
+    def bound_urls(self) -> list[str]:
+        """The links' connection strings with the ports actually bound."""
+        return [link.bound_url for link in self.links]
+
     def stop(self) -> None:
         """Ask `run` to return (safe from another thread)."""
         self._stop.set()

@@ -76,6 +76,15 @@ class Link:
         sock = getattr(self.conn, "listen", None) or self.conn.port
         return sock.getsockname()[1]
 
+    @property
+    def bound_url(self) -> str:
+        """The connection string with the port the OS chose for a listening link's port 0."""
+        scheme, _, rest = self.url.partition(":")
+        if scheme not in ("udpin", "tcpin"):
+            return self.url
+        host = rest.rpartition(":")[0]
+        return f"{scheme}:{host}:{self.local_port}"
+
     def fileno(self) -> int | None:
         """The descriptor to wait on for input."""
         return self.conn.fd

@@ -62,7 +62,8 @@ def parse_endpoint(text: str) -> Endpoint:
     host, port_sep, port = rest.rpartition(":")
     if not port_sep or not host:
         raise ValueError(f"{text!r}: expected {kind}:HOST:PORT")
-    number = _positive_int(port, text, "port")
+    listening = kind in ("udpin", "tcpin")
+    number = 0 if listening and port == "0" else _positive_int(port, text, "port")  # 0: OS's pick
     if number > 65535:
         raise ValueError(f"{text!r}: port {number} is above 65535")
     return Endpoint(_SOCKET_KINDS[kind], host, number)  # type: ignore[arg-type]

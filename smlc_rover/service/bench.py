@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from smlc_rover.service.demo import demo_service_config, run_rig
@@ -15,7 +17,9 @@ def service_latency(seconds: float = 60.0) -> dict[str, float]:
     state to the throttle sent. A missed period is a gap of more than 1.5 periods between
     the vehicle times of consecutive steps.
     """
-    config = demo_service_config("paper-acc")
+    demo = demo_service_config("paper-acc")
+    # Real time: the companion's clock and no lockstep acknowledgements.
+    config = replace(demo, control=replace(demo.control, trigger="ego_position"))
     run = run_rig(config, "paper-acc", seconds, [])
     steps = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
     latency = np.array([s["step_latency_us"] for s in steps])

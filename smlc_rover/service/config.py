@@ -31,12 +31,14 @@ class ControlConfig:
     """The loop: rate, what paces it, the throttle slew limit, and an off switch.
 
     trigger "timer" steps every 1/rate_hz s of the companion's clock (a real rover);
-    "ego_position" steps when the vehicle's LOCAL_POSITION_NED brings a newer time, so
-    the vehicle's clock paces the loop (the SITL in lockstep), with dt from its timestamps.
+    "ego_position" steps when the vehicle's LOCAL_POSITION_NED brings a newer time, with
+    dt from its timestamps; "lockstep" does the same on the vehicle's own clock (every
+    timeout counts vehicle seconds) and acknowledges each position with SYSTEM_TIME, which
+    is what steps a lockstep SITL (`smlc-sitl --lockstep`; never on a real vehicle).
     """
 
     rate_hz: float = 100.0
-    trigger: Literal["timer", "ego_position"] = "timer"
+    trigger: Literal["timer", "ego_position", "lockstep"] = "timer"
     slew_rate: float = 4.0
     enabled: bool = True
 

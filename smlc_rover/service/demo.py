@@ -14,7 +14,8 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any
 
 from smlc_rover.core.controller import ControllerConfig
@@ -71,28 +72,43 @@ def demo_service_config(scenario_name: str) -> ServiceConfig:
     # The SITL's track runs north from home; knowing it, the lead's first position (sent
     # before the rover's ATTITUDE in each period) needs no heading yet.
     data["mavlink"]["track_heading_deg"] = 0.0
-    data["control"]["trigger"] = "ego_position"
+    data["control"]["trigger"] = "lockstep"
     data["control"]["slew_rate"] = 0.0  # the paper's plant has no slew limit
     data["cruise"]["cap_follow"] = not scenario.paper
     data["telemetry"]["vehicle_id"] = "demo"
     return from_mapping(ServiceConfig, data)
 
 
-def _arm(gcs_port: int, stop: threading.Event) -> None:
-    """Arm the emulated rover (in MANUAL by default) like a pilot at a ground station."""
+class RigError(RuntimeError):
+    """The rig could not run: a piece did not start or the run did not finish; says which."""
+
+
+def arm_as_pilot(gcs_url: str, timeout: float = 10.0) -> None:
+    """Arm the emulated rover (in MANUAL by default) as a pilot at a ground station would.
+
+    ARM is re-sent every 0.5 s until its COMMAND_ACK arrives. A lockstep SITL holds at
+    t = 0 until it hears the GCS id, and the pilot speaks first, so the rover is armed
+    before the first period whatever the machine's load.
+    """
     from pymavlink import mavutil
 
-    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}",
-                                      source_system=PILOT_SYSID, source_component=PILOT_COMPID)
+    mavlink = mavutil.mavlink
+    host, port = gcs_url.rsplit(":", 2)[1:]
+    conn = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=PILOT_SYSID,
+                                      source_component=PILOT_COMPID)
+    deadline = time.monotonic() + timeout
     try:
-        while not stop.is_set():
-            conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
-                                    mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            conn.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+        while time.monotonic() < deadline:
+            conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
                                        0, 1, 0, 0, 0, 0, 0, 0)
-            stop.wait(0.5)
+            ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None and ack.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+                if ack.result != mavlink.MAV_RESULT_ACCEPTED:
+                    raise RigError(f"the SITL refused to arm (MAV_RESULT {ack.result})")
+                return
     finally:
         conn.close()
+    raise RigError(f"no COMMAND_ACK to ARM from the SITL at {gcs_url} within {timeout:g} s")
 
 
 @dataclass
@@ -104,55 +120,93 @@ class RigRun:
     wall_s: float
     zenoh_endpoint: str
     service_counters: dict[str, int]
+    telemetry: dict[str, int]
+
+
+def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    """Wait for `condition` (polling every 5 ms), or raise RigError naming `what`."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise RigError(f"{what} within {timeout:g} s")
+        time.sleep(0.005)
+
+
+def _start_sitl(scenario: str, duration: float, sitl_clock: list[str],
+                service_port: int) -> tuple[subprocess.Popen[str], str]:
+    """`smlc-sitl` sending to the service's port; its READY line names its GCS port."""
+    sitl = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--scenario", scenario, *sitl_clock,
+         "--duration", str(duration), "--quiet", "--ready",
+         "--mavlink", "udpin:127.0.0.1:0",
+         "--mavlink", f"udpout:127.0.0.1:{service_port}"],
+        env={**os.environ, "MAVLINK20": "1"}, stdout=subprocess.PIPE, text=True)
+    assert sitl.stdout is not None
+    words = sitl.stdout.readline().split()
+    if words[:1] != ["READY"] or len(words) < 2:
+        sitl.kill()
+        sitl.wait()
+        raise RigError(f"smlc-sitl did not start (exit {sitl.poll()})")
+    return sitl, words[1]
 
 
 def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
             zenoh_config: str | None = None) -> RigRun:
     """The service (in a thread) against `smlc-sitl` (a process) with a subscriber, on loopback.
 
-    `sitl_clock` is the SITL's clock options (e.g. ["--lockstep"]); the service's MAVLink
-    endpoint is rewritten to a free loopback port.
+    `sitl_clock` is the SITL's clock options (["--lockstep"], or [] for real time). Every
+    step waits on an event, never on a fixed sleep: the service's link is bound (port 0)
+    and a subscriber matches its keys before the SITL starts; the pilot arms before the
+    SITL's first period; the run ends when the SITL has run `duration` and everything the
+    service published has arrived. In lockstep the telemetry is the same on every run.
     """
     from smlc_rover.service.loop import ControlService
     from smlc_rover.telemetry.subscriber import TelemetrySubscriber
     from smlc_rover.telemetry.zconfig import consumer_config, peer_config
 
-    mavlink_port, gcs_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM, ZENOH_DEFAULT_PORT)}"
-    data = to_mapping(config)
-    data["mavlink"]["endpoint"] = f"udpin:127.0.0.1:{mavlink_port}"
-    config = from_mapping(ServiceConfig, data)
+    config = replace(config, mavlink=replace(config.mavlink, endpoint="udpin:127.0.0.1:0"))
     service = ControlService(config, zenoh_config=zenoh_config or peer_config(listen=(endpoint,)))
     service_thread = threading.Thread(target=service.run, name="smlc-service", daemon=True)
     service_thread.start()
     subscriber = TelemetrySubscriber(consumer_config((endpoint,)) if zenoh_config is None
                                      else zenoh_config, vehicle=config.telemetry.vehicle_id,
                                      prefix=config.telemetry.prefix)
-    subscriber.wait_alive(config.telemetry.vehicle_id, timeout=10.0)
-    sitl = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--scenario", scenario, *sitl_clock,
-         "--duration", str(duration), "--quiet",
-         "--mavlink", f"udpin:127.0.0.1:{gcs_port}",
-         "--mavlink", f"udpout:127.0.0.1:{mavlink_port}"],
-        env={**os.environ, "MAVLINK20": "1"})
-    pilot_stop = threading.Event()
-    pilot = threading.Thread(target=_arm, args=(gcs_port, pilot_stop), daemon=True)
-    start = time.monotonic()
-    pilot.start()
+    sitl: subprocess.Popen[str] | None = None
     try:
-        sitl.wait(timeout=max(60.0, duration * 2))
-    finally:
+        _wait(lambda: service.started.is_set() or not service_thread.is_alive(), 10.0,
+              "the service did not start")
+        link, telemetry = service.link, service.telemetry
+        if link is None or link.local_address is None:
+            raise RigError("the service could not open its MAVLink link")
+        if config.telemetry.enabled:
+            _wait(lambda: telemetry is not None and telemetry.subscribed(), 10.0,
+                  "no telemetry subscriber matched the service's keys")
+        sitl, gcs_url = _start_sitl(scenario, duration, sitl_clock, link.local_address[1])
+        arm_as_pilot(gcs_url)
+        start = time.monotonic()
+        try:
+            code = sitl.wait(timeout=max(60.0, duration * 4))
+        except subprocess.TimeoutExpired as exc:
+            raise RigError(f"smlc-sitl did not finish {duration:g} s of {scenario}") from exc
         wall = time.monotonic() - start
-        pilot_stop.set()
-        if sitl.poll() is None:
-            sitl.terminate()
-            sitl.wait(timeout=5)
+        if code != 0:
+            raise RigError(f"smlc-sitl exited with {code}")
+    finally:
+        if sitl is not None and sitl.poll() is None:
+            sitl.kill()
+            sitl.wait()
         service.stop()
-        service_thread.join(timeout=5)
-        time.sleep(0.2)  # the last samples in flight
+        service_thread.join(timeout=10)
+    stats = service.telemetry.stats() if service.telemetry is not None else {}
+    try:
+        received = lambda: len(subscriber.samples()) + len(subscriber.events())  # noqa: E731
+        _wait(lambda: received() >= stats.get("published", 0), 10.0,
+              "the subscriber did not receive everything the service published")
         samples, events = subscriber.samples(), subscriber.events()
+    finally:
         subscriber.close()
-    return RigRun(samples, events, wall, endpoint, dict(service.counters))
+    return RigRun(samples, events, wall, endpoint, dict(service.counters), stats)
 
 
 def run_demo(scenario: str, duration: float | None = None,
@@ -164,8 +218,7 @@ def run_demo(scenario: str, duration: float | None = None,
 
     duration = duration if duration is not None else get_scenario(scenario).duration
     config = demo_service_config(scenario)
-    run = run_rig(config, scenario, duration, ["--lockstep", "--lockstep-timeout", "0.5"],
-                  zenoh_config)
+    run = run_rig(config, scenario, duration, ["--lockstep"], zenoh_config)
     active = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
     cols = samples_to_columns(active)
     # The spacing error whatever the regime: e = gap - d0 - h v from the sampled gap and speed.
@@ -173,6 +226,7 @@ def run_demo(scenario: str, duration: float | None = None,
     duration_seen = float(cols["t"][-1]) if active else 0.0
     metrics = compute_metrics(cols, duration_seen, run.wall_s) if active else {}
     metrics["samples_received"] = len(run.samples)
+    metrics["samples_dropped"] = run.telemetry.get("dropped", 0)
     metrics["samples_active"] = len(active)
     metrics["simulated_s"] = duration_seen
     return DemoResult(metrics, active, run.events, run.wall_s, run.zenoh_endpoint)

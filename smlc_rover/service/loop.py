@@ -13,7 +13,6 @@ import math
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +21,9 @@ from pymavlink import mavutil
 from smlc_rover import __version__
 from smlc_rover.core.acc import AccStep, AdaptiveCruise
 from smlc_rover.core.types import Kinematics
-from smlc_rover.mavlink import IntervalResult, LinkError, VehicleLink
+from smlc_rover.mavlink import EgoSample, IntervalResult, LinkError, VehicleLink
 from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide
@@ -54,14 +54,19 @@ def requested_rates(config: ServiceConfig) -> dict[int, float]:
 class ControlService:
     """One vehicle's controller service; `run()` returns the process exit code."""
 
-    def __init__(self, config: ServiceConfig, clock: Callable[[], float] = time.monotonic,
+    def __init__(self, config: ServiceConfig, clock: ServiceClock | None = None,
                  notifier: SdNotifier | None = None, zenoh_config: Any = None) -> None:
-        """zenoh_config (a zenoh.Config) overrides config.telemetry.zenoh_config."""
+        """clock: by default the vehicle's with control.trigger "lockstep", else the
+        companion's monotonic clock; zenoh_config (a zenoh.Config) overrides
+        config.telemetry.zenoh_config."""
         self.config = config
         self.zenoh_config = zenoh_config or config.telemetry.zenoh_config
-        self.clock = clock
+        self.lockstep = config.control.trigger == "lockstep"
+        self.clock: ServiceClock = clock or (VehicleClock() if self.lockstep else MonotonicClock())
         self.notifier = notifier or SdNotifier()
         self.stop_event = threading.Event()
+        self.started = threading.Event()
+        """Set once the link is open and telemetry has started (or failed to): the loop runs."""
         self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
                                   config.actuator.u_max, config.control.slew_rate)
         self.vehicle = VehicleState(
@@ -138,6 +143,7 @@ class ControlService:
             return 1
         if cfg.telemetry.enabled:
             self._start_telemetry()
+        self.started.set()
         log.info("smlc-rover %s: link %s, waiting for vehicle %d", __version__,
                  cfg.mavlink.endpoint, cfg.mavlink.vehicle_system)
         code = 0
@@ -149,6 +155,16 @@ class ControlService:
         finally:
             self._shutdown()
         return code
+
+    @property
+    def link(self) -> VehicleLink | None:
+        """The MAVLink link while the service runs."""
+        return self._link
+
+    @property
+    def telemetry(self) -> Telemetry | None:
+        """The Zenoh publisher, if telemetry started."""
+        return self._telemetry
 
     def _start_telemetry(self) -> None:
         """Telemetry if Zenoh starts; otherwise a warning, and control goes on without it."""
@@ -188,11 +204,18 @@ class ControlService:
         assert link is not None
         period = cfg.control.period
         timer = cfg.control.trigger == "timer"
+        # Without a new position a step is due after one period; in lockstep after two,
+        # so that a batch read in two parts never makes a step of its own.
+        grace = 2 * period if self.lockstep else period
         next_tick = next_heartbeat = self.clock()
         next_checkpoint = self.clock() + cfg.checkpoint.period_s
         while not self.stop_event.is_set():
             link.wait_readable(max(0.0, min(period, next_tick - self.clock())))
             events = link.poll()
+            received_perf = time.perf_counter()
+            for event in events:
+                if isinstance(event, EgoSample):
+                    self.clock.observe(event.time)
             received_at = self.clock()
             for event in events:
                 if isinstance(event, IntervalResult):
@@ -210,9 +233,12 @@ class ControlService:
             else:
                 due = self.vehicle.new_ego_position or now >= next_tick
                 if due:
-                    next_tick = now + period
+                    next_tick = now + grace
             if due:
-                self._step(received_at, now)
+                on_position = self.vehicle.new_ego_position
+                self._step(received_perf, now)
+                if self.lockstep and on_position:  # the step is done: the SITL may go on
+                    link.send_lockstep_ack(round(now * 1000))
             if now >= next_heartbeat:
                 link.send_heartbeat()
                 next_heartbeat = now + 1.0
@@ -230,8 +256,11 @@ class ControlService:
             log.info("vehicle refused or ignored the rate of message %d (result %s)",
                      result.message_id, result.result)
 
-    def _step(self, received_at: float, now: float) -> None:
-        """One control step: estimate, decide the state, act, publish."""
+    def _step(self, received_perf: float, now: float) -> None:
+        """One control step: estimate, decide the state, act, publish.
+
+        received_perf: time.perf_counter() when the step's input was read (for the latency).
+        """
         new_position = self.vehicle.new_ego_position
         try:
             snap = self.vehicle.snapshot(now)
@@ -273,7 +302,7 @@ class ControlService:
         elif previous in SENDING_STATES:
             link.send_throttle(0.0)
             link.release_throttle()
-        latency_us = (self.clock() - received_at) * 1e6
+        latency_us = (time.perf_counter() - received_perf) * 1e6
         if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
             self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
 

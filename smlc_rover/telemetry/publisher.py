@@ -110,6 +110,11 @@ class Telemetry:
         for kind, key in ((_STATUS, self.keys.status), (_PARAMS, self.keys.params)):
             keep(session.declare_queryable(key, self._enqueuer(kind), complete=True))
 
+    def subscribed(self) -> bool:
+        """Whether subscribers match both the sample and the event key now (a rig waits on it)."""
+        publishers = dict(self._publishers)
+        return bool(publishers) and all(p.matching_status.matching for p in publishers.values())
+
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
         """Track whether any subscriber matches the sample key (`matched`; the loop may read it)."""
         self.matched = status.matching

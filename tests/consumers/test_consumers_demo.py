@@ -47,9 +47,9 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path):
     assert "0 samples dropped" in lines[-1]
     assert any(e["kind"] == "transition" and e["to_state"] == "ACTIVE" for e in events)
     active = [s for s in samples if s["state"] == "ACTIVE" and s["u"] is not None]
-    assert len(active) >= 450 and all(s["k"] is not None and s["u_n"] is not None for s in active)
+    assert len(active) == 501 and all(s["k"] is not None and s["u_n"] is not None for s in active)
     times = [s["time"] for s in active]
-    assert times == sorted(times) and times[-1] - times[0] > 4.0
+    assert [round(t * 100) for t in times] == list(range(501))  # every period from t = 0
 
     png = tmp_path / "demo.png"
     assert main(["plot", str(out), "--out", str(png)]) == 0

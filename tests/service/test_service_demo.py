@@ -4,8 +4,7 @@ import json
 import subprocess
 import sys
 
-import pytest
-
+from smlc_rover.service.demo import run_demo
 from smlc_rover.sim.closed_loop import simulate
 from smlc_rover.sim.config import build_run_config
 from smlc_rover.sim.metrics import compute_metrics
@@ -20,9 +19,36 @@ def test_demo_paper_acc_matches_simulate_and_the_paper_figures(tmp_path):
     config = build_run_config("paper-acc", [])
     record = simulate(config)
     offline = compute_metrics(record.columns, config.duration, record.wall_s)
-    assert demo["samples_active"] >= 5900 and demo["simulated_s"] == pytest.approx(60.0, abs=0.1)
+    assert demo["samples_active"] == 6001 and demo["simulated_s"] == 60.0  # every period from t=0
     tolerance = max(0.1 * offline["rms_error_late"], 0.002)
     assert abs(demo["rms_error_late"] - offline["rms_error_late"]) <= tolerance
     assert abs(demo["uc_share_late"] - offline["uc_share_late"]) <= 0.05
     assert demo["rms_error_late"] <= 0.01 and demo["uc_share_late"] <= 0.10
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+WALL_CLOCK_FIELDS = {"step_latency_us", "wall_time"}
+"""Measurements of the machine, not of the run: the only fields allowed to differ."""
+
+
+def _without_wall_clock(items: list[dict]) -> list[dict]:
+    return [{k: v for k, v in item.items() if k not in WALL_CLOCK_FIELDS} for item in items]
+
+
+def test_two_lockstep_runs_under_a_cpu_hog_give_the_same_telemetry_sample_for_sample():
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        runs = [run_demo("stop-and-go", 8.0) for _ in range(2)]
+    finally:
+        hog.kill()
+        hog.wait()
+    first, second = runs
+    assert first.metrics["samples_active"] == 801 and first.metrics["samples_dropped"] == 0
+    assert first.samples[0]["time"] == 0.0 and first.samples[-1]["time"] == 8.0
+    assert _without_wall_clock(first.samples) == _without_wall_clock(second.samples)
+    assert _without_wall_clock(first.events) == _without_wall_clock(second.events)
+    def figures(run):  # as JSON, so that NaN equals NaN
+        return json.dumps({k: v for k, v in run.metrics.items()
+                           if k not in ("wall_s", "realtime_factor")}, sort_keys=True)
+
+    assert figures(first) == figures(second)
