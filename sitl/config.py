@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from sitl.disturbance import Disturbance
 from sitl.plant import VehicleParams
@@ -50,6 +50,7 @@ class VehicleConfig:
 class SensorConfig:
     """Measurement noise (SNR in dB, inf: none) and the forward range sensor's limits [m]."""
 
+    INFINITE_ALLOWED: ClassVar[frozenset[str]] = frozenset({"snr_db"})
     snr_db: float = math.inf
     range_min: float = 0.0
     range_max: float = 40.0

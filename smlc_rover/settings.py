@@ -15,6 +15,8 @@ from collections.abc import Mapping
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+GAIN_MAX = 1.0e6
+"""The largest gain, learning rate or cap any controller accepts (a guard, not a tuning)."""
 
 
 class ConfigError(ValueError):
@@ -96,6 +98,11 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
                       f"{prefix}.{name}" if prefix else name)
         for name, value in data.items()
     }
+    allowed = getattr(cls, "INFINITE_ALLOWED", frozenset())
+    for name, value in kwargs.items():
+        if isinstance(value, float) and math.isinf(value) and name not in allowed:
+            raise ConfigError(f"{prefix + '.' if prefix else ''}{name}: must be finite, got "
+                              f"{value} (an infinite timeout, limit or gain switches a guard off)")
     try:
         return cls(**kwargs)
     except ConfigError as exc:
@@ -184,3 +191,13 @@ def require(condition: bool, key: str, message: str) -> None:
     """Raise a ConfigError naming `key` unless `condition` holds (for __post_init__ checks)."""
     if not condition:
         raise ConfigError(f"{key}: {message}")
+
+
+def require_in(value: float, key: str, low: float, high: float, unit: str = "") -> None:
+    """Raise a ConfigError naming `key` unless `value` is finite and within [low, high].
+
+    The documented physical range of every timeout, limit, gain and count (docs/hardening.md).
+    """
+    unit = f" {unit}" if unit else ""
+    require(math.isfinite(value) and low <= value <= high, key,
+            f"must be finite and in {low:g}..{high:g}{unit}, got {value:g}")

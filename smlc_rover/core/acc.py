@@ -18,9 +18,11 @@ from smlc_rover.core.controller import Controller, ControllerConfig, make_contro
 from smlc_rover.core.presets import headway_controller
 from smlc_rover.core.spacing import SpacingPolicy, speed_errors
 from smlc_rover.core.types import ControlOutput, Kinematics
-from smlc_rover.settings import require
+from smlc_rover.settings import require, require_in
 
 Regime = Literal["follow", "cruise"]
+SPEED_MAX = 100.0
+"""The largest speed [m/s] a rover's cruise settings accept."""
 
 @dataclass(frozen=True)
 class CruiseConfig:
@@ -37,9 +39,10 @@ class CruiseConfig:
     controller: ControllerConfig = field(default_factory=headway_controller)
 
     def __post_init__(self) -> None:
-        require(self.set_speed >= 0, "set_speed", "must be >= 0 m/s")
+        require_in(self.set_speed, "set_speed", 0.0, SPEED_MAX, "m/s")
+        require_in(self.max_speed, "max_speed", 0.0, SPEED_MAX, "m/s")
         require(self.max_speed >= self.set_speed, "max_speed", "must be >= set_speed")
-        require(self.follow_range > 0, "follow_range", "must be > 0 m")
+        require_in(self.follow_range, "follow_range", 0.1, 10_000.0, "m")
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any
 
 from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
 from smlc_rover.core.types import ControlOutput, saturate
-from smlc_rover.settings import require
+from smlc_rover.settings import GAIN_MAX, require, require_in
 
 
 @dataclass(frozen=True)
@@ -25,7 +25,7 @@ class PIDConfig:
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd"):
-            require(getattr(self, name) >= 0, name, "must be >= 0")
+            require_in(getattr(self, name), name, 0.0, GAIN_MAX)
 
 
 class PID:
@@ -61,7 +61,10 @@ class PID:
 
     def load_state_dict(self, data: dict[str, Any]) -> None:
         """Resume from `state_dict` output (ValueError if it is malformed)."""
-        self.integral = _finite_field(data, "integral")
+        integral = _finite_field(data, "integral")
+        if abs(integral) > GAIN_MAX:
+            raise ValueError(f"PID state: integral {integral:g} is beyond +-{GAIN_MAX:g}")
+        self.integral = integral
 
 
 @dataclass(frozen=True)
@@ -77,8 +80,8 @@ class SMCConfig:
     k_max: float = 20.0
 
     def __post_init__(self) -> None:
-        for name in ("lam", "gamma_k", "k0", "chi", "dead_zone"):
-            require(getattr(self, name) > 0, name, "must be > 0")
+        for name in ("lam", "gamma_k", "k0", "chi", "dead_zone", "k_max"):
+            require_in(getattr(self, name), name, 1e-9, GAIN_MAX)
         require(self.k_max >= self.k0, "k_max", "must be >= k0")
 
 
@@ -112,7 +115,10 @@ class SMC:
 
     def load_state_dict(self, data: dict[str, Any]) -> None:
         """Resume from `state_dict` output (ValueError if it is malformed)."""
-        self.k = _finite_field(data, "k")
+        k = _finite_field(data, "k")
+        if not 0.0 <= k <= self.config.k_max:
+            raise ValueError(f"SMC state: k = {k:g} not in 0..k_max {self.config.k_max:g}")
+        self.k = k
 
 
 def _finite_field(data: dict[str, Any], key: str) -> float:

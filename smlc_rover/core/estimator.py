@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smlc_rover.core.types import Kinematics, Measurement
-from smlc_rover.settings import require
+from smlc_rover.settings import require, require_in
 
 _CHANNELS = ("position", "speed", "accel")
 MODEL_CACHE_SIZE = 64
@@ -38,8 +38,9 @@ class FilterConfig:
 
     def __post_init__(self) -> None:
         require(self.order in (3, 4), "order", "must be 3 (x, v, a) or 4 (x, v, a, jerk)")
-        for name in ("process_psd", "position_std", "speed_std", "accel_std"):
-            require(getattr(self, name) > 0, name, "must be > 0")
+        require_in(self.process_psd, "process_psd", 1e-9, 1e9)
+        for name in ("position_std", "speed_std", "accel_std"):
+            require_in(getattr(self, name), name, 1e-9, 1e6)
 
 
 @dataclass(frozen=True)

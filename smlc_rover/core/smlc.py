@@ -15,7 +15,7 @@ import numpy as np
 from smlc_rover.core import t2nfc
 from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
 from smlc_rover.core.types import ControlOutput, saturate
-from smlc_rover.settings import require
+from smlc_rover.settings import GAIN_MAX, require, require_in
 
 Triple = tuple[float, float, float]
 
@@ -66,13 +66,19 @@ class SMLCConfig:
 
     def __post_init__(self) -> None:
         require(self.order >= 2, "order", "the T2NFC needs e and e', so n >= 2")
+        require_in(self.order, "order", 2, 10)
         for name in ("lam", "gamma_k", "gamma_alpha", "k0", "alpha0", "chi", "dead_zone",
-                     "denominator_floor", "sigma_min", "centre_offset_max", "consequent_gain"):
-            require(getattr(self, name) > 0, name, "must be > 0")
+                     "denominator_floor", "sigma_min", "centre_offset_max", "consequent_gain",
+                     "k_max", "alpha_max", "sigma_max"):
+            require_in(getattr(self, name), name, 1e-9, GAIN_MAX)
+        require_in(self.f0, "f0", -GAIN_MAX, GAIN_MAX)
         require(0.0 <= self.q0 <= 1.0, "q0", "must be in [0, 1]")
         require(self.k_max >= self.k0, "k_max", "must be >= k0")
         require(self.alpha_max >= self.alpha0, "alpha_max", "must be >= alpha0")
         require(self.sigma_max > self.sigma_min, "sigma_max", "must be > sigma_min")
+        for name in ("e_centres", "de_centres"):
+            for c in getattr(self, name):
+                require_in(c, name, -self.centre_offset_max, self.centre_offset_max)
         for inp in ("e", "de"):
             lo, up = getattr(self, f"{inp}_sigma_lower"), getattr(self, f"{inp}_sigma_upper")
             require(self.sigma_min <= lo <= self.sigma_max, f"{inp}_sigma_lower",
@@ -224,5 +230,26 @@ class SMLC:
         return self.state.to_dict()
 
     def load_state_dict(self, data: dict[str, Any]) -> None:
-        """Resume from `state_dict` output (ValueError if it is malformed)."""
-        self.state = SMLCState.from_dict(data)
+        """Resume from `state_dict` output (ValueError if malformed or beyond the caps)."""
+        state = SMLCState.from_dict(data)
+        problem = _beyond_caps(state, self.config)
+        if problem:
+            raise ValueError(f"SMLC state outside the configured caps: {problem}")
+        self.state = state
+
+
+def _beyond_caps(state: SMLCState, cfg: SMLCConfig) -> str | None:
+    """Why a loaded state could never have been learned under `cfg` (None if it could)."""
+    net = state.net
+    checks = (
+        (0.0 <= state.k <= cfg.k_max, f"k = {state.k:g} not in 0..k_max {cfg.k_max:g}"),
+        (0.0 <= state.alpha <= cfg.alpha_max,
+         f"alpha = {state.alpha:g} not in 0..alpha_max {cfg.alpha_max:g}"),
+        (all(cfg.sigma_min <= w <= cfg.sigma_max for w in net.sigmas),
+         f"a width is outside sigma_min..sigma_max ({cfg.sigma_min:g}..{cfg.sigma_max:g})"),
+        (all(abs(c) <= GAIN_MAX for c in net.centres), f"a centre is beyond +-{GAIN_MAX:g}"),
+        (all(abs(f) <= GAIN_MAX for f in net.f), f"a consequent is beyond +-{GAIN_MAX:g}"),
+        (state.steps >= 0 and 0 <= state.frozen_steps <= state.steps,
+         "step counts are negative or inconsistent"),
+    )
+    return next((why for ok, why in checks if not ok), None)

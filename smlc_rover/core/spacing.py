@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from smlc_rover.core.types import Kinematics
-from smlc_rover.settings import require
+from smlc_rover.settings import require_in
 
 
 @dataclass(frozen=True)
@@ -16,8 +16,8 @@ class SpacingPolicy:
     standstill: float = 1.0
 
     def __post_init__(self) -> None:
-        require(self.headway >= 0, "headway", "must be >= 0 s")
-        require(self.standstill >= 0, "standstill", "must be >= 0 m")
+        require_in(self.headway, "headway", 0.0, 60.0, "s")
+        require_in(self.standstill, "standstill", 0.0, 100.0, "m")
 
     def error(self, gap: float, speed: float) -> float:
         """e = gap - d0 - h v (eq. 44 generalised by d0), gap = x_lead - x."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from smlc_rover.settings import require
+from smlc_rover.settings import require_in
 
 NAN = math.nan
 
@@ -17,7 +17,7 @@ class ActuatorConfig:
     u_max: float = 18.0
 
     def __post_init__(self) -> None:
-        require(self.u_max > 0, "u_max", "must be > 0")
+        require_in(self.u_max, "u_max", 1e-3, 1e6, "N")
 
 
 @dataclass(frozen=True, slots=True)

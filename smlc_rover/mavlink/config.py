@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from smlc_rover.mavlink.pinning import parse_address
-from smlc_rover.settings import ConfigError, require
+from smlc_rover.settings import ConfigError, require, require_in
 
 ThrottleOutput = Literal["manual_control", "rc_override"]
 Steering = Literal["neutral", "pilot"]
@@ -116,6 +116,7 @@ class MavlinkSettings:
     rc_pwm_max: int = 2000
     track_heading_deg: float | None = None
     heading_max_age: float = 0.5
+    max_yaw_rate_deg: float = 360.0
     range_sensor_id: int | None = None
     origin_lat_deg: float | None = None
     origin_lon_deg: float | None = None
@@ -158,10 +159,13 @@ class MavlinkSettings:
                 "must be within -90..90")
         require(self.origin_lon_deg is None or abs(self.origin_lon_deg) <= 180, "origin_lon_deg",
                 "must be within -180..180")
-        for key in ("heading_max_age", "max_speed", "max_accel", "max_position", "command_timeout"):
-            value = getattr(self, key)
-            require(math.isfinite(value) and value > 0, key, f"must be finite and > 0, got {value}")
-        require(self.command_retries >= 0, "command_retries", "must be >= 0")
+        require_in(self.heading_max_age, "heading_max_age", 0.001, 60.0, "s")
+        require_in(self.max_yaw_rate_deg, "max_yaw_rate_deg", 1.0, 3600.0, "deg/s")
+        require_in(self.max_speed, "max_speed", 0.01, 1000.0, "m/s")
+        require_in(self.max_accel, "max_accel", 0.01, 1000.0, "m/s^2")
+        require_in(self.max_position, "max_position", 1.0, 1.0e7, "m")
+        require_in(self.command_timeout, "command_timeout", 0.01, 60.0, "s")
+        require_in(self.command_retries, "command_retries", 0, 100)
         for key in ("autopilot_address", "lead_address"):
             text = getattr(self, key)
             if text is not None:

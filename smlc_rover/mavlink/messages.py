@@ -262,8 +262,28 @@ class Decoder:
         problem = _nonfinite_or_beyond({"yaw": msg.yaw}, 2 * math.pi)
         if problem:
             return self._invalid(msg, problem)
+        time = msg.time_boot_ms * 1e-3
+        turn = self._turn_too_fast(time, msg.yaw)
+        if turn:
+            return self._invalid(msg, turn)
         self._yaw = (self._boot_time_ms(msg, msg.time_boot_ms), msg.yaw)
         return None
+
+    def _turn_too_fast(self, time: float, yaw: float) -> str | None:
+        """Why a new yaw is implausible after the last one: a turn faster than max_yaw_rate_deg
+        (a spoofed heading re-projects every position and speed at once)."""
+        if self._yaw is None or self._fixed_heading is not None:
+            return None
+        last_time, last_yaw = self._yaw
+        dt = time - last_time
+        turn = abs((yaw - last_yaw + math.pi) % (2 * math.pi) - math.pi)
+        if dt < 0 or turn < 1e-6:
+            return None  # a sender restart is judged on the time stamps elsewhere
+        rate = math.degrees(turn) / dt if dt > 0 else math.inf
+        if rate <= self._s.max_yaw_rate_deg:
+            return None
+        return (f"yaw turns at {rate:.3g} deg/s, beyond max_yaw_rate_deg "
+                f"{self._s.max_yaw_rate_deg:g}")
 
     def _heading(self, age_reference: float | None) -> float | str:
         """The track heading [rad], or why there is none (no ATTITUDE yet, or too old)."""

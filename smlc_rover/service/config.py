@@ -21,6 +21,7 @@ from smlc_rover.settings import (
     load_toml_text,
     merge_overrides,
     require,
+    require_in,
     to_mapping,
 )
 from smlc_rover.telemetry.keys import KeyExprError, validate_prefix, validate_vehicle_id
@@ -43,8 +44,8 @@ class ControlConfig:
     enabled: bool = True
 
     def __post_init__(self) -> None:
-        require(1.0 <= self.rate_hz <= 1000.0, "rate_hz", "must be in 1..1000 Hz")
-        require(self.slew_rate >= 0, "slew_rate", "must be >= 0 throttle/s (0: no limit)")
+        require_in(self.rate_hz, "rate_hz", 1.0, 1000.0, "Hz")
+        require_in(self.slew_rate, "slew_rate", 0.0, 1000.0, "throttle/s (0: no limit)")
 
     @property
     def period(self) -> float:
@@ -66,7 +67,11 @@ class FailsafeConfig:
     than lead_timeout -> cruise; no vehicle heartbeat for heartbeat_timeout -> WAITING.
     FAILSAFE ends after recovery_steps good control steps in a row (no flapping).
     An ego sample whose position (speed) is more than position_jump m (speed_jump m/s)
-    from the estimate's prediction is rejected; a stream of them fails the state."""
+    from the estimate's prediction is rejected, a lead sample likewise with lead_jump m
+    (lead_speed_jump m/s); a stream of them fails the state and restarts the estimates.
+    A throttle that has not gone out for delivery_timeout s while driving fails the state
+    and stops the systemd watchdog. Ranges: docs/hardening.md.
+    """
 
     state_timeout: float = 0.2
     lead_timeout: float = 0.5
@@ -74,12 +79,20 @@ class FailsafeConfig:
     recovery_steps: int = 10
     position_jump: float = 2.0
     speed_jump: float = 5.0
+    lead_jump: float = 2.0
+    lead_speed_jump: float = 5.0
+    delivery_timeout: float = 0.5
 
     def __post_init__(self) -> None:
-        for key in ("state_timeout", "lead_timeout", "heartbeat_timeout", "position_jump",
-                    "speed_jump"):
-            require(getattr(self, key) > 0, key, "must be > 0")
-        require(self.recovery_steps >= 1, "recovery_steps", "must be >= 1")
+        require_in(self.state_timeout, "state_timeout", 0.001, 10.0, "s")
+        require_in(self.lead_timeout, "lead_timeout", 0.001, 60.0, "s")
+        require_in(self.heartbeat_timeout, "heartbeat_timeout", 0.1, 60.0, "s")
+        require_in(self.recovery_steps, "recovery_steps", 1, 100_000, "steps")
+        for key in ("position_jump", "lead_jump"):
+            require_in(getattr(self, key), key, 0.01, 1000.0, "m")
+        for key in ("speed_jump", "lead_speed_jump"):
+            require_in(getattr(self, key), key, 0.01, 100.0, "m/s")
+        require_in(self.delivery_timeout, "delivery_timeout", 0.002, 10.0, "s")
 
 
 @dataclass(frozen=True)
@@ -94,7 +107,7 @@ class TelemetryConfig:
     zenoh_config: str | None = None
 
     def __post_init__(self) -> None:
-        require(self.decimation >= 1, "decimation", "must be >= 1")
+        require_in(self.decimation, "decimation", 1, 100_000, "steps")
         for key, check in (("prefix", validate_prefix), ("vehicle_id", validate_vehicle_id)):
             try:
                 check(getattr(self, key))
@@ -111,7 +124,7 @@ class CheckpointConfig:
     warm_start: bool = True
 
     def __post_init__(self) -> None:
-        require(self.period_s > 0, "period_s", "must be > 0 s")
+        require_in(self.period_s, "period_s", 1.0, 86_400.0, "s")
         require(self.path is None or self.path != "", "path", "must be a file path (omit to disable)")
 
 
@@ -138,6 +151,9 @@ class ServiceConfig:
     def __post_init__(self) -> None:
         require(self.lead.source != "mavlink" or self.mavlink.lead_system is not None,
                 "lead.source", "'mavlink' needs mavlink.lead_system (or use 'range')")
+        require(self.failsafe.delivery_timeout >= 2 * self.control.period,
+                "failsafe.delivery_timeout", f"must be at least two control periods "
+                f"({2 * self.control.period:g} s)")
 
     def learning_fingerprint(self) -> str:
         """A hash of what gives learned state its meaning: both controllers and u_max."""

@@ -26,7 +26,7 @@ from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save
 from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.service.sdnotify import SdNotifier
-from smlc_rover.service.states import Decision, State, decide
+from smlc_rover.service.states import Decision, State, decide, throttle_late
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
 from smlc_rover.telemetry import Telemetry
 
@@ -72,7 +72,9 @@ class ControlService:
         self.vehicle = VehicleState(
             config.estimator, (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
             config.lead.source == "range", config.failsafe.state_timeout,
-            (config.failsafe.position_jump, config.failsafe.speed_jump))
+            (config.failsafe.position_jump, config.failsafe.speed_jump),
+            (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill)
+        self._late: float | None = None  # seconds the throttle is overdue (None: on time)
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
         self.speed_limit = math.inf
@@ -245,7 +247,8 @@ class ControlService:
             if now >= next_checkpoint:
                 self.save_checkpoint()
                 next_checkpoint = now + cfg.checkpoint.period_s
-            self.notifier.watchdog_if_due(now)
+            if self._late is None:  # a throttle that cannot go out starves the watchdog
+                self.notifier.watchdog_if_due(now)
 
     def _interval_result(self, result: IntervalResult) -> None:
         """Log how the vehicle answered a rate request."""
@@ -269,10 +272,11 @@ class ControlService:
             self.counters["estimator_errors"] += 1
             log.error("estimator error: %s", exc)
             snap = self.vehicle.snapshot(now)
-        decision = self._hold_failsafe(decide(snap, self.config.failsafe,
-                                              self.config.control.enabled, self.config.mavlink))
-        if decision.reason.startswith("implausible"):
-            self.vehicle.forget_ego()
+        decision = self._throttle_delivery(self._hold_failsafe(decide(
+            snap, self.config.failsafe, self.config.control.enabled, self.config.mavlink)), now)
+        if decision.reason.startswith("implausible") or (
+                decision.state is State.FAILSAFE and self.state is not State.FAILSAFE):
+            self.vehicle.forget_all()  # ACTIVE resumes only on estimates from fresh data
         previous = self.state
         self._transition(decision)
         link = self._link
@@ -305,6 +309,17 @@ class ControlService:
         latency_us = (time.perf_counter() - received_perf) * 1e6
         if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
             self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
+
+    def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
+        """FAILSAFE, and no watchdog, while the throttle has not gone out for delivery_timeout."""
+        link, timeout = self._link, self.config.failsafe.delivery_timeout
+        sending = self.state in SENDING_STATES and decision.state in SENDING_STATES
+        self._late = throttle_late(sending, link.throttle_sent_at if link else None, now, timeout)
+        if self._late is None:
+            return decision
+        self.counters["throttle_late"] += 1
+        return Decision(State.FAILSAFE, f"throttle not delivered for {self._late:.2f} s "
+                        f"(failsafe.delivery_timeout {timeout:g} s)")
 
     def _hold_failsafe(self, decision: Decision) -> Decision:
         """Leave FAILSAFE for ACTIVE only after failsafe.recovery_steps good steps in a row."""

@@ -40,7 +40,8 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
     """The state the service must be in, given what it knows now.
 
     `limits` (max_speed, max_accel, max_position) bound the estimate as well as the samples:
-    alternating junk within the sample limits can still drive an estimate beyond them.
+    alternating junk within the sample limits can still drive an estimate beyond them. A
+    fresh lead must move within max_speed either way and be ahead (0 <= gap <= max_position).
     """
     status = snapshot.status
     if status is None or snapshot.status_age > failsafe.heartbeat_timeout:
@@ -62,4 +63,19 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
             and abs(ego.position) <= limits.max_position):
         return Decision(State.FAILSAFE, f"implausible estimate: speed {ego.speed:.3g} m/s, "
                         f"accel {ego.accel:.3g} m/s^2, position {ego.position:.3g} m")
+    lead = snapshot.lead
+    if lead is not None and snapshot.lead_age <= failsafe.lead_timeout:
+        gap = lead.position - ego.position
+        if not (abs(lead.speed) <= limits.max_speed and 0.0 <= gap <= limits.max_position):
+            return Decision(State.FAILSAFE, f"implausible lead estimate: speed "
+                            f"{lead.speed:.3g} m/s, gap {gap:.3g} m")
     return Decision(State.ACTIVE, "state fresh and valid")
+
+
+def throttle_late(sending: bool, sent_at: float | None, now: float,
+                  timeout: float) -> float | None:
+    """Seconds since the throttle last went out, when that exceeds `timeout` while sending
+    (the link cannot deliver it at the control rate); None when it is on time."""
+    if not sending or sent_at is None or now - sent_at <= timeout:
+        return None
+    return now - sent_at

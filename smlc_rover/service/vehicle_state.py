@@ -138,14 +138,20 @@ class VehicleState:
     """
 
     def __init__(self, estimator: EstimatorConfig, vehicle: tuple[int, int], lead_from_range: bool,
-                 fault_hold: float, ego_gate: tuple[float, float]) -> None:
+                 fault_hold: float, ego_gate: tuple[float, float],
+                 lead_gate: tuple[float, float] | None = None, standstill: float = 0.0) -> None:
         """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
-        ego_gate = the (position, speed) jumps that make an ego sample inconsistent."""
+        ego_gate (lead_gate) = the (position, speed) jumps that make an ego (lead) sample
+        inconsistent; a lead whose first estimate lies within `standstill` m of the ego
+        makes the state invalid until it is seen beyond it."""
         self.vehicle_system, self.vehicle_component = vehicle
         self.lead_from_range = lead_from_range
         self.fault_hold = fault_hold
+        self.standstill = standstill
         self.ego = _Track(estimator.ego, required=(0, 1), gate=ego_gate)
-        self.lead = _Track(estimator.lead, required=(0,))
+        self.lead = _Track(estimator.lead, required=(0,), gate=lead_gate)
+        self.lead_inside: float | None = None
+        """The gap [m] of a lead that appeared inside the standstill distance (None: none)."""
         self.status: VehicleStatus | None = None
         self.status_at: float | None = None
         self.faults: dict[str, tuple[str, float]] = {}
@@ -185,17 +191,35 @@ class VehicleState:
         self.new_ego_position = False
         if self.lead_from_range:
             self._lead_from_range()
+        had_lead = self.lead.estimate is not None
         self.lead.update()
+        self._check_appearance(had_lead)
         invalid = next((reason for reason, at in self.faults.values()
                         if now - at <= self.fault_hold), None)
-        if self.ego.suspicion >= SUSPICION_LIMIT:
-            invalid = "ego samples inconsistent with the estimate (jumps beyond the gate)"
-            self.ego.reset()  # if the estimate itself is the odd one out, restart it
+        if self.lead_inside is not None:
+            invalid = (f"lead appeared {self.lead_inside:.2f} m ahead, inside the standstill "
+                       f"distance ({self.standstill:g} m)")
+        for name, track in (("ego", self.ego), ("lead", self.lead)):
+            if track.suspicion >= SUSPICION_LIMIT:
+                invalid = f"{name} samples inconsistent with the estimate (jumps beyond the gate)"
+                self.forget_all()  # if an estimate itself is the odd one out, restart both
         return Snapshot(
             self.ego.last_time, self.ego.estimate, self.lead.estimate, self.ego.age(now),
             self.lead.age(now), invalid, backwards, self.status,
             math.inf if self.status_at is None else now - self.status_at,
         )
+
+    def _check_appearance(self, had_lead: bool) -> None:
+        """Flag a new lead inside the standstill distance; clear it once the lead is beyond."""
+        ego, lead = self.ego.estimate, self.lead.estimate
+        if ego is None or lead is None or self.standstill <= 0:
+            self.lead_inside = None
+            return
+        gap = lead.position - ego.position
+        if gap >= self.standstill:
+            self.lead_inside = None
+        elif not had_lead or self.lead_inside is not None:
+            self.lead_inside = gap
 
     def _lead_from_range(self) -> None:
         """A forward range becomes a lead position: ego position + range (vehicle clock)."""
@@ -214,3 +238,11 @@ class VehicleState:
     def forget_ego(self) -> None:
         """Drop the ego estimate (it became implausible): restart from the next full sample."""
         self.ego.reset()
+
+    def forget_all(self) -> None:
+        """Drop both estimates and their suspicion: both restart from fresh data (a rejected
+        sample may have fed either; the lead's gap is relative to the ego's)."""
+        for track in (self.ego, self.lead):
+            track.reset()
+            track.suspicion = 0.0
+        self.lead_inside = None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from sitl.disturbance import Disturbance
 from sitl.plant import VehicleParams
@@ -21,6 +21,7 @@ from smlc_rover.settings import deep_merge, from_mapping, merge_overrides, requi
 class NoiseConfig:
     """Sensor noise as SNR in dB (the paper's measure); inf means no noise."""
 
+    INFINITE_ALLOWED: ClassVar[frozenset[str]] = frozenset({"snr_db"})
     snr_db: float = math.inf
 
 

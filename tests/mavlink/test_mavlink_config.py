@@ -59,7 +59,7 @@ def test_malformed_endpoints_say_what_is_wrong(text: str, message: str) -> None:
     ({"rc_pwm_trim": 2100}, "mavlink.rc_pwm_trim: need 800 <= rc_pwm_min"),
     ({"throttle_output": "set_attitude_target"}, "mavlink.throttle_output: 'set_attitude_target'"),
     ({"origin_lat_deg": 47.0}, "mavlink.origin_lat_deg: set origin_lat_deg and origin_lon_deg"),
-    ({"heading_max_age": 0.0}, "mavlink.heading_max_age: must be finite and > 0"),
+    ({"heading_max_age": 0.0}, "mavlink.heading_max_age: must be finite and in 0.001..60 s, got 0"),
     ({"sysid": 3}, "unknown key mavlink.sysid"),
 ])
 def test_settings_errors_name_the_key(table: dict[str, object], message: str) -> None:

@@ -112,8 +112,8 @@ class ScriptedVehicle:
 
     def _receive(self) -> None:
         while (msg := self.vehicle.recv_msg()) is not None:
-            if msg.get_type() == "MANUAL_CONTROL":
-                self.throttle = msg.z / 1000.0
+            if msg.get_type() == "MANUAL_CONTROL":  # INT16_MAX releases: no override, 0
+                self.throttle = 0.0 if msg.z == 0x7FFF else msg.z / 1000.0
                 self.commands.append(Command(time.monotonic(), msg.z))
 
     def commands_since(self, at: float) -> list[Command]:

@@ -137,8 +137,9 @@ def test_hostile_traffic_is_ignored_and_counted():
         time.sleep(0.3)
         assert active(rig)
         counters = rig.service._link.counters
-        # Both messages of every round are counted as foreign (a few may be lost in the kernel).
-        assert counters.foreign.get(77, 0) >= 360 and counters.bad_data > 0
+        # Every datagram from the intruder's own address is dropped unread (a few may be lost
+        # in the kernel): junk, commands and its heartbeat alike.
+        assert counters.strangers >= 540
         before = len(rig.vehicle.commands)
         assert wait_for(lambda: len(rig.vehicle.commands) > before + 10, 1.0)
 

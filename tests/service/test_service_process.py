@@ -127,7 +127,7 @@ def test_sd_notify_ready_watchdog_stopping(tmp_path):
 
 
 @pytest.mark.parametrize("content, fragment", [
-    ("[control]\nrate_hz = 0\n", "control.rate_hz: must be in 1..1000"),
+    ("[control]\nrate_hz = 0\n", "control.rate_hz: must be finite and in 1..1000 Hz"),
     ("[mavlink]\nendpoint = \"bogus\"\n", "mavlink.endpoint"),
     ("[telemetry]\nvehicle_id = \"a/*\"\n", "telemetry.vehicle_id"),
     ("[cruise]\nset_speed = 5.0\nmax_speed = 1.0\n", "cruise.max_speed"),
