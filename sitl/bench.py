@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -28,39 +27,23 @@ def pd_throttle(state: PeriodState) -> float:
     return (KP * (lx - x) + KD * (lv - v)) / U_MAX
 
 
-def free_udp_port() -> int:
-    """A loopback UDP port that is free now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def connect(client: LockstepClient, wait: float = 10.0) -> None:
-    """Say hello until the endpoint (still starting, perhaps) answers."""
-    deadline = time.monotonic() + wait
-    client.timeout = 0.2
-    while True:
-        try:
-            client.connect()
-            break
-        except TimeoutError:
-            if time.monotonic() > deadline:
-                raise
-    client.timeout = 5.0
-
-
 def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -> dict[str, float]:
     """Run `scenario` in lockstep for its duration; return the wall time and the speed-up."""
     duration = duration or get_scenario(scenario).duration
-    port = free_udp_port()
     cmd = [
-        sys.executable, "-m", "sitl", "--lockstep", "--quiet", "--scenario", scenario,
-        "--duration", str(duration), "--mavlink", f"udpin:127.0.0.1:{port}",
+        sys.executable, "-m", "sitl", "--lockstep", "--quiet", "--ready", "--scenario", scenario,
+        "--duration", str(duration), "--mavlink", "udpin:127.0.0.1:0",
     ]
-    proc = subprocess.Popen(cmd)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    ready = proc.stdout.readline().split()  # READY udpin:127.0.0.1:PORT
+    if ready[:1] != ["READY"]:
+        proc.wait()
+        raise RuntimeError(f"smlc-sitl did not start (exit {proc.returncode})")
+    port = ready[1].rsplit(":", 1)[1]
     client = LockstepClient(f"udpout:127.0.0.1:{port}")
     try:
-        connect(client)
+        client.connect()
         client.arm_manual()
         start = time.perf_counter()
         states = client.run(pd_throttle, duration)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from smlc_rover.core.controller import ControllerConfig
+from smlc_rover.ports import free_port
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.settings import from_mapping, to_mapping
 
@@ -38,19 +39,6 @@ class DemoResult:
     events: list[dict[str, Any]]
     wall_s: float
     zenoh_endpoint: str
-
-
-def free_port(kind: int = socket.SOCK_DGRAM, preferred: int | None = None) -> int:
-    """A loopback port that is free now (the preferred one if it is)."""
-    for port in ((preferred,) if preferred else ()) + (0,):
-        with socket.socket(socket.AF_INET, kind) as probe:
-            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as listeners do
-            try:
-                probe.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return probe.getsockname()[1]
-    raise OSError("no free loopback port")
 
 
 def demo_service_config(scenario_name: str) -> ServiceConfig:

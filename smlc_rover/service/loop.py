@@ -146,8 +146,10 @@ class ControlService:
         if cfg.telemetry.enabled:
             self._start_telemetry()
         self.started.set()
-        log.info("smlc-rover %s: link %s, waiting for vehicle %d", __version__,
-                 cfg.mavlink.endpoint, cfg.mavlink.vehicle_system)
+        bound = self._link.local_address
+        log.info("smlc-rover %s: link %s%s, waiting for vehicle %d", __version__,
+                 cfg.mavlink.endpoint, f" (bound {bound[0]}:{bound[1]})" if bound else "",
+                 cfg.mavlink.vehicle_system)
         code = 0
         try:
             self._loop()

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import queue
-import subprocess
 import sys
 import threading
 import time
@@ -20,6 +18,7 @@ from smlc_rover.telemetry.schema import SCHEMA_VERSION
 from smlc_rover.telemetry.zconfig import peer_config_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "telemetry"))
+from process_helpers import Cli  # noqa: E402
 from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample  # noqa: E402
 
 __all__ = ["PREFIX", "VEHICLE", "Cli", "Publisher", "consumer_config_file", "free_endpoint", "full_sample",
@@ -51,61 +50,6 @@ def wait_for(condition: Callable[[], bool], timeout: float, poll: float = 0.01) 
             return False
         time.sleep(poll)
     return True
-
-
-class Cli:
-    """`smlc-rover ARGS` in a subprocess, its stdout read line by line in the background."""
-
-    def __init__(self, *args: str | Path) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "smlc_rover.cli", *map(str, args)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.lines: list[str] = []
-        self._queue: queue.Queue[str] = queue.Queue()
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self._queue.put(line.rstrip("\n"))
-
-    def wait_line(self, predicate: Callable[[str], bool], timeout: float) -> str:
-        """The first new stdout line for which `predicate` holds; AssertionError after `timeout`."""
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                raise AssertionError(f"no such line within {timeout} s; got {self.lines}; "
-                                     f"stderr: {self.stderr_so_far()}") from None
-            self.lines.append(line)
-            if predicate(line):
-                return line
-
-    def stderr_so_far(self) -> str:
-        """Stderr, if the process has exited (reading it earlier would block)."""
-        if self.proc.poll() is None or self.proc.stderr is None:
-            return "(still running)"
-        return self.proc.stderr.read()
-
-    def finish(self, timeout: float) -> tuple[int, list[str], str]:
-        """Wait for exit; return the status, every stdout line and stderr."""
-        self.proc.wait(timeout)
-        self._reader.join(timeout)
-        while not self._queue.empty():
-            self.lines.append(self._queue.get())
-        stderr = self.proc.stderr.read() if self.proc.stderr else ""
-        return self.proc.returncode, self.lines, stderr
-
-    def __enter__(self) -> Cli:
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        """End the process if it still runs (test clean-up)."""
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
 
 
 class Publisher:

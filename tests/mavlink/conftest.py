@@ -7,7 +7,7 @@ from dataclasses import replace
 from typing import Any
 
 import pytest
-from mavlink_helpers import LEAD, VEHICLE, Peer, free_udp_port, mavlink, poll_until
+from mavlink_helpers import LEAD, VEHICLE, Peer, mavlink, poll_until
 
 from smlc_rover.mavlink import MavlinkSettings, VehicleLink
 
@@ -18,12 +18,13 @@ def make_link() -> Iterator[Callable[..., tuple[VehicleLink, int]]]:
     links: list[VehicleLink] = []
 
     def make(**overrides: Any) -> tuple[VehicleLink, int]:
-        port = free_udp_port()
-        settings = replace(MavlinkSettings(endpoint=f"udpin:127.0.0.1:{port}",
+        settings = replace(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
                                            vehicle_system=VEHICLE, lead_system=LEAD), **overrides)
         link = VehicleLink.open(settings)
         links.append(link)
-        return link, port
+        address = link.local_address
+        assert address is not None, "a udpin link reports the port it bound"
+        return link, address[1]
 
     yield make
     for link in links:

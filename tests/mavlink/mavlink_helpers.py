@@ -1,8 +1,7 @@
-"""Helpers of the MAVLink tests: free loopback ports, plain pymavlink peers, polling."""
+"""Helpers of the MAVLink tests: plain pymavlink peers, polling."""
 
 from __future__ import annotations
 
-import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -16,13 +15,6 @@ from smlc_rover.mavlink import VehicleLink
 
 mavlink = mavutil.mavlink
 VEHICLE, LEAD = 1, 2
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Peer:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import socket
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from mavlink_helpers import free_udp_port
 
 from smlc_rover.mavlink import (
     Endpoint,
@@ -16,6 +16,7 @@ from smlc_rover.mavlink import (
     parse_endpoint,
 )
 from smlc_rover.mavlink.connection import open_connection, require_mavlink2
+from smlc_rover.ports import free_port
 from smlc_rover.settings import ConfigError, from_mapping
 
 
@@ -40,7 +41,7 @@ def test_parse_endpoint(text: str, endpoint: Endpoint, device: str) -> None:
     ("udpin:127.0.0.1", "expected udpin:HOST:PORT"),
     ("udpin::14550", "expected udpin:HOST:PORT"),
     ("udpin:127.0.0.1:port", "port 'port' is not a positive integer"),
-    ("udpin:127.0.0.1:0", "port '0' is not a positive integer"),
+    ("udpout:127.0.0.1:0", "port '0' is not a positive integer"),  # udpin may bind 0
     ("tcp:127.0.0.1:70000", "port 70000 is above 65535"),
     ("zigbee:1:2", "unknown kind 'zigbee'"),
     ("serial::57600", "serial needs a device"),
@@ -89,21 +90,21 @@ def test_signing_key_file_must_exist_and_hold_32_bytes_or_64_hex_digits(tmp_path
 
 
 def test_missing_key_file_fails_the_open(tmp_path: Path) -> None:
-    settings = MavlinkSettings(endpoint=f"udpin:127.0.0.1:{free_udp_port()}",
+    settings = MavlinkSettings(endpoint="udpin:127.0.0.1:0",
                                signing_key_file=str(tmp_path / "none.key"))
     with pytest.raises(LinkError, match="none.key"):
         open_connection(settings)
 
 
 def test_unreachable_tcp_endpoint_fails_clearly() -> None:
-    settings = MavlinkSettings(endpoint=f"tcp:127.0.0.1:{free_udp_port()}")
+    settings = MavlinkSettings(endpoint=f"tcp:127.0.0.1:{free_port(socket.SOCK_STREAM)}")
     with pytest.raises(LinkError, match=r"endpoint 'tcp:127\.0\.0\.1:\d+': cannot open it"):
         open_connection(settings)
 
 
 def test_open_gives_a_mavlink2_connection() -> None:
     connection, datagram = open_connection(
-        MavlinkSettings(endpoint=f"udpin:127.0.0.1:{free_udp_port()}"))
+        MavlinkSettings(endpoint="udpin:127.0.0.1:0"))
     try:
         assert datagram and connection.WIRE_PROTOCOL_VERSION == "2.0"
         assert connection.mav.srcSystem == 255 and connection.mav.srcComponent == 191

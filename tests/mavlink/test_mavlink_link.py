@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
-from mavlink_helpers import LEAD, VEHICLE, Peer, free_udp_port, mavlink, poll_until
+from mavlink_helpers import LEAD, VEHICLE, Peer, mavlink, poll_until
 
 from smlc_rover.mavlink import (
     EgoSample,
@@ -24,6 +24,7 @@ from smlc_rover.mavlink import (
     VehicleStatus,
 )
 from smlc_rover.mavlink.commands import INT16_MAX, UINT16_MAX
+from smlc_rover.ports import free_port
 
 MakeLink = Callable[..., tuple[VehicleLink, int]]
 MakePeer = Callable[..., Peer]
@@ -272,7 +273,7 @@ def test_unknown_message_ids_are_counted_not_decoded(connected: Connected) -> No
 
 
 def test_tcp_stream_keeps_frames_split_across_reads() -> None:
-    port = free_udp_port()  # a free TCP port is as likely; the bind below says if not
+    port = free_port(socket.SOCK_STREAM)  # a TCP listener cannot report its port
     settings = MavlinkSettings(endpoint=f"tcpin:127.0.0.1:{port}", vehicle_system=VEHICLE,
                                track_heading_deg=0.0)
     with VehicleLink.open(settings) as link, socket.create_connection(("127.0.0.1", port)) as s:

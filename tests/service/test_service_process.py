@@ -1,7 +1,12 @@
-"""`smlc-rover run` as systemd runs it: a process, SIGTERM, sd_notify, checkpoints, bad config."""
+"""`smlc-rover run` as systemd runs it: a process, SIGTERM, sd_notify, checkpoints, bad config.
+
+Each service binds port 0 and its start-up line names the port it got (and comes after the
+signal handlers are installed): tests wait on that line, never on a fixed sleep.
+"""
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -9,12 +14,13 @@ import sys
 import time
 
 import pytest
+from process_helpers import Cli
 from service_helpers import ScriptedVehicle, wait_for
 
-from smlc_rover.service.demo import free_port
+WATCHDOG_USEC = 200_000
 
 
-def write_config(tmp_path, port: int, *extra: str) -> str:
+def write_config(tmp_path, *extra: str, port: int = 0) -> str:
     path = tmp_path / "rover.toml"
     path.write_text("\n".join([
         "[mavlink]", f'endpoint = "udpin:127.0.0.1:{port}"', "lead_system = 2",
@@ -24,51 +30,56 @@ def write_config(tmp_path, port: int, *extra: str) -> str:
     return str(path)
 
 
-def start_service(config: str, env: dict | None = None) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "smlc_rover.cli", "run", "--config", config],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, **(env or {})})
+def start_service(config: str, env: dict | None = None) -> tuple[Cli, int]:
+    """`smlc-rover run` and the UDP port it bound, once it is up (signal handlers installed)."""
+    service = Cli("run", "--config", config, watch="stderr", env={**os.environ, **(env or {})})
+    line = service.wait_line(lambda text: "waiting for vehicle" in text, timeout=30)
+    port = re.search(r"bound 127\.0\.0\.1:(\d+)", line)
+    assert port, line
+    return service, int(port.group(1))
+
+
+def stop(service: Cli) -> tuple[int, str]:
+    """SIGTERM; the exit status (within 2 s) and everything it logged."""
+    service.proc.send_signal(signal.SIGTERM)
+    status, lines, _ = service.finish(timeout=2.0)
+    return status, "\n".join(lines)
 
 
 def test_sigterm_sends_zero_saves_the_checkpoint_and_exits_0_within_2_s(tmp_path):
-    port = free_port()
+    service, port = start_service(write_config(tmp_path))
     vehicle = ScriptedVehicle(port).start()
-    proc = start_service(write_config(tmp_path, port))
     try:
         assert wait_for(lambda: sum(c.z != 0 for c in vehicle.commands) > 50, 10.0)
         sent = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=2.0) == 0
+        status, log = stop(service)
+        assert status == 0
         assert time.monotonic() - sent < 2.0
-        time.sleep(0.05)
-        assert vehicle.commands[-1].z in (0, 0x7FFF)  # zero, then released (INT16_MAX)
+        assert wait_for(lambda: vehicle.commands[-1].z == 0x7FFF, 1.0)  # zero, then released
         assert any(c.z == 0 for c in vehicle.commands_since(sent))
         saved = json.loads((tmp_path / "learned.json").read_text())
         assert saved["states"]["follow"]["steps"] > 0
     finally:
-        proc.kill()
+        service.__exit__()
         vehicle.close()
-    _, err = proc.communicate()
-    assert "stopped" in err
+    assert "stopped" in log
 
 
 def test_restart_warm_starts_from_the_checkpoint(tmp_path):
-    port = free_port()
+    config = write_config(tmp_path)
+    first, port = start_service(config)
     vehicle = ScriptedVehicle(port).start()
-    config = write_config(tmp_path, port)
     try:
-        first = start_service(config)
         assert wait_for(lambda: len(vehicle.commands) > 100, 10.0)
-        first.send_signal(signal.SIGTERM)
-        assert first.wait(timeout=2.0) == 0
+        assert stop(first)[0] == 0
         steps = json.loads((tmp_path / "learned.json").read_text())["states"]["follow"]["steps"]
-        second = start_service(config)
+        # The second service binds the same port: the vehicle keeps sending there.
+        second, _ = start_service(write_config(tmp_path, port=port))
         before = len(vehicle.commands)
         assert wait_for(lambda: len(vehicle.commands) > before + 100, 10.0)
-        second.send_signal(signal.SIGTERM)
-        assert second.wait(timeout=2.0) == 0
-        _, err = second.communicate()
-        assert "warm start from" in err
+        status, log = stop(second)
+        assert status == 0
+        assert "warm start from" in log
         later = json.loads((tmp_path / "learned.json").read_text())["states"]["follow"]["steps"]
         assert later > steps  # it kept counting from the saved state
     finally:
@@ -76,19 +87,15 @@ def test_restart_warm_starts_from_the_checkpoint(tmp_path):
 
 
 def test_checkpoint_from_another_config_is_refused(tmp_path):
-    port = free_port()
+    first, port = start_service(write_config(tmp_path))
     vehicle = ScriptedVehicle(port).start()
     try:
-        first = start_service(write_config(tmp_path, port))
         assert wait_for(lambda: len(vehicle.commands) > 50, 10.0)
-        first.send_signal(signal.SIGTERM)
-        assert first.wait(timeout=2.0) == 0
-        other = start_service(write_config(tmp_path, port, "[controller.smlc]", "lam = 0.7"))
-        time.sleep(1.0)
-        other.send_signal(signal.SIGTERM)
-        assert other.wait(timeout=2.0) == 0
-        _, err = other.communicate()
-        assert "warm start refused" in err and "different controller configuration" in err
+        assert stop(first)[0] == 0
+        other, _ = start_service(write_config(tmp_path, "[controller.smlc]", "lam = 0.7"))
+        status, log = stop(other)
+        assert status == 0
+        assert "warm start refused" in log and "different controller configuration" in log
     finally:
         vehicle.close()
 
@@ -97,31 +104,25 @@ def test_sd_notify_ready_watchdog_stopping(tmp_path):
     sock_path = str(tmp_path / "notify.sock")
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     listener.bind(sock_path)
-    listener.setblocking(False)
-    port = free_port()
+    listener.settimeout(10.0)
+    service, port = start_service(write_config(tmp_path),
+                                  env={"NOTIFY_SOCKET": sock_path,
+                                       "WATCHDOG_USEC": str(WATCHDOG_USEC)})
     vehicle = ScriptedVehicle(port).start()
-    proc = start_service(write_config(tmp_path, port),
-                         env={"NOTIFY_SOCKET": sock_path, "WATCHDOG_USEC": "200000"})
     messages: list[str] = []
 
-    def drain() -> None:
-        while True:
-            try:
-                messages.append(listener.recv(4096).decode())
-            except BlockingIOError:
-                return
+    def until(fragment: str, count: int = 1) -> None:
+        while sum(fragment in m for m in messages) < count:
+            messages.append(listener.recv(4096).decode())  # times out: the test fails
 
     try:
-        assert wait_for(lambda: drain() or any("READY=1" in m for m in messages), 10.0)
-        time.sleep(0.6)
-        drain()
-        assert sum("WATCHDOG=1" in m for m in messages) >= 3
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=2.0) == 0
-        drain()
-        assert any("STOPPING=1" in m for m in messages)
+        until("READY=1")
+        until("WATCHDOG=1", count=3)  # fed from the loop, at least every WATCHDOG_USEC / 2
+        service.proc.send_signal(signal.SIGTERM)
+        until("STOPPING=1")
+        assert service.finish(timeout=2.0)[0] == 0
     finally:
-        proc.kill()
+        service.__exit__()
         vehicle.close()
         listener.close()
 
@@ -151,7 +152,7 @@ def test_missing_config_file_is_a_clear_error(tmp_path):
 
 def test_print_config_shows_the_effective_configuration(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config",
-                           write_config(tmp_path, 14999), "--set", "cruise.set_speed=1.25",
+                           write_config(tmp_path, port=14999), "--set", "cruise.set_speed=1.25",
                            "--print-config"], capture_output=True, text=True, timeout=30)
     assert proc.returncode == 0, proc.stderr
     config = json.loads(proc.stdout)

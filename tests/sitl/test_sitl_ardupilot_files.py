@@ -81,7 +81,8 @@ def test_service_config_is_the_demos_paper_acc_against_the_backend() -> None:
     demo = demo_service_config("paper-acc")
     for key in ("spacing", "controller", "cruise", "estimator", "actuator"):
         assert to_mapping(getattr(service, key)) == to_mapping(getattr(demo, key)), key
-    assert service.control.trigger == demo.control.trigger
+    # Both step on each new position; ArduPilot runs in real time, so not on the vehicle's clock.
+    assert (service.control.trigger, demo.control.trigger) == ("ego_position", "lockstep")
     sim = SitlConfig()
     assert service.lead.source == "mavlink" and service.mavlink.lead_system == sim.lead.sysid
     assert service.mavlink.track_heading_deg == sim.home.heading

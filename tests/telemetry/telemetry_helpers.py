@@ -5,6 +5,7 @@ from __future__ import annotations
 import socket
 from typing import Any
 
+from smlc_rover.ports import free_port
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS
 
 HEADER = {"schema", "seq", "vehicle"}
@@ -13,10 +14,8 @@ PREFIX = "test/smlc"
 
 
 def free_endpoint() -> str:
-    """A TCP endpoint on 127.0.0.1 with a port the kernel just handed out."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{probe.getsockname()[1]}"
+    """A Zenoh TCP listen endpoint on 127.0.0.1 (a Zenoh listener cannot report its port)."""
+    return f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
 
 
 def full_sample(step: int = 0) -> dict[str, Any]:
