@@ -17,8 +17,8 @@ from pymavlink import mavutil
 
 from sitl.disturbance import Disturbance
 from sitl.plant import LongitudinalVehicle, VehicleParams
+from smlc_rover.ports import free_port
 from smlc_rover.service.config import ServiceConfig, load_service_config
-from smlc_rover.service.demo import free_port
 from smlc_rover.service.loop import ControlService
 from smlc_rover.telemetry import TelemetrySubscriber
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config
@@ -37,6 +37,8 @@ class Faults:
     nan_position: bool = False
     armed: bool = True
     mode: int = 0
+    yaw: float = 0.0  # a spoofed heading [rad]
+    lead_offset: float = 0.0  # a spoofed lead position offset [m]
 
 
 @dataclass
@@ -68,6 +70,7 @@ class ScriptedVehicle:
         self.plant = LongitudinalVehicle(VehicleParams(), (0.0, 1.5, 0.0))
         self.throttle = 0.0
         self.last_sent_at = math.nan
+        self.states_sent = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -90,6 +93,7 @@ class ScriptedVehicle:
             if not self.faults.silent:
                 self._send_state(k, t)
                 self.last_sent_at = time.monotonic()
+                self.states_sent += 1
             self.plant.advance(self.throttle * U_MAX, t, dt, Disturbance(), 2)
             k += 1
             next_at += dt
@@ -104,10 +108,11 @@ class ScriptedVehicle:
             mav.heartbeat_send(mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                base, f.mode, mavlink.MAV_STATE_ACTIVE)
         x, v, a = self.plant.state
-        mav.attitude_send(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        mav.attitude_send(ms, 0.0, 0.0, f.yaw, 0.0, 0.0, 0.0)
         mav.highres_imu_send(ms * 1000, a, 0.0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0b111, 0)
         if not f.no_lead:
-            self.lead.mav.local_position_ned_send(ms, 2.5 + 1.5 * t, 0.0, 0.0, 1.5, 0.0, 0.0)
+            self.lead.mav.local_position_ned_send(ms, 2.5 + 1.5 * t + f.lead_offset, 0.0, 0.0,
+                                                  1.5, 0.0, 0.0)
         mav.local_position_ned_send(ms, math.nan if f.nan_position else x, 0.0, 0.0, v, 0.0, 0.0)
 
     def _receive(self) -> None:
@@ -115,6 +120,11 @@ class ScriptedVehicle:
             if msg.get_type() == "MANUAL_CONTROL":  # INT16_MAX releases: no override, 0
                 self.throttle = 0.0 if msg.z == 0x7FFF else msg.z / 1000.0
                 self.commands.append(Command(time.monotonic(), msg.z))
+
+    def wait_states(self, count: int, timeout: float = 5.0) -> bool:
+        """Wait until `count` more state periods have gone out (time for the service to act)."""
+        target = self.states_sent + count
+        return wait_for(lambda: self.states_sent >= target, timeout)
 
     def commands_since(self, at: float) -> list[Command]:
         """Commands received at or after monotonic time `at`."""
@@ -137,6 +147,13 @@ def service_config(port: int, *overrides: str) -> ServiceConfig:
                                       f"telemetry.vehicle_id={VEHICLE_ID}", *overrides])
 
 
+def bound_port(service: ControlService, timeout: float = 10.0) -> int:
+    """The UDP port a service started on port 0 bound, once its link is open."""
+    assert service.started.wait(timeout), "the service did not start"
+    assert service.link is not None and service.link.local_address is not None
+    return service.link.local_address[1]
+
+
 @dataclass
 class Rig:
     """A running service, its scripted vehicle, and a telemetry subscriber."""
@@ -150,14 +167,13 @@ class Rig:
 @contextmanager
 def running_service(*overrides: str) -> Iterator[Rig]:
     """The service in a thread against a scripted vehicle, with telemetry on loopback."""
-    port = free_port()
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    service = ControlService(service_config(port, *overrides),
+    service = ControlService(service_config(0, *overrides),
                              zenoh_config=peer_config(listen=(endpoint,)))
     thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
     telemetry = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
-    vehicle = ScriptedVehicle(port).start()
+    vehicle = ScriptedVehicle(bound_port(service)).start()
     try:
         yield Rig(service, vehicle, telemetry, thread)
     finally:
