@@ -30,12 +30,15 @@ class CruiseConfig:
 
     cap_follow: cruise also competes while following (the more cautious command wins);
     false, cruise drives only when there is no lead in range (the paper's scenarios).
+    max_speed caps reverse too: moving backwards at max_speed or more, no negative throttle
+    is sent; allow_reverse false sends none once the rover is at a standstill or backing.
     """
 
     set_speed: float = 2.0
     max_speed: float = 3.0
     follow_range: float = 30.0
     cap_follow: bool = True
+    allow_reverse: bool = True
     controller: ControllerConfig = field(default_factory=headway_controller)
 
     def __post_init__(self) -> None:
@@ -101,8 +104,15 @@ class AdaptiveCruise:
         regime = min(candidates, key=lambda r: (candidates[r], r != self.regime))
         self.regime = regime
         output = self.controllers[regime].step(errors[regime], dt, learn=True)
-        self.throttle = self._slew(output.throttle, dt)
+        self.throttle = self._reverse_cap(self._slew(output.throttle, dt), ego.speed)
         return AccStep(regime, errors[regime], output, self.throttle)
+
+    def _reverse_cap(self, throttle: float, speed: float) -> float:
+        """No negative throttle (which drives backwards once stopped) beyond the reverse limit:
+        max_speed backwards, or a standstill when reverse is not allowed."""
+        cfg = self.cruise_config
+        limit = -cfg.max_speed if cfg.allow_reverse else 0.0
+        return max(throttle, 0.0) if speed <= limit else throttle
 
     def _slew(self, throttle: float, dt: float) -> float:
         """Limit the change of throttle to slew_rate per second (0: unlimited)."""

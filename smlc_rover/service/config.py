@@ -128,6 +128,19 @@ class CheckpointConfig:
         require(self.path is None or self.path != "", "path", "must be a file path (omit to disable)")
 
 
+@dataclass(frozen=True)
+class InstanceConfig:
+    """One service per vehicle: the directory of its lock file (smlc_rover.service.instance);
+    unset, the checkpoint's directory (the unit's StateDirectory); with neither, no lock
+    file (the exclusive bind of the link still refuses a second service on the port)."""
+
+    lock_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        require(self.lock_dir is None or self.lock_dir != "", "lock_dir",
+                "must be a directory (omit for the default)")
+
+
 def _mavlink_with_lead() -> MavlinkSettings:
     return MavlinkSettings(lead_system=2)
 
@@ -147,6 +160,7 @@ class ServiceConfig:
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    instance: InstanceConfig = field(default_factory=InstanceConfig)
 
     def __post_init__(self) -> None:
         require(self.lead.source != "mavlink" or self.mavlink.lead_system is not None,

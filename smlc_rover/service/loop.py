@@ -25,6 +25,7 @@ from smlc_rover.mavlink import EgoSample, IntervalResult, LinkError, VehicleLink
 from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
 from smlc_rover.service.config import ServiceConfig
+from smlc_rover.service.instance import InstanceError, InstanceLock, holder_of, lock_directory
 from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide, throttle_late
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
@@ -75,6 +76,7 @@ class ControlService:
             (config.failsafe.position_jump, config.failsafe.speed_jump),
             (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill)
         self._late: float | None = None  # seconds the throttle is overdue (None: on time)
+        self._instance: InstanceLock | None = None
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
         self.speed_limit = math.inf
@@ -138,10 +140,21 @@ class ControlService:
     def run(self) -> int:
         """Open the link and telemetry, run until stopped, then stop safely. Exit code."""
         cfg = self.config
+        lock_dir = lock_directory(cfg.instance.lock_dir, cfg.checkpoint.path)
         try:
+            if lock_dir is not None:
+                self._instance = InstanceLock(lock_dir, cfg.telemetry.vehicle_id,
+                                              cfg.mavlink.endpoint)
             self._link = VehicleLink.open(cfg.mavlink, clock=self.clock)
-        except LinkError as exc:
-            log.error("cannot open the MAVLink link: %s", exc)
+            bound = self._link.local_address
+            if self._instance is not None and bound:  # port 0: the one the OS chose
+                self._instance.record(f"{cfg.mavlink.parsed_endpoint.kind}:{bound[0]}:{bound[1]}")
+        except (InstanceError, LinkError) as exc:
+            holder = (holder_of(lock_dir, cfg.mavlink.endpoint)
+                      if isinstance(exc, LinkError) and lock_dir is not None else None)
+            log.error("cannot start: %s%s", exc, f" (held by {holder})" if holder else "")
+            if self._instance is not None:
+                self._instance.release()
             return 1
         if cfg.telemetry.enabled:
             self._start_telemetry()
@@ -198,6 +211,8 @@ class ControlService:
             self._telemetry.close()
         if link is not None:
             link.close()
+        if self._instance is not None:
+            self._instance.release()
         self.notifier.close()
         log.info("stopped")
 

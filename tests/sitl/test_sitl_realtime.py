@@ -1,9 +1,10 @@
-"""Real time: message rates, link faults (latency, outage, drop), TCP links."""
+"""Real time: message rates (counted in simulated time), link faults (latency, outage, drop), TCP links."""
 
 from __future__ import annotations
 
 import time
 
+import pytest
 from sitl_helpers import command, mavlink, mavutil, until, wait_for
 
 from sitl.mavlink_out import message_name
@@ -21,28 +22,47 @@ def _count(conn, seconds: float) -> dict[tuple[int, str], int]:
     return counts
 
 
-def test_rates_within_ten_percent_of_the_requested_interval(start_sitl) -> None:
+def _in_window(conn, start_ms: int, end_ms: int) -> dict[tuple[int, str], int]:
+    """Messages per (system, type) sent in [start_ms, end_ms) of simulated time: stamped ones by
+    their time_boot_ms, the others (HEARTBEAT) by the vehicle positions around them."""
+    counts: dict[tuple[int, str], int] = {}
+    now_ms = -1
+    while now_ms < end_ms:
+        msg = conn.recv_match(blocking=True, timeout=5.0)
+        assert msg is not None, "the SITL went quiet"
+        stamp = getattr(msg, "time_boot_ms", None)
+        if msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == 1:
+            now_ms = stamp
+        at = now_ms if stamp is None else stamp
+        if start_ms <= at < end_ms:
+            key = (msg.get_srcSystem(), msg.get_type())
+            counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def test_rates_are_the_requested_intervals_in_simulated_time(start_sitl) -> None:
     conn = start_sitl().client()
     wait_for(conn, "HEARTBEAT")
     requested = {32: 20_000, 30: 40_000, 74: 200_000}  # LPN 50 Hz, ATTITUDE 25 Hz, VFR_HUD 5 Hz
     for msg_id, interval in requested.items():
         assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval) == 0
-    counts = _count(conn, 2.0)
+    start = wait_for(conn, "LOCAL_POSITION_NED").time_boot_ms + 100  # the new rates in force
+    counts = _in_window(conn, start, start + 2000)
     for msg_id, interval in requested.items():
         expected = 2.0 / (interval * 1e-6)
-        assert abs(counts[(1, message_name(msg_id))] - expected) <= 0.1 * expected, counts
-    assert abs(counts[(2, "LOCAL_POSITION_NED")] - 200) <= 20
-    assert 1 <= counts[(1, "HEARTBEAT")] <= 3 and 1 <= counts[(2, "HEARTBEAT")] <= 3
+        assert abs(counts[(1, message_name(msg_id))] - expected) <= 1, counts
+    assert abs(counts[(2, "LOCAL_POSITION_NED")] - 200) <= 1
+    assert counts[(1, "HEARTBEAT")] == 2 and counts[(2, "HEARTBEAT")] == 2
 
 
-def test_latency_delays_what_the_vehicle_sends(start_sitl) -> None:
-    running = start_sitl("faults.latency=0.25")
+def test_latency_delays_what_the_vehicle_sends_by_exactly_that_in_lockstep(start_sitl) -> None:
+    running = start_sitl("faults.latency=0.25", "clock.lockstep=true")
     conn = running.client()
-    lpn = wait_for(conn, "LOCAL_POSITION_NED")
-    lag = running.endpoint.t - lpn.time_boot_ms / 1000.0
-    assert 0.2 <= lag <= 0.35
+    lpn = wait_for(conn, "LOCAL_POSITION_NED")  # sent at t = 0, released at t = 0.25
+    assert lpn.time_boot_ms == 0 and running.endpoint.t == 0.25
 
 
+@pytest.mark.realtime
 def test_outage_silences_the_link_both_ways(start_sitl) -> None:
     running = start_sitl()
     ep = running.endpoint
@@ -59,6 +79,7 @@ def test_outage_silences_the_link_both_ways(start_sitl) -> None:
     assert wait_for(conn, "LOCAL_POSITION_NED", timeout=1).time_boot_ms / 1000.0 >= 0.5
 
 
+@pytest.mark.realtime
 def test_drop_probability_loses_about_that_share(start_sitl) -> None:
     conn = start_sitl("faults.drop_probability=0.5").client()
     for _ in range(10):

@@ -1,0 +1,133 @@
+"""Issue 12, the link is ours: a flood from 10 000 source ports, strangers, a second instance."""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+
+import pytest
+from mavlink_helpers import Peer
+from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
+
+from smlc_rover.mavlink import LinkError, MavlinkSettings, VehicleLink
+from smlc_rover.service.loop import ControlService
+
+FLOOD_PORTS = 10_000
+LISTENERS = 50  # flood sockets kept open to see whether anything is sent back to them
+
+
+def rate(vehicle: ScriptedVehicle, seconds: float) -> tuple[int, float]:
+    """Commands received over the next `seconds`, and the longest gap between them."""
+    start = time.monotonic()
+    time.sleep(seconds)
+    stamps = [c.at for c in vehicle.commands_since(start) if c.at <= start + seconds]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    return len(stamps), max(gaps, default=seconds)
+
+
+def flood(port: int) -> list[socket.socket]:
+    """Junk datagrams to `port`, each from a new source port; the last LISTENERS stay open."""
+    kept: list[socket.socket] = []
+    for i in range(FLOOD_PORTS):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        s.sendto(os.urandom(40), ("127.0.0.1", port))
+        if i >= FLOOD_PORTS - LISTENERS:
+            s.setblocking(False)
+            kept.append(s)
+        else:
+            s.close()
+    return kept
+
+
+def received_anything(sockets: list[socket.socket]) -> bool:
+    """Whether any of `sockets` got a datagram."""
+    for s in sockets:
+        try:
+            s.recv(2048)
+            return True
+        except BlockingIOError:
+            pass
+    return False
+
+
+def test_a_10000_port_flood_changes_neither_where_nor_how_often_the_throttle_goes():
+    with running_service() as rig:
+        assert wait_for(lambda: rig.service.state.value == "ACTIVE", 5.0)
+        before, _ = rate(rig.vehicle, 1.0)
+        port = rig.service.link.local_address[1]
+        flooders: list[socket.socket] = []
+        worker = threading.Thread(target=lambda: flooders.extend(flood(port)))
+        start = time.monotonic()
+        worker.start()
+        during, gap_during = rate(rig.vehicle, 1.0)
+        worker.join()
+        after, gap_after = rate(rig.vehicle, 1.0)
+        try:
+            assert rig.service.state.value == "ACTIVE"
+            assert rig.service.counters["entered_failsafe"] == 0
+            # the same rate during and after as before (100 Hz; slack for a loaded machine)
+            assert during >= 0.7 * before and after >= 0.7 * before, (before, during, after)
+            assert max(gap_during, gap_after) < 0.25
+            assert not received_anything(flooders)  # nothing was ever sent to a flooder
+            assert rig.service.link.peer == ("127.0.0.1", rig.vehicle.vehicle.port.getsockname()[1])
+            assert rig.service.link.counters.strangers > 0
+            assert time.monotonic() - start < 30
+        finally:
+            for s in flooders:
+                s.close()
+
+
+def test_a_stranger_proving_itself_later_is_never_answered():
+    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0"))
+    port = link.local_address[1]
+    vehicle, stranger = Peer(port, 1), Peer(port, 1)
+    try:
+        vehicle.send(vehicle.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        assert wait_for(lambda: bool(link.poll()), 2.0)
+        stranger.send(stranger.mav.heartbeat_encode(10, 3, 0, 0, 4))  # valid, but too late
+        assert wait_for(lambda: link.poll() == [] and link.counters.strangers == 1, 2.0)
+        link.send_throttle(0.5)
+        assert len(vehicle.collect("MANUAL_CONTROL")) == 1
+        assert stranger.collect("MANUAL_CONTROL", timeout=0.3) == []
+    finally:
+        for end in (link, vehicle, stranger):
+            end.close()
+
+
+def test_the_udp_port_is_bound_exclusively():
+    first = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0"))
+    try:
+        port = first.local_address[1]
+        with pytest.raises(LinkError, match="already bound by another process"):
+            VehicleLink.open(MavlinkSettings(endpoint=f"udpin:127.0.0.1:{port}"))
+    finally:
+        first.close()
+
+
+def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_path, caplog):
+    checkpoint = f"checkpoint.path={str(tmp_path / 'learned.json')!r}"
+    first = ControlService(service_config(0, checkpoint, "telemetry.enabled=false"))
+    thread = threading.Thread(target=first.run, daemon=True)
+    thread.start()
+    try:
+        assert first.started.wait(10)
+        port = first.link.local_address[1]
+        second = ControlService(service_config(port, checkpoint, "telemetry.enabled=false"))
+        with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
+            assert second.run() == 1
+        assert f"already controlled by smlc-rover pid {os.getpid()} on udpin:127.0.0.1:{port}" \
+            in caplog.text
+        other_vehicle = ControlService(service_config(
+            port, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other"))
+        caplog.clear()
+        with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
+            assert other_vehicle.run() == 1
+        assert "already bound by another process" in caplog.text
+        assert f"held by smlc-rover pid {os.getpid()}" in caplog.text
+    finally:
+        first.stop()
+        thread.join(timeout=5)
