@@ -68,6 +68,7 @@ def test_wait_heartbeat_returns_the_vehicle_status(make_link: MakeLink,
     assert vehicle.collect("HEARTBEAT", timeout=1.5)  # it sent ours meanwhile
 
 
+@pytest.mark.realtime
 def test_wait_heartbeat_times_out(make_link: MakeLink) -> None:
     link, _ = make_link()
     start = time.monotonic()
@@ -118,10 +119,9 @@ def test_unacked_interval_request_is_resent_then_acked(connected: Connected) -> 
 
 def test_interval_request_gives_up_without_blocking(connected: Connected) -> None:
     link, vehicle = connected(command_timeout=0.5, command_retries=1)
-    start = time.monotonic()
     link.request_intervals({mavlink.MAVLINK_MSG_ID_VFR_HUD: 4.0})
-    # Far less than the 0.5 s ack timeout: request_intervals does not wait for the ack.
-    assert time.monotonic() - start < 0.25
+    # It returned with the request still pending: it did not wait for an ack or a give-up.
+    assert link.pending_intervals == 1
     events = poll_until(link, lambda e: bool(of_type(e, IntervalResult)), timeout=3.0)
     (result,) = of_type(events, IntervalResult)
     assert result.result is None and result.attempts == 2 and not result.accepted

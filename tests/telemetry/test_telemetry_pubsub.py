@@ -139,6 +139,7 @@ def test_wildcard_subscriber_tells_vehicles_apart(endpoint):
         tel_b.close()
 
 
+@pytest.mark.realtime
 def test_publish_without_subscribers_never_waits(telemetry):
     assert not telemetry.matched
     sample = full_sample()
@@ -214,6 +215,7 @@ def test_port_in_use_gives_a_noop_telemetry(telemetry, endpoint, caplog):
     assert telemetry.available
 
 
+@pytest.mark.realtime
 def test_close_is_prompt_and_idempotent():
     tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([free_endpoint()]))
     assert tel.start()
@@ -226,6 +228,7 @@ def test_close_is_prompt_and_idempotent():
     assert tel.available is False and tel.publish_sample(full_sample()) is False
 
 
+@pytest.mark.realtime
 def test_close_is_bounded_even_with_a_stuck_provider(endpoint):
     entered, release = threading.Event(), threading.Event()
 
