@@ -11,6 +11,7 @@ from smlc_rover.mavlink.intervals import IntervalResult
 from smlc_rover.mavlink.link import Event, LinkCounters, VehicleLink
 from smlc_rover.mavlink.messages import (
     EgoSample,
+    EstimatorReport,
     GroundSpeed,
     Invalid,
     LeadSample,
@@ -24,6 +25,7 @@ from smlc_rover.mavlink.messages import (
 __all__ = [
     "EgoSample",
     "Endpoint",
+    "EstimatorReport",
     "Event",
     "GroundSpeed",
     "IntervalResult",

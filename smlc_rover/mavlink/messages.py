@@ -143,6 +143,15 @@ class RangeSample:
 
 
 @dataclass(frozen=True, slots=True)
+class EstimatorReport:
+    """EKF_STATUS_REPORT: the autopilot's EKF solution flags (EKF_STATUS_FLAGS). It has no
+    timestamp: stamp it with the receiving clock."""
+
+    system_id: int
+    flags: int
+
+
+@dataclass(frozen=True, slots=True)
 class Invalid:
     """A message whose values cannot be used (NaN, inf, out of range, no heading yet), and why."""
 
@@ -151,7 +160,8 @@ class Invalid:
     reason: str
 
 
-Sample = VehicleStatus | EgoSample | LeadSample | GroundSpeed | RangeSample | Invalid
+Sample = (VehicleStatus | EgoSample | LeadSample | GroundSpeed | RangeSample | EstimatorReport
+          | Invalid)
 
 
 def _latlon_problem(lat: int, lon: int) -> str | None:
@@ -200,6 +210,7 @@ class Decoder:
             "VFR_HUD": self._vfr_hud,
             "DISTANCE_SENSOR": self._distance_sensor,
             "GPS_GLOBAL_ORIGIN": self._global_origin,
+            "EKF_STATUS_REPORT": self._ekf_status,
         }
         self._lead = {
             "HEARTBEAT": self._heartbeat,
@@ -422,6 +433,10 @@ class Decoder:
         valid_signal = msg.signal_quality != 1  # 1 = invalid signal (0 = unknown)
         distance = msg.current_distance * 0.01 if in_range and valid_signal else None
         return RangeSample(time, distance, msg.id, msg.min_distance * 0.01, msg.max_distance * 0.01)
+
+    def _ekf_status(self, msg: Any) -> EstimatorReport:
+        """The EKF's health flags (what the service gates ACTIVE on, see service.states)."""
+        return EstimatorReport(msg.get_srcSystem(), msg.flags)
 
     def _global_origin(self, msg: Any) -> Invalid | None:
         """Adopt the vehicle's EKF origin unless one is configured."""

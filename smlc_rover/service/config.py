@@ -15,6 +15,7 @@ from smlc_rover.core.presets import headway_controller
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig
 from smlc_rover.mavlink import MavlinkSettings
+from smlc_rover.service.autopilot_health import AutopilotConfig
 from smlc_rover.settings import (
     ConfigError,
     from_mapping,
@@ -70,7 +71,9 @@ class FailsafeConfig:
     from the estimate's prediction is rejected, a lead sample likewise with lead_jump m
     (lead_speed_jump m/s); a stream of them fails the state and restarts the estimates.
     A throttle that has not gone out for delivery_timeout s while driving fails the state
-    and stops the systemd watchdog. Ranges: docs/hardening.md.
+    and stops the systemd watchdog. A lead estimate nearer than min_gap m (0: behind the
+    ego; negative for a virtual reference the rover may pass, as paper-acc's) fails safe.
+    Ranges: docs/hardening.md.
     """
 
     state_timeout: float = 0.2
@@ -82,6 +85,7 @@ class FailsafeConfig:
     lead_jump: float = 2.0
     lead_speed_jump: float = 5.0
     delivery_timeout: float = 0.5
+    min_gap: float = 0.0
 
     def __post_init__(self) -> None:
         require_in(self.state_timeout, "state_timeout", 0.001, 10.0, "s")
@@ -93,6 +97,7 @@ class FailsafeConfig:
         for key in ("speed_jump", "lead_speed_jump"):
             require_in(getattr(self, key), key, 0.01, 100.0, "m/s")
         require_in(self.delivery_timeout, "delivery_timeout", 0.002, 10.0, "s")
+        require_in(self.min_gap, "min_gap", -10.0, 100.0, "m")
 
 
 @dataclass(frozen=True)
@@ -160,6 +165,7 @@ class ServiceConfig:
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
     instance: InstanceConfig = field(default_factory=InstanceConfig)
 
     def __post_init__(self) -> None:

@@ -22,6 +22,7 @@ from smlc_rover import __version__
 from smlc_rover.core.acc import AccStep, AdaptiveCruise
 from smlc_rover.core.types import Kinematics
 from smlc_rover.mavlink import EgoSample, IntervalResult, LinkError, VehicleLink
+from smlc_rover.service.autopilot_health import RateWatch
 from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
 from smlc_rover.service.config import ServiceConfig
@@ -49,6 +50,8 @@ def requested_rates(config: ServiceConfig) -> dict[int, float]:
     }
     if config.lead.source == "range":
         rates[mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR] = rate
+    if config.autopilot.ekf_flags:
+        rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = config.autopilot.ekf_rate_hz
     return rates
 
 
@@ -74,7 +77,9 @@ class ControlService:
             config.estimator, (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
             config.lead.source == "range", config.failsafe.state_timeout,
             (config.failsafe.position_jump, config.failsafe.speed_jump),
-            (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill)
+            (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill,
+            autopilot=config.autopilot)
+        self._rate_watch = RateWatch(config.autopilot, config.control.period)
         self._late: float | None = None  # seconds the throttle is overdue (None: on time)
         self._instance: InstanceLock | None = None
         self.state = State.WAITING
@@ -242,6 +247,13 @@ class ControlService:
                 else:
                     self.vehicle.ingest(event, received_at)
             now = self.clock()
+            if self.vehicle.new_ego_position:
+                self._rate_watch.position(now)
+            elif not self.lockstep and self._rate_watch.due(now):
+                self.counters["rates_rerequested"] += 1
+                self._event("warning", "vehicle position stream went quiet (another ground "
+                            "station may have changed its rates): requesting them again")
+                self._request_rates(now)
             if timer:
                 due = now >= next_tick
                 if due:
@@ -266,6 +278,12 @@ class ControlService:
                 next_checkpoint = now + cfg.checkpoint.period_s
             if self._late is None:  # a throttle that cannot go out starves the watchdog
                 self.notifier.watchdog_if_due(now)
+
+    def _request_rates(self, now: float) -> None:
+        """Ask the vehicle for every rate the service needs (autopilot_health.RateWatch)."""
+        assert self._link is not None
+        self._link.request_intervals(requested_rates(self.config))
+        self._rate_watch.requested(now)
 
     def _interval_result(self, result: IntervalResult) -> None:
         """Log how the vehicle answered a rate request."""
@@ -391,7 +409,7 @@ class ControlService:
                 self._ready_sent = True
                 self.notifier.ready("vehicle link up")
             if self._link is not None:  # again after every reconnect: rates are not stored
-                self._link.request_intervals(requested_rates(self.config))
+                self._request_rates(self.clock())
         if self._telemetry is not None:
             self._telemetry.publish_event({
                 "kind": "transition", "from_state": previous.value,

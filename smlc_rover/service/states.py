@@ -56,6 +56,9 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
         return Decision(State.FAILSAFE, "vehicle time went backwards")
     if snapshot.invalid is not None:
         return Decision(State.FAILSAFE, f"invalid state: {snapshot.invalid}")
+    if snapshot.estimate_problem is not None:
+        return Decision(State.FAILSAFE, f"autopilot estimate unhealthy: "
+                        f"{snapshot.estimate_problem}")
     ego = snapshot.ego
     if ego is None or snapshot.ego_age > failsafe.state_timeout:
         return Decision(State.FAILSAFE, f"state stale for {snapshot.ego_age:.2f} s")
@@ -66,7 +69,8 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
     lead = snapshot.lead
     if lead is not None and snapshot.lead_age <= failsafe.lead_timeout:
         gap = lead.position - ego.position
-        if not (abs(lead.speed) <= limits.max_speed and 0.0 <= gap <= limits.max_position):
+        if not (abs(lead.speed) <= limits.max_speed
+                and failsafe.min_gap <= gap <= limits.max_position):
             return Decision(State.FAILSAFE, f"implausible lead estimate: speed "
                             f"{lead.speed:.3g} m/s, gap {gap:.3g} m")
     return Decision(State.ACTIVE, "state fresh and valid")

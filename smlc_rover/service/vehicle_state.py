@@ -14,7 +14,15 @@ from dataclasses import dataclass
 
 from smlc_rover.core.estimator import EstimatorConfig, FilterConfig, KinematicFilter
 from smlc_rover.core.types import Kinematics, Measurement
-from smlc_rover.mavlink import EgoSample, Invalid, LeadSample, RangeSample, VehicleStatus
+from smlc_rover.mavlink import (
+    EgoSample,
+    EstimatorReport,
+    Invalid,
+    LeadSample,
+    RangeSample,
+    VehicleStatus,
+)
+from smlc_rover.service.autopilot_health import AutopilotConfig, estimate_problem
 
 _NAN_MEASUREMENT = (math.nan, math.nan, math.nan)
 # Each sample rejected by the gate adds 1 to a track's suspicion and each accepted one
@@ -128,6 +136,8 @@ class Snapshot:
     time_backwards: bool
     status: VehicleStatus | None
     status_age: float
+    estimate_problem: str | None = None
+    """Why the autopilot's own estimate must not be driven on (service.autopilot_health)."""
 
 
 class VehicleState:
@@ -139,11 +149,15 @@ class VehicleState:
 
     def __init__(self, estimator: EstimatorConfig, vehicle: tuple[int, int], lead_from_range: bool,
                  fault_hold: float, ego_gate: tuple[float, float],
-                 lead_gate: tuple[float, float] | None = None, standstill: float = 0.0) -> None:
+                 lead_gate: tuple[float, float] | None = None, standstill: float = 0.0,
+                 autopilot: AutopilotConfig | None = None) -> None:
         """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
         ego_gate (lead_gate) = the (position, speed) jumps that make an ego (lead) sample
         inconsistent; a lead whose first estimate lies within `standstill` m of the ego
-        makes the state invalid until it is seen beyond it."""
+        makes the state invalid until it is seen beyond it; `autopilot` gates on the
+        autopilot's estimate health."""
+        self.autopilot = autopilot or AutopilotConfig()
+        self.ekf: tuple[int, float] | None = None  # (flags, arrival) of the last EKF report
         self.vehicle_system, self.vehicle_component = vehicle
         self.lead_from_range = lead_from_range
         self.fault_hold = fault_hold
@@ -165,6 +179,9 @@ class VehicleState:
             if (event.system_id, event.component_id) == (self.vehicle_system,
                                                          self.vehicle_component):
                 self.status, self.status_at = event, now
+        elif isinstance(event, EstimatorReport):
+            if event.system_id == self.vehicle_system:
+                self.ekf = (event.flags, now)
         elif isinstance(event, EgoSample):
             self.faults.pop(event.message, None)
             last = self.ego.last_time
@@ -207,6 +224,7 @@ class VehicleState:
             self.ego.last_time, self.ego.estimate, self.lead.estimate, self.ego.age(now),
             self.lead.age(now), invalid, backwards, self.status,
             math.inf if self.status_at is None else now - self.status_at,
+            estimate_problem(self.autopilot, self.status, self.ekf, now),
         )
 
     def _check_appearance(self, had_lead: bool) -> None:

@@ -1,0 +1,1 @@
+"""Fixtures of the tests that run the real ArduPilot Rover SITL (rig.py, truth_metrics.py)."""
