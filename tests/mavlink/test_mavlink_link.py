@@ -292,8 +292,8 @@ def test_tcp_stream_keeps_frames_split_across_reads() -> None:
 def test_a_flood_of_junk_does_not_hold_poll(connected: Connected) -> None:
     link, vehicle = connected()
     for _ in range(100):
-        vehicle.raw(b"\x01\x02\x03junk")
-    time.sleep(0.05)
+        vehicle.raw(b"\x01\x02\x03junk")  # on loopback each is queued before sendto returns
+    link.wait_readable(2.0)
     assert link.poll(max_messages=20) == []
     assert link.counters.bad_data == 20  # bounded reads this time ...
     poll_until(link, lambda e: link.counters.bad_data >= 100)

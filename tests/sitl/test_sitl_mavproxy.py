@@ -38,10 +38,11 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
         deadline = time.monotonic() + 30
         while ep.world.vehicle.mass != 12.0 and time.monotonic() < deadline:
             say("param set SIM_MASS 12")  # refused by MAVProxy until it has the parameters
-            time.sleep(1.0)
+            until(lambda: ep.world.vehicle.mass == 12.0, timeout=1.0)
         say("param show SIM_MASS", "mode HOLD", "arm throttle")
         assert until(lambda: ep.autopilot.mode == HOLD and ep.autopilot.armed, timeout=10)
-        time.sleep(1.5)  # the next HEARTBEAT shows both
+        armed_at = ep.t
+        assert until(lambda: ep.t >= armed_at + 1.5, timeout=10)  # a HEARTBEAT shows both
     finally:
         proc.terminate()
         out, _ = proc.communicate(timeout=10)

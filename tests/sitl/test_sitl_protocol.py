@@ -49,7 +49,8 @@ def test_every_command_is_acknowledged(start_sitl) -> None:
 
 
 def test_set_message_interval_changes_the_stream(start_sitl) -> None:
-    conn = start_sitl().client()
+    running = start_sitl()
+    conn = running.client()
     wait_for(conn, "HEARTBEAT")
     assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 74, 50_000) == 0  # VFR_HUD
     assert command(conn, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 74) == 0
@@ -57,10 +58,13 @@ def test_set_message_interval_changes_the_stream(start_sitl) -> None:
     assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, -1) == 0
     assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 11030, 1000) == \
         mavlink.MAV_RESULT_DENIED
-    time.sleep(0.1)
+    ep = running.endpoint
+    changed = ep.t
+    assert until(lambda: ep.t >= changed + 0.1)  # what was in flight has arrived
     while conn.recv_msg() is not None:
         pass
-    time.sleep(0.3)
+    drained = ep.t
+    assert until(lambda: ep.t >= drained + 0.3)
     seen = []
     while (msg := conn.recv_msg()) is not None:
         seen.append((msg.get_srcSystem(), msg.get_type()))

@@ -70,7 +70,8 @@ def test_outage_silences_the_link_both_ways(start_sitl) -> None:
     wait_for(conn, "HEARTBEAT")
     conn.mav.param_set_send(1, 1, b"SIM_OUTAGE", 0.5, mavlink.MAV_PARAM_TYPE_REAL32)
     assert wait_for(conn, "PARAM_VALUE", 1, lambda m: m.param_id == "SIM_OUTAGE").param_value == 0.5
-    time.sleep(0.1)
+    started = ep.t
+    assert until(lambda: ep.t >= started + 0.1)  # what was in flight has arrived
     while conn.recv_msg() is not None:
         pass
     conn.mav.param_request_read_send(1, 1, b"SIM_MASS", -1)
