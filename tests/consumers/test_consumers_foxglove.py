@@ -53,8 +53,12 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
             subscriptions = {i: name for i, name in enumerate(sorted(topics))}
             ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                 {"id": i, "channelId": channels[name]["id"]} for i, name in subscriptions.items()]}))
+            # Samples of every signal group arriving show the subscription in force; only
+            # then is the event sent (one sent earlier could pass before the bridge subscribed).
+            frames = until(ws, lambda got: len({data[1] for data in messages(got)}) == len(topics) - 1)
             telemetry.publish_event({"kind": "log", "level": "warning", "message": "fox 2"})
-            frames = until(ws, lambda got: len({data[1] for data in messages(got)}) == len(topics))
+            frames += until(ws, lambda got: any(subscriptions[m[1]].endswith(EVENTS)
+                                                for m in messages(got)))
             publisher.stop()
             telemetry.close()
             offline = until(ws, lambda got: any(f.get("op") == "status" for f in got
