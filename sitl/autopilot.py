@@ -3,7 +3,9 @@
 Pure: the caller passes simulation time. Throttle from MAVLink is an RC override of
 the throttle channel: accepted only in MANUAL while armed; it lapses after the
 override timeout (throttle 0, as with no RC radio). HOLD and GUIDED brake to a stop
-(no guided targets are emulated); disarmed means no throttle and no brake.
+(no guided targets are emulated); so does a disarmed rover, and it stays put: a parked
+vehicle must not roll away under the scenario's disturbance (a real rover's motors hold
+it, ArduPilot outputs no throttle while disarmed).
 """
 
 from __future__ import annotations
@@ -74,9 +76,7 @@ class Autopilot:
 
     def output(self, now: float) -> tuple[float, bool]:
         """(throttle, braking) for the period starting at `now`, lapsing a stale override."""
-        if not self.armed:
-            return 0.0, False
-        if self.mode != MANUAL:
+        if not self.armed or self.mode != MANUAL:
             return 0.0, True
         if self._override is not None and now - self._override_time > self.override_timeout:
             self._override = None

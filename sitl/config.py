@@ -18,6 +18,7 @@ from smlc_rover.settings import (
     load_toml_text,
     merge_overrides,
     require,
+    require_in,
 )
 
 Window = tuple[float, float]
@@ -37,9 +38,12 @@ class VehicleConfig:
 
     def __post_init__(self) -> None:
         self.params()
-        require(self.u_max > 0, "u_max", "must be > 0 N")
-        require(self.brake_gain >= 0, "brake_gain", "must be >= 0")
-        require(self.substeps >= 1, "substeps", "must be >= 1")
+        require_in(self.mass, "mass", 0.1, 10_000.0, "kg")
+        require_in(self.drag, "drag", 0.0, 100.0, "kg/m")
+        require_in(self.tau, "tau", 0.001, 10.0, "s")
+        require_in(self.u_max, "u_max", 0.01, 10_000.0, "N")
+        require_in(self.brake_gain, "brake_gain", 0.0, 10_000.0, "N s/m")
+        require_in(self.substeps, "substeps", 1, 100)
 
     def params(self) -> VehicleParams:
         """The plant's parameters (validated)."""
@@ -141,7 +145,7 @@ class LinkConfig:
         require(len(self.mavlink) >= 1, "mavlink", "needs at least one connection string")
         require(1 <= self.gcs_sysid <= 255, "gcs_sysid", "must be in 1..255")
         require(1 <= self.throttle_channel <= 18, "throttle_channel", "must be in 1..18")
-        require(self.override_timeout > 0, "override_timeout", "must be > 0 s")
+        require_in(self.override_timeout, "override_timeout", 0.1, 120.0, "s")
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,12 @@ if TYPE_CHECKING:
     from sitl.endpoint import Endpoint
 
 Setter = Callable[[float], None]
+FORCE_MAX = 1000.0
+"""The largest disturbance force [N] a parameter may set (the rover's u_max is 18 N)."""
+FAULT_MAX = 3600.0
+"""The longest fault window [s] one PARAM_SET may start (1e38 would make the SITL deaf for good)."""
+OVERRIDE_TIME_MIN, OVERRIDE_TIME_MAX = 0.1, 120.0
+"""RC_OVERRIDE_TIME range [s], ArduPilot's upper bound (link.override_timeout likewise; default 3 s)."""
 
 
 def _checked(ok: Callable[[float], bool], what: str, apply: Setter) -> Setter:
@@ -58,19 +64,19 @@ def _vehicle_params(ep: Endpoint) -> list[Param]:
 def _disturbance_params(ep: Endpoint) -> list[Param]:
     world = ep.world
 
-    def field(name: str, key: str) -> Param:
+    def field(name: str, key: str, low: float, high: float) -> Param:
         def apply(v: float) -> None:
             world.disturbance = replace(world.disturbance, **{key: v})
 
-        return Param(name, lambda: getattr(world.disturbance, key), apply)
+        return Param(name, lambda: getattr(world.disturbance, key), apply, low=low, high=high)
 
     return [
-        field("SIM_DIST_OFS", "offset"),
-        field("SIM_DIST_AMP", "amplitude"),
-        field("SIM_DIST_FREQ", "frequency"),
-        field("SIM_DIST_PHASE", "phase"),
-        field("SIM_DIST_STEP_T", "step_time"),
-        field("SIM_DIST_STEP", "step_size"),
+        field("SIM_DIST_OFS", "offset", -FORCE_MAX, FORCE_MAX),
+        field("SIM_DIST_AMP", "amplitude", 0.0, FORCE_MAX),
+        field("SIM_DIST_FREQ", "frequency", 0.0, 1000.0),
+        field("SIM_DIST_PHASE", "phase", -1000.0, 1000.0),
+        field("SIM_DIST_STEP_T", "step_time", -1.0, 1e6),  # < 0: no step
+        field("SIM_DIST_STEP", "step_size", -FORCE_MAX, FORCE_MAX),
     ]
 
 
@@ -81,7 +87,8 @@ def _fault_params(ep: Endpoint) -> list[Param]:
         def apply(v: float) -> None:
             windows.add(world.t + world.dt, v)
 
-        return Param(name, lambda: windows.remaining(world.t + world.dt), apply)
+        return Param(name, lambda: windows.remaining(world.t + world.dt), apply,
+                     low=0.0, high=FAULT_MAX)
 
     def set_nan_sensor(v: float) -> None:
         sensors.nan_sensor = NAN_SENSORS[int(v)]
@@ -91,7 +98,7 @@ def _fault_params(ep: Endpoint) -> list[Param]:
 
     return [
         Param("SIM_SNR_DB", lambda: math.inf if world.noise.snr_db is None else world.noise.snr_db,
-              set_snr, allow_inf=True),
+              set_snr, allow_inf=True, low=-100.0, high=200.0),
         Param("SIM_DROP_PROB", lambda: links.drop_probability,
               _checked(lambda v: 0 <= v <= 1, "must be in [0, 1]",
                        lambda v: setattr(links, "drop_probability", v))),
@@ -119,8 +126,8 @@ def _link_params(ep: Endpoint) -> list[Param]:
     return [
         integer("RCMAP_THROTTLE", "throttle_channel", 1, 18),
         Param("RC_OVERRIDE_TIME", lambda: autopilot.override_timeout,
-              _checked(lambda v: v > 0, "must be > 0 s",
-                       lambda v: setattr(autopilot, "override_timeout", v))),
+              lambda v: setattr(autopilot, "override_timeout", v),
+              low=OVERRIDE_TIME_MIN, high=OVERRIDE_TIME_MAX),
         integer("SYSID_MYGCS", "gcs_sysid", 1, 255),
         integer("SYSID_ENFORCE", "sysid_enforce", 0, 1),
         Param("SYSID_THISMAV", lambda: float(ep.vehicle_sysid), integer=True),

@@ -17,13 +17,16 @@ MAX_NAME = 16
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: name (<= 16 chars), getter, optional setter, int or float, inf allowed."""
+    """One parameter: name (<= 16 chars), getter, optional setter, int or float, inf allowed,
+    and the range [low, high] a set value must lie in (inf itself only with allow_inf)."""
 
     name: str
     get: Callable[[], float]
     set: Callable[[float], None] | None = None
     integer: bool = False
     allow_inf: bool = False
+    low: float = -math.inf
+    high: float = math.inf
 
     def __post_init__(self) -> None:
         if not 0 < len(self.name) <= MAX_NAME or not self.name.isascii():
@@ -63,6 +66,8 @@ class ParamTable:
             raise ConfigError(f"{name}: read-only")
         if math.isnan(value) or (math.isinf(value) and not param.allow_inf):
             raise ConfigError(f"{name}: {value} is not a valid value")
+        if math.isfinite(value) and not param.low <= value <= param.high:
+            raise ConfigError(f"{name}: {value:g} refused: must be in {param.low:g}..{param.high:g}")
         try:
             param.set(float(round(value)) if param.integer else float(value))
         except ConfigError as exc:

@@ -1,9 +1,12 @@
-"""The hardening tests reuse the service's scripted vehicle and the MAVLink tests' peers."""
+"""The hardening tests reuse the service's scripted vehicle, the MAVLink tests' peers and the
+SITL tests' running endpoint."""
 
 import sys
 from pathlib import Path
 
 TESTS = Path(__file__).resolve().parents[1]
-for helpers in ("service", "mavlink"):
+for helpers in ("service", "mavlink", "sitl"):
     if str(TESTS / helpers) not in sys.path:
         sys.path.insert(0, str(TESTS / helpers))
+
+from sitl_helpers import start_sitl  # noqa: E402, F401  (the fixture)

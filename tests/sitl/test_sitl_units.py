@@ -114,7 +114,7 @@ def test_autopilot_throttle_rules_and_timeout() -> None:
     assert not ap.set_mode(7) and ap.mode == HOLD
     ap.set_mode(MANUAL)
     ap.set_armed(False)
-    assert ap.output(1.0) == (0.0, False)
+    assert ap.output(1.0) == (0.0, True)  # disarmed: braked to a stop, parked
 
 
 def test_throttle_mappings() -> None:
