@@ -193,14 +193,24 @@ class Endpoint:
             link.new_period()
         view = self.view()
         visible = view.sample.lead_visible
-        for system in self.systems:
-            for name in system.streams.due(self.t):
-                if visible or name not in system.sensed:
-                    msg = system.builders[name](view)
-                    ends_batch = system is self.vehicle and name == "LOCAL_POSITION_NED"
-                    self.send(system, msg, marker=msg.time_boot_ms if ends_batch else None)
+        due = [(system, name) for system in self.systems for name in system.streams.due(self.t)
+               if visible or name not in system.sensed]
+        # Heartbeats lead the batch, the vehicle's first: a receiver that admits a system
+        # only once its autopilot has proved itself then loses nothing of the first batch.
+        due.sort(key=self._batch_rank)  # stable: the rest keeps its order
+        for system, name in due:
+            msg = system.builders[name](view)
+            ends_batch = system is self.vehicle and name == "LOCAL_POSITION_NED"
+            self.send(system, msg, marker=msg.time_boot_ms if ends_batch else None)
         self._report_counters()
         self.flush()
+
+    def _batch_rank(self, item: tuple[EmulatedSystem, str]) -> int:
+        """0 for the vehicle's HEARTBEAT, 1 for the lead's, 2 for everything else."""
+        system, name = item
+        if name != "HEARTBEAT":
+            return 2
+        return 0 if system is self.vehicle else 1
 
     def awaited_ms(self) -> int | None:
         """The position this period must see acknowledged: the newest delivered to the

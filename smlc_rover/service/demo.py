@@ -28,6 +28,8 @@ log = logging.getLogger("smlc_rover.demo")
 DEMO_SCENARIOS = ("paper-acc", "stop-and-go", "lead-braking", "cut-in")
 PILOT_SYSID, PILOT_COMPID = 255, 190
 ZENOH_DEFAULT_PORT = 7447
+PAPER_MIN_GAP = -1.0
+"""failsafe.min_gap [m] for the paper's scenarios, as config/rover-ardupilot.toml has it."""
 
 
 @dataclass
@@ -63,6 +65,8 @@ def demo_service_config(scenario_name: str) -> ServiceConfig:
     data["control"]["trigger"] = "lockstep"
     data["control"]["slew_rate"] = 0.0  # the paper's plant has no slew limit
     data["cruise"]["cap_follow"] = not scenario.paper
+    if scenario.paper:  # the lead is the paper's reference point (h = d0 = 0): it may be passed
+        data["failsafe"]["min_gap"] = PAPER_MIN_GAP
     data["telemetry"]["vehicle_id"] = "demo"
     return from_mapping(ServiceConfig, data)
 
