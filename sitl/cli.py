@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
 from pathlib import Path
@@ -168,6 +169,15 @@ def _server(config: SitlConfig) -> Endpoint | JsonBackend:
     return endpoint
 
 
+def print_or_closed_pipe(text: str) -> int:
+    """Print `text`; a reader that closed the pipe (`| head`) is not an error (exit 0)."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
+    return 0
+
+
 def run(argv: list[str]) -> int:
     """Parse the options, build the endpoint (or JSON backend) and run it until stopped or done."""
     args = build_parser().parse_args(argv)
@@ -176,8 +186,7 @@ def run(argv: list[str]) -> int:
     try:
         config = load_config(args.config, overrides_of(args))
         if args.print_config:
-            print(json.dumps(to_mapping(config), indent=2))
-            return 0
+            return print_or_closed_pipe(json.dumps(to_mapping(config), indent=2))
         server = _server(config)
     except ConfigError as exc:
         print(f"smlc-sitl: error: {exc}", file=sys.stderr)

@@ -13,10 +13,10 @@ from typing import Any, ClassVar, Literal
 from sitl.disturbance import Disturbance
 from sitl.plant import VehicleParams
 from smlc_rover.settings import (
-    ConfigError,
     from_mapping,
     load_toml_text,
     merge_overrides,
+    read_config_text,
     require,
     require_in,
 )
@@ -269,9 +269,5 @@ def load_config(path: Path | None = None, overrides: list[str] | None = None) ->
     """The embedded defaults, updated from a TOML file and then from `key=value` overrides."""
     data: dict[str, Any] = {}
     if path is not None:
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError(f"config file {path}: {exc.strerror}") from exc
-        data = load_toml_text(text, str(path))
+        data = load_toml_text(read_config_text(path), str(path))
     return from_mapping(SitlConfig, merge_overrides(data, overrides or []))

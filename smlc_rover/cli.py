@@ -138,6 +138,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from smlc_rover.service.demo import run_demo
 
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f"demo --duration: must be a positive number of seconds, got "
+                          f"{args.duration:g}")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     result = run_demo(args.scenario, args.duration, args.zenoh_config)
     if args.plot and result.samples:

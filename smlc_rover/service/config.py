@@ -21,6 +21,7 @@ from smlc_rover.settings import (
     from_mapping,
     load_toml_text,
     merge_overrides,
+    read_config_text,
     require,
     require_in,
     to_mapping,
@@ -186,9 +187,5 @@ def load_service_config(path: str | Path | None, overrides: list[str]) -> Servic
     """Defaults, then the TOML file (if any), then overrides; ConfigError names the key."""
     data: dict[str, Any] = {}
     if path is not None:
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"config file {path}: {exc.strerror}") from None
-        data = load_toml_text(text, str(path))
+        data = load_toml_text(read_config_text(path), str(path))
     return from_mapping(ServiceConfig, merge_overrides(data, overrides))
