@@ -132,7 +132,12 @@ class LeadConfig:
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """MAVLink links (pymavlink connection strings) and who may drive the vehicle."""
+    """MAVLink links (pymavlink connection strings) and who may drive the vehicle.
+
+    A UDP link talks to one peer: the first sender of a valid message from gcs_sysid; a
+    peer silent for peer_release_timeout s is released (0: never; else 1..3600 s).
+    override_timeout is RC_OVERRIDE_TIME (docs/hardening.md: its safe value on a rover).
+    """
 
     mavlink: tuple[str, ...] = ("udpin:127.0.0.1:14550", "udpout:127.0.0.1:14551")
     gcs_sysid: int = 255
@@ -140,12 +145,15 @@ class LinkConfig:
     throttle_channel: int = 3
     override_timeout: float = 3.0
     signing_key: str = ""
+    peer_release_timeout: float = 10.0
 
     def __post_init__(self) -> None:
         require(len(self.mavlink) >= 1, "mavlink", "needs at least one connection string")
         require(1 <= self.gcs_sysid <= 255, "gcs_sysid", "must be in 1..255")
         require(1 <= self.throttle_channel <= 18, "throttle_channel", "must be in 1..18")
         require_in(self.override_timeout, "override_timeout", 0.1, 120.0, "s")
+        require(self.peer_release_timeout == 0 or 1.0 <= self.peer_release_timeout <= 3600.0,
+                "peer_release_timeout", "must be 0 (never) or in 1..3600 s")
 
 
 @dataclass(frozen=True)

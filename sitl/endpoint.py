@@ -119,7 +119,8 @@ class Endpoint:
         self.links: list[Link] = []
         try:
             for i, url in enumerate(urls):
-                self.links.append(Link(url, identities, key, i + 1))
+                self.links.append(Link(url, identities, key, i + 1,
+                                       link.peer_release_timeout))
         except (OSError, ValueError, OverflowError) as exc:
             self.close()
             raise ConfigError(f"{links_key}: cannot open {url}: {exc}") from exc

@@ -1,6 +1,8 @@
 """Incoming MAVLink: screening (bad frames, foreign senders, wrong targets) and the handlers.
 
-Screening, in order: parser rejects and unknown ids are counted by cause; with
+Screening, in order: parser rejects and unknown ids are counted by cause; on a UDP link
+whose peer is known (the first sender of a valid message from SYSID_MYGCS), anything from
+another address is dropped, counted by the link and never answered; with
 SYSID_ENFORCE, anything not from SYSID_MYGCS is counted `foreign`; a message for
 another system is counted `not_for_us`. Throttle (MANUAL_CONTROL, RC_CHANNELS_OVERRIDE)
 is taken only from SYSID_MYGCS whatever SYSID_ENFORCE says, as ArduPilot does.
@@ -98,6 +100,8 @@ class Handlers:
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
             self._count(classify_bad(msg))
             return
+        if not link.admit(msg, self._proves(msg)):
+            return  # a stranger on a link whose peer is known: counted by the link, unanswered
         from_gcs = msg.get_srcSystem() == self.policy.gcs_sysid
         self.gcs_heard = self.gcs_heard or from_gcs
         if self.policy.sysid_enforce and not from_gcs:
@@ -110,6 +114,12 @@ class Handlers:
         handler = self._table.get(kind)
         if handler is not None:
             handler(link, system, msg)
+
+    def _proves(self, msg: Message) -> bool:
+        """Whether a valid message may make its sender the link's peer: from SYSID_MYGCS (any
+        system without SYSID_ENFORCE); lead only, the autopilot beside it (any system)."""
+        return (msg.get_srcSystem() == self.policy.gcs_sysid or not self.policy.sysid_enforce
+                or self.ep.vehicle is None)
 
     def _reply(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         self.ep.send(system, msg, link)

@@ -10,11 +10,14 @@ frame left at its end is reported as truncated and discarded.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 from pymavlink import mavutil
 
 from sitl.counters import TRUNCATED
+from smlc_rover.mavlink.config import parse_endpoint
+from smlc_rover.mavlink.connection import SigningKeyError, read_signing_key
+from smlc_rover.mavlink.pinning import PeerPins
+from smlc_rover.mavlink.udp import PinnedUdp
 from smlc_rover.settings import ConfigError
 
 mavlink = mavutil.mavlink
@@ -24,31 +27,37 @@ SIGNING_EPOCH = 1420070400
 
 
 def load_signing_key(path: str) -> bytes:
-    """A 32-byte signing key from a file: 32 raw bytes, or 64 hex digits."""
+    """The SITL's signing key: the service's key-file format (32 raw bytes or 64 hex digits)."""
     try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"link.signing_key: {path}: {exc.strerror}") from exc
-    if len(data) == 32:
-        return data
-    try:
-        key = bytes.fromhex(data.decode("ascii").strip())
-    except (UnicodeDecodeError, ValueError):
-        key = b""
-    if len(key) != 32:
-        raise ConfigError(f"link.signing_key: {path} must hold 32 raw bytes or 64 hex digits")
-    return key
+        return read_signing_key(path)
+    except SigningKeyError as exc:
+        raise ConfigError(f"link.signing_key: {exc}") from None
+
+
+def open_connection(url: str, sysid: int, compid: int) -> mavutil.mavfile:
+    """UDP links on an exclusively bound, single-peer socket; anything else as pymavlink opens it."""
+    kind = url.partition(":")[0]
+    if kind in ("udpin", "udpout", "udp"):
+        endpoint = parse_endpoint(url)
+        return PinnedUdp(endpoint.address, endpoint.number, endpoint.kind == "udpin", sysid, compid)
+    return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
 
 
 class Link:
     """One connection string's link: input parsing, per-system encoders, a timed output queue."""
 
     def __init__(
-        self, url: str, systems: list[tuple[int, int]], key: bytes | None, link_id: int
+        self, url: str, systems: list[tuple[int, int]], key: bytes | None, link_id: int,
+        peer_release_timeout: float = 10.0,
     ) -> None:
+        """peer_release_timeout: a UDP link's proven peer silent this long [s] is released."""
         self.url = url
         sysid, compid = systems[0]
-        self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+        self.conn = open_connection(url, sysid, compid)
+        self.pins = (PeerPins(self.conn, "gcs", {"gcs": None}, peer_release_timeout)
+                     if isinstance(self.conn, PinnedUdp) else None)
+        self.strangers = 0
+        """Messages from a sender that is not this link's peer: dropped, never answered."""
         self.conn.mav.robust_parsing = True
         self.datagram = isinstance(self.conn, mavutil.mavudp)
         self.encoders = {s: mavlink.MAVLink(self.conn, s, c) for s, c in systems}
@@ -102,11 +111,38 @@ class Link:
                 if not out and not accepting:
                     self._drop_closed_tcp_peer()
                 break
-            out.extend(self.conn.mav.parse_buffer(data) or [])
+            messages = self.conn.mav.parse_buffer(data) or []
             if self.datagram and self.conn.mav.buf_len() > 0:
-                out.append(self._discard_partial())
+                messages.append(self._discard_partial())
+            sender = getattr(self.conn, "last_sender", None)
+            for msg in messages:
+                msg.sender = sender
+            out.extend(messages)
         self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
         return out
+
+    def admit(self, msg: mavlink.MAVLink_message, proves: bool) -> bool:
+        """Whether `msg` comes from this link's peer; `proves` pins an unpinned peer to its
+        sender (the caller's proof: a valid message from the GCS id). Never False on TCP or
+        serial links, which have one peer by construction."""
+        pins, sender = self.pins, getattr(msg, "sender", None)
+        if pins is None or sender is None:
+            return True
+        now = time.monotonic()
+        pins.expire(now)
+        if pins.name_of(sender) == "gcs":
+            pins.heard("gcs", now)
+            return True
+        if pins.unpinned("gcs") and proves:
+            pins.pin("gcs", sender, now)
+            return True
+        self.strangers += 1
+        return False
+
+    @property
+    def strangers_total(self) -> int:
+        """Strangers' messages seen and their datagrams dropped unread."""
+        return self.strangers + getattr(self.conn, "strangers_dropped", 0)
 
     def _discard_partial(self) -> mavlink.MAVLink_message:
         """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""

@@ -9,6 +9,7 @@ import threading
 import time
 
 import pytest
+from hardening_helpers import flood, received_anything
 from mavlink_helpers import Peer
 from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
 
@@ -16,7 +17,6 @@ from smlc_rover.mavlink import LinkError, MavlinkSettings, VehicleLink
 from smlc_rover.service.loop import ControlService
 
 FLOOD_PORTS = 10_000
-LISTENERS = 50  # flood sockets kept open to see whether anything is sent back to them
 
 
 def rate(vehicle: ScriptedVehicle, seconds: float) -> tuple[int, float]:
@@ -28,39 +28,13 @@ def rate(vehicle: ScriptedVehicle, seconds: float) -> tuple[int, float]:
     return len(stamps), max(gaps, default=seconds)
 
 
-def flood(port: int) -> list[socket.socket]:
-    """Junk datagrams to `port`, each from a new source port; the last LISTENERS stay open."""
-    kept: list[socket.socket] = []
-    for i in range(FLOOD_PORTS):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        s.sendto(os.urandom(40), ("127.0.0.1", port))
-        if i >= FLOOD_PORTS - LISTENERS:
-            s.setblocking(False)
-            kept.append(s)
-        else:
-            s.close()
-    return kept
-
-
-def received_anything(sockets: list[socket.socket]) -> bool:
-    """Whether any of `sockets` got a datagram."""
-    for s in sockets:
-        try:
-            s.recv(2048)
-            return True
-        except BlockingIOError:
-            pass
-    return False
-
-
 def test_a_10000_port_flood_changes_neither_where_nor_how_often_the_throttle_goes():
     with running_service() as rig:
         assert wait_for(lambda: rig.service.state.value == "ACTIVE", 5.0)
         before, _ = rate(rig.vehicle, 1.0)
         port = rig.service.link.local_address[1]
         flooders: list[socket.socket] = []
-        worker = threading.Thread(target=lambda: flooders.extend(flood(port)))
+        worker = threading.Thread(target=lambda: flooders.extend(flood(port, FLOOD_PORTS)))
         start = time.monotonic()
         worker.start()
         during, gap_during = rate(rig.vehicle, 1.0)

@@ -6,6 +6,7 @@ import math
 import time
 
 import pytest
+from hardening_helpers import flood, received_anything
 from sitl_helpers import mavlink, wait_for
 
 from sitl.autopilot import HOLD, Autopilot
@@ -73,3 +74,28 @@ def test_a_parked_rover_stays_put_whatever_the_disturbance(scenario, offset, mod
     for _ in range(1000):  # then 10 s parked
         world.step(*autopilot.output(world.t))
     assert world.plant.state == parked and math.isclose(parked[1], 0.0, abs_tol=1e-12)
+
+
+def positions_in(conn, seconds: float) -> int:
+    """LOCAL_POSITION_NED messages of the vehicle received over `seconds`."""
+    count, deadline = 0, time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.05)
+        count += msg is not None and msg.get_srcSystem() == 1
+    return count
+
+
+def test_a_flood_from_2000_ports_neither_stalls_the_sitl_nor_is_answered(start_sitl):
+    running = start_sitl()
+    conn = running.client()
+    wait_for(conn, "HEARTBEAT")
+    before = positions_in(conn, 1.0)
+    flooders = flood(running.port, 2000)
+    try:
+        during = positions_in(conn, 1.0)
+        assert before >= 50 and during >= 0.7 * before, (before, during)
+        assert not received_anything(flooders)
+        assert running.endpoint.links[0].strangers_total > 0
+    finally:
+        for s in flooders:
+            s.close()

@@ -46,7 +46,8 @@ def test_bad_frames_are_counted_and_change_nothing(start_sitl) -> None:
     stranger = running.client(sysid=42)
     stranger.mav.command_long_send(1, 1, ARM, 0, 0, 0, 0, 0, 0, 0, 0)
     stranger.mav.manual_control_send(1, 0, 0, -1000, 0, 0)
-    assert until(lambda: ep.counters.foreign >= 3)  # its heartbeat, the command, the throttle
+    # another address than the GCS's: its heartbeat, the command and the throttle are dropped
+    assert until(lambda: ep.links[0].strangers_total >= 3)
     assert ep.autopilot.armed and ep.autopilot.override == 0.5
     conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     text = wait_for(conn, "STATUSTEXT", 1, lambda m: m.text.startswith("Ignored input")).text

@@ -38,7 +38,7 @@ def test_lockstep_holds_at_zero_until_the_gcs_is_heard(start_sitl) -> None:
     running = start_sitl("clock.lockstep=true")
     stranger = running.client(sysid=77)  # not SYSID_MYGCS: does not start the clock
     try:
-        assert until(lambda: running.endpoint.counters.foreign >= 1)
+        assert until(lambda: running.endpoint.links[0].strangers_total >= 1)
         assert running.endpoint.t == 0.0
         conn = running.client()
         first = wait_for(conn, "LOCAL_POSITION_NED")

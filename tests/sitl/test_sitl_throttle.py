@@ -23,7 +23,7 @@ def test_throttle_only_when_armed_in_manual_from_the_gcs(start_sitl) -> None:
     other = running.client(sysid=42)
     other.mav.manual_control_send(1, 0, 0, -900, 0, 0)
     other.mav.rc_channels_override_send(1, 1, 0, 0, 1000, 0, 0, 0, 0, 0)
-    assert until(lambda: ep.counters.foreign == 3) and ep.autopilot.override == 0.5
+    assert until(lambda: ep.links[0].strangers_total == 3) and ep.autopilot.override == 0.5
     conn.mav.rc_channels_override_send(1, 1, 65535, 65535, 1250, 65535, 65535, 65535, 65535, 65535)
     assert until(lambda: ep.autopilot.override == -0.5)
     conn.mav.rc_channels_override_send(1, 1, 1900, 65535, 65535, 65535, 65535, 65535, 65535, 65535)
