@@ -16,6 +16,7 @@ from sitl.clock import LockstepStalled
 from sitl.config import SitlConfig, load_config
 from sitl.faults import NAN_SENSORS
 from sitl.scenarios import SCENARIOS
+from smlc_rover.logs import add_repeat_option, limit_repeats
 from smlc_rover.settings import ConfigError, to_mapping
 
 if TYPE_CHECKING:
@@ -111,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override any config key, e.g. --set vehicle.mass=12")
     p.add_argument("--print-config", action="store_true", help="print the config and exit")
     p.add_argument("--quiet", action="store_true", help="log warnings only")
+    add_repeat_option(p)
     p.add_argument("--ready", action="store_true",
                    help="print 'READY URL...' on stdout once the links are open, with the "
                    "ports the OS chose for port 0 (for programs that start the SITL)")
@@ -183,6 +185,7 @@ def run(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="smlc-sitl: %(message)s")
+    limit_repeats(args.log_repeat_interval)
     try:
         config = load_config(args.config, overrides_of(args))
         if args.print_config:

@@ -9,6 +9,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from smlc_rover.logs import add_repeat_option, limit_repeats
 from smlc_rover.settings import ConfigError, to_mapping
 
 
@@ -126,6 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 0
     logging.basicConfig(level=args.log_level.upper(),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    limit_repeats(args.log_repeat_interval)
     service = ControlService(config)
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: service.stop())
@@ -207,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a config key, e.g. cruise.set_speed=1.5 (repeatable)")
     run.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config for telemetry")
     run.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    add_repeat_option(run)
     run.add_argument("--print-config", action="store_true",
                      help="print the effective configuration as JSON and exit")
     run.set_defaults(func=cmd_run)

@@ -1,0 +1,72 @@
+"""Logs that cannot flood: a repeated line is let through once per interval, with a count.
+
+A hostile peer can make a line repeat at the rate it sends (pymavlink logs "sig mismatch"
+for every badly signed frame: 12 051 lines in 17 s in the issue's test). The filter keys
+records by logger and unformatted message, passes the first of each key, drops repeats
+for `interval` seconds and tags the next one that passes with how many were dropped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from collections.abc import Callable
+
+DEFAULT_INTERVAL = 10.0
+"""Seconds between two lines of the same kind (the commands' --log-repeat-interval)."""
+MAX_KEYS = 1024
+"""Kinds remembered at most (a flood of distinct messages cannot grow the table)."""
+
+
+class RepeatFilter(logging.Filter):
+    """Pass a record only if its kind has not passed within `interval` seconds."""
+
+    def __init__(self, interval: float = DEFAULT_INTERVAL,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__()
+        self.interval = interval
+        self.clock = clock
+        self._kinds: dict[tuple[str, str], tuple[float, int]] = {}  # last passed, dropped since
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        """False for a repeat within the interval; the next one passing says how many were."""
+        if self.interval <= 0:
+            return True
+        key, now = (record.name, str(record.msg)), self.clock()
+        last, dropped = self._kinds.get(key, (None, 0))
+        if last is not None and now - last < self.interval:
+            self._kinds[key] = (last, dropped + 1)
+            return False
+        if dropped:
+            record.msg = f"{record.msg} [{dropped} more like this in {now - last:.0f} s]"
+        if key not in self._kinds and len(self._kinds) >= MAX_KEYS:
+            self._kinds.pop(next(iter(self._kinds)))
+        self._kinds[key] = (now, 0)
+        return True
+
+
+def _interval(text: str) -> float:
+    """A finite number of seconds >= 0, for argparse."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 86_400.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds in 0..86400")
+    return value
+
+
+def add_repeat_option(parser: argparse.ArgumentParser) -> None:
+    """The --log-repeat-interval option of the long-running commands."""
+    parser.add_argument("--log-repeat-interval", type=_interval, default=DEFAULT_INTERVAL,
+                        metavar="S", help="log a repeated line at most once per S seconds, "
+                        f"with a count of the dropped ones (0: every line; {DEFAULT_INTERVAL:g})")
+
+
+def limit_repeats(interval: float = DEFAULT_INTERVAL) -> RepeatFilter:
+    """Install one RepeatFilter on every handler of the root logger (after basicConfig)."""
+    repeat = RepeatFilter(interval)
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(repeat)
+    return repeat

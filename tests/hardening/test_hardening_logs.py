@@ -1,0 +1,48 @@
+"""Issue 12, logs that cannot flood: 2000 badly signed frames make two "sig mismatch" lines."""
+
+from __future__ import annotations
+
+import io
+import logging
+
+from mavlink_helpers import Peer
+from service_helpers import wait_for
+
+from smlc_rover.logs import RepeatFilter
+from smlc_rover.mavlink import MavlinkSettings, VehicleLink
+
+FRAMES = 2000
+BATCH = 100  # sent, then drained (the socket buffer holds a few hundred)
+
+
+def test_a_signing_flood_logs_one_line_and_a_count(tmp_path):
+    key = tmp_path / "link.key"
+    key.write_text(bytes(range(32)).hex())
+    stream = io.StringIO()
+    handler = logging.StreamHandler(stream)
+    now = [0.0]
+    handler.addFilter(RepeatFilter(10.0, clock=lambda: now[0]))
+    root = logging.getLogger()
+    level = root.level
+    root.addHandler(handler)
+    root.setLevel(logging.INFO)
+    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
+                                            signing_key_file=str(key)))
+    forger = Peer(link.local_address[1], 1)
+    forger.conn.setup_signing(bytes(32), sign_outgoing=True)  # the wrong key
+    try:
+        for batch in range(FRAMES // BATCH):
+            for _ in range(BATCH):
+                forger.send(forger.mav.heartbeat_encode(10, 3, 0, 0, 4))
+            assert wait_for(lambda n=(batch + 1) * BATCH: link.poll() == [] and
+                            link.counters.signing_rejected >= n, 5.0)
+            if batch == FRAMES // BATCH // 2:
+                now[0] = 11.0  # the interval has passed: the next line carries the count
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(level)
+        link.close()
+        forger.close()
+    lines = [line for line in stream.getvalue().splitlines() if "sig mismatch" in line]
+    assert len(lines) == 2, lines[:5]
+    assert "more like this" in lines[1]
