@@ -75,12 +75,12 @@ class RigError(RuntimeError):
     """The rig could not run: a piece did not start or the run did not finish; says which."""
 
 
-def arm_as_pilot(gcs_url: str, timeout: float = 10.0) -> None:
+def arm_as_pilot(gcs_url: str, timeout: float = 10.0, arm: bool = True) -> None:
     """Arm the emulated rover (in MANUAL by default) as a pilot at a ground station would.
 
-    ARM is re-sent every 0.5 s until its COMMAND_ACK arrives. A lockstep SITL holds at
-    t = 0 until it hears the GCS id, and the pilot speaks first, so the rover is armed
-    before the first period whatever the machine's load.
+    ARM (DISARM with `arm` false) is re-sent every 0.5 s until its COMMAND_ACK arrives. A
+    lockstep SITL holds at t = 0 until it hears the GCS id, and the pilot speaks first, so
+    the rover is armed (or not) before the first period whatever the machine's load.
     """
     from pymavlink import mavutil
 
@@ -92,15 +92,15 @@ def arm_as_pilot(gcs_url: str, timeout: float = 10.0) -> None:
     try:
         while time.monotonic() < deadline:
             conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
-                                       0, 1, 0, 0, 0, 0, 0, 0)
+                                       0, int(arm), 0, 0, 0, 0, 0, 0)
             ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
             if ack is not None and ack.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                 if ack.result != mavlink.MAV_RESULT_ACCEPTED:
-                    raise RigError(f"the SITL refused to arm (MAV_RESULT {ack.result})")
+                    raise RigError(f"the SITL refused ARM_DISARM {int(arm)} (MAV_RESULT {ack.result})")
                 return
     finally:
         conn.close()
-    raise RigError(f"no COMMAND_ACK to ARM from the SITL at {gcs_url} within {timeout:g} s")
+    raise RigError(f"no COMMAND_ACK to ARM_DISARM from the SITL at {gcs_url} within {timeout:g} s")
 
 
 @dataclass
@@ -113,6 +113,8 @@ class RigRun:
     zenoh_endpoint: str
     service_counters: dict[str, int]
     telemetry: dict[str, int]
+    link_sent: dict[str, int]
+    """MAVLink messages the service sent, by type."""
 
 
 def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
@@ -143,10 +145,11 @@ def _start_sitl(scenario: str, duration: float, sitl_clock: list[str],
 
 
 def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
-            zenoh_config: str | None = None) -> RigRun:
+            zenoh_config: str | None = None, arm: bool = True) -> RigRun:
     """The service (in a thread) against `smlc-sitl` (a process) with a subscriber, on loopback.
 
-    `sitl_clock` is the SITL's clock options (["--lockstep"], or [] for real time). Every
+    `sitl_clock` is the SITL's clock options (["--lockstep"], or [] for real time); without
+    `arm` the pilot only says hello and the rover stays disarmed (the service in STANDBY). Every
     step waits on an event, never on a fixed sleep: the service's link is bound (port 0)
     and a subscriber matches its keys before the SITL starts; the pilot arms before the
     SITL's first period; the run ends when the SITL has run `duration` and everything the
@@ -175,7 +178,7 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
             _wait(lambda: telemetry is not None and telemetry.subscribed(), 10.0,
                   "no telemetry subscriber matched the service's keys")
         sitl, gcs_url = _start_sitl(scenario, duration, sitl_clock, link.local_address[1])
-        arm_as_pilot(gcs_url)
+        arm_as_pilot(gcs_url, arm=arm)
         start = time.monotonic()
         try:
             code = sitl.wait(timeout=max(60.0, duration * 4))
@@ -198,7 +201,8 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
         samples, events = subscriber.samples(), subscriber.events()
     finally:
         subscriber.close()
-    return RigRun(samples, events, wall, endpoint, dict(service.counters), stats)
+    link_sent = service.link.counters.sent if service.link is not None else {}
+    return RigRun(samples, events, wall, endpoint, dict(service.counters), stats, link_sent)
 
 
 def run_demo(scenario: str, duration: float | None = None,

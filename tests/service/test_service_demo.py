@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from smlc_rover.service.demo import run_demo
+from smlc_rover.service.demo import demo_service_config, run_demo, run_rig
 from smlc_rover.sim.closed_loop import simulate
 from smlc_rover.sim.config import build_run_config
 from smlc_rover.sim.metrics import compute_metrics
@@ -52,3 +52,12 @@ def test_two_lockstep_runs_under_a_cpu_hog_give_the_same_telemetry_sample_for_sa
                            if k not in ("wall_s", "realtime_factor")}, sort_keys=True)
 
     assert figures(first) == figures(second)
+
+
+def test_in_standby_the_service_still_steps_the_lockstep_sitl_and_sends_no_throttle():
+    run = run_rig(demo_service_config("stop-and-go"), "stop-and-go", 2.0, ["--lockstep"],
+                  arm=False)  # the pilot leaves the rover disarmed
+    assert [round(s["time"] * 100) for s in run.samples] == list(range(201))
+    assert {s["state"] for s in run.samples} == {"STANDBY"}
+    assert "SYSTEM_TIME" in run.link_sent and run.link_sent["SYSTEM_TIME"] >= 201
+    assert "MANUAL_CONTROL" not in run.link_sent and "RC_CHANNELS_OVERRIDE" not in run.link_sent
