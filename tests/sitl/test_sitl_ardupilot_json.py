@@ -232,7 +232,10 @@ def test_lead_keeps_its_own_mavlink_system(start_json, peer) -> None:
         source_component=190)
     try:
         conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        time.sleep(0.1)
+        deadline = time.monotonic() + 5  # the backend reads its lead links between frames
+        while not backend.endpoint.links[0].heard and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert backend.endpoint.links[0].heard
         ap = peer(backend)
         ap.drive(range(120), FULL)
         conn.mav.command_long_send(2, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
@@ -270,25 +273,17 @@ def test_cli_options_and_errors(capsys) -> None:
 
 
 def test_command_runs_and_stops_after_the_duration() -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--ardupilot-json", "--port", str(port), "--quiet",
+        [sys.executable, "-m", "sitl", "--ardupilot-json", "--port", "0", "--quiet", "--ready",
          "--mavlink", "udpin:127.0.0.1:0", "--duration", "0.25",
-         "--set", 'ardupilot.start="immediately"'], stderr=subprocess.PIPE, text=True)
-    ap = ArduPilotPeer(port, rate=RATE)
+         "--set", 'ardupilot.start="immediately"'], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    ready = proc.stdout.readline().split()  # READY udpin:127.0.0.1:JSONPORT udpin:...
+    assert ready[:1] == ["READY"], proc.stderr.read()
+    ap = ArduPilotPeer(int(ready[1].rsplit(":", 1)[1]), rate=RATE)
     try:
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline:  # frame 0 until the process listens
-            ap.send_raw(ap.frame(0, FULL))
-            try:
-                ap.receive(0.2)
-                break
-            except TimeoutError:
-                continue
-        while not ap.silent(0.05):
-            pass  # answers to the resent frame 0
+        ap.send_raw(ap.frame(0, FULL))
+        ap.receive(5.0)
         replies = ap.drive(range(1, 100), FULL)
         assert replies[-1]["timestamp"] == pytest.approx(100 * DT)
         assert proc.wait(timeout=10) == 0, proc.stderr.read()
