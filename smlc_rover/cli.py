@@ -166,6 +166,33 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0 if result.samples else 1
 
 
+def cmd_fuzz(args: argparse.Namespace) -> int:
+    """Random, mutated and replayed frames at the service and the SITL; exit 1 on a failure."""
+    import logging
+
+    from smlc_rover.fuzz import run_fuzz
+
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
+    limit_repeats()
+    if args.frames < 100:
+        raise ConfigError(f"fuzz --frames: at least 100, got {args.frames}")
+    summary = run_fuzz(args.frames, args.seed)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"fuzz: {summary['frames']} frames, {summary['crashes']} crashes, "
+              f"{summary['out_of_limits']} throttle commands outside the limits: "
+              f"{'OK' if summary['ok'] else 'FAILED'}")
+        for part in ("service", "sitl"):
+            p = summary[part]
+            print(f"  {part:8s} {p['frames']} frames {p['kinds']}, {p['crashes']} crashes, "
+                  f"{p['throttle_commands']} throttle checked, {p['out_of_limits']} outside; "
+                  f"{p['counters']}")
+            for note in p["notes"][:10]:
+                print(f"           {note}")
+    return 0 if summary["ok"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from smlc_rover.consumers.commands import register_consumer_commands
@@ -225,6 +252,14 @@ def build_parser() -> argparse.ArgumentParser:
                       help="Zenoh JSON5 config for the service and the demo's subscriber alike "
                            "(a client of a router, e.g. config/zenoh-client.json5)")
     demo.set_defaults(func=cmd_demo)
+
+    fuzz = sub.add_parser("fuzz", help="throw random, mutated and replayed MAVLink frames at "
+                          "the service and the SITL on loopback; exit 1 on a crash or a "
+                          "throttle outside the limits")
+    fuzz.add_argument("--frames", type=int, default=100_000, help="frames in all (100000)")
+    fuzz.add_argument("--seed", type=int, default=0)
+    fuzz.add_argument("--json", action="store_true", help="print the summary as JSON")
+    fuzz.set_defaults(func=cmd_fuzz)
 
     tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")
     tune.add_argument("--json", action="store_true")
