@@ -140,6 +140,8 @@ def load_lead_csv(path: str | Path) -> TableLead:
             rows = list(csv.DictReader(fh))
     except OSError as exc:
         raise ConfigError(f"lead CSV {path}: {exc.strerror}") from exc
+    except (UnicodeDecodeError, csv.Error) as exc:  # binary or not UTF-8
+        raise ConfigError(f"lead CSV {path}: not a UTF-8 text CSV ({exc})") from None
     if not rows or not {"t", "x"} <= set(rows[0]):
         raise ConfigError(f"lead CSV {path}: needs a header with columns t,x (optional v,a)")
     try:

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from smlc_rover.logs import add_repeat_option, limit_repeats
+from smlc_rover.outputs import require_writable
 from smlc_rover.settings import ConfigError, to_mapping
 
 
@@ -36,6 +37,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from smlc_rover.sim.config import build_run_config
     from smlc_rover.sim.metrics import compute_metrics
 
+    require_writable(args.csv, "--csv")
+    require_writable(args.plot, "--plot")
     scenario = csv_scenario(args.lead_csv) if args.lead_csv else get_scenario(args.scenario)
     overrides = list(args.set)
     if args.controller:
@@ -140,6 +143,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from smlc_rover.service.demo import run_demo
 
+    require_writable(args.plot, "--plot")
+    if args.zenoh_config is not None:
+        from smlc_rover.telemetry.zconfig import ZenohConfigError, load_config
+
+        try:
+            load_config(args.zenoh_config, None)
+        except ZenohConfigError as exc:
+            raise ConfigError(f"demo --zenoh-config: {exc}") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f"demo --duration: must be a positive number of seconds, got "
                           f"{args.duration:g}")

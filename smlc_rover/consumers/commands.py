@@ -7,6 +7,8 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from smlc_rover.outputs import require_writable
+from smlc_rover.settings import ConfigError
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, WILDCARD_VEHICLE
 
 if TYPE_CHECKING:  # the feed imports zenoh: only the live commands load it, when they run
@@ -112,8 +114,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from smlc_rover.sim.plots import plot_run
 
     try:
+        require_writable(args.out, "--out")
         data = load_plot_data(args.input, args.vehicle)
-    except PlotSourceError as exc:
+    except (PlotSourceError, ConfigError) as exc:
         raise CommandError(str(exc)) from exc
     for note in data.notes:
         _say("plot", note)

@@ -14,7 +14,14 @@ from smlc_rover.core.estimator import EstimatorConfig
 from smlc_rover.core.presets import HEADWAY_SMC, HEADWAY_SMLC
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig
-from smlc_rover.settings import deep_merge, from_mapping, merge_overrides, require, to_mapping
+from smlc_rover.settings import (
+    deep_merge,
+    from_mapping,
+    merge_overrides,
+    require,
+    require_in,
+    to_mapping,
+)
 
 
 @dataclass(frozen=True)
@@ -44,9 +51,12 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         require(self.scenario != "", "scenario", "must name the scenario")
-        require(self.duration > 0, "duration", "must be > 0 s")
-        require(self.control_period > 0, "control_period", "must be > 0 s")
-        require(self.plant_substeps >= 1, "plant_substeps", "must be >= 1")
+        require_in(self.duration, "duration", 0.01, 86_400.0, "s")
+        require_in(self.control_period, "control_period", 1e-4, 1.0, "s")
+        require_in(self.plant_substeps, "plant_substeps", 1, 100)
+        require_in(self.vehicle.mass, "vehicle.mass", 0.1, 10_000.0, "kg")
+        require_in(self.vehicle.drag, "vehicle.drag", 0.0, 100.0, "kg/m")
+        require_in(self.vehicle.tau, "vehicle.tau", 0.001, 10.0, "s")
 
 
 _SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}

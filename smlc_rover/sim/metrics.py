@@ -39,7 +39,7 @@ def compute_metrics(cols: Mapping[str, np.ndarray], duration: float, wall_s: flo
     after_start = t > 0
     jerk = cols.get("ego_jerk", np.zeros(0))
     steps = len(t)
-    return {
+    metrics: dict = {
         "rms_error": _rms(e),
         "rms_error_late": _rms(e[late]),
         "max_abs_error_late": float(np.max(np.abs(e[late]))),
@@ -58,3 +58,42 @@ def compute_metrics(cols: Mapping[str, np.ndarray], duration: float, wall_s: flo
         "wall_s": wall_s,
         "realtime_factor": duration / wall_s if wall_s > 0 else math.inf,
     }
+    if not np.all(np.isfinite(gap[after_start])):
+        metrics["collided"] = None  # a gap that left the finite range says nothing either way
+    metrics["null_reasons"] = null_reasons(metrics, cols, e, late)
+    return metrics
+
+
+def null_reasons(metrics: Mapping[str, object], cols: Mapping[str, np.ndarray], e: np.ndarray,
+                 late: np.ndarray) -> dict[str, str]:
+    """Why each figure that JSON would print as null is missing (empty when none is)."""
+    def missing(value: object) -> bool:
+        return value is None or (isinstance(value, float) and not math.isfinite(value))
+
+    diverged = "the run diverged: its states left the finite range"
+    by_source = {
+        "rms_error": (e, "spacing error"), "rms_error_late": (e[late], "spacing error"),
+        "max_abs_error_late": (e[late], "spacing error"), "min_gap_m": (cols["gap"], "gap"),
+        "collided": (cols["gap"], "gap"), "max_abs_jerk": (cols.get("ego_jerk", np.zeros(0)),
+                                                           "ego jerk"),
+        "uc_share_late": (cols["u"][late], "command"),
+    }
+    for name in ("k", "alpha", "q"):
+        by_source[f"{name}_final"] = (cols[name], name)
+        by_source[f"{name}_growth_last_10s"] = (cols[name], name)
+    reasons = {}
+    for key, value in metrics.items():
+        if not missing(value) or key not in by_source:
+            continue
+        source, what = by_source[key]
+        if len(source) == 0:
+            reasons[key] = f"no {what} samples in the window"
+        elif np.all(np.isnan(source)):
+            reasons[key] = f"this controller does not report {what}"
+        elif not np.all(np.isfinite(source)):
+            reasons[key] = diverged
+        else:
+            reasons[key] = f"undefined for this run's {what} (e.g. it starts at 0 or stays 0)"
+    if "realtime_factor" in metrics and missing(metrics["realtime_factor"]):
+        reasons["realtime_factor"] = "the run took no measurable wall time"
+    return reasons
