@@ -15,6 +15,7 @@ from smlc_rover.core.presets import headway_controller
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig
 from smlc_rover.mavlink import MavlinkSettings
+from smlc_rover.service.alignment import AlignmentConfig
 from smlc_rover.service.autopilot_health import AutopilotConfig
 from smlc_rover.settings import (
     ConfigError,
@@ -167,6 +168,7 @@ class ServiceConfig:
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+    alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     instance: InstanceConfig = field(default_factory=InstanceConfig)
 
     def __post_init__(self) -> None:

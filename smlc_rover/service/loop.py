@@ -78,7 +78,7 @@ class ControlService:
             config.lead.source == "range", config.failsafe.state_timeout,
             (config.failsafe.position_jump, config.failsafe.speed_jump),
             (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill,
-            autopilot=config.autopilot)
+            autopilot=config.autopilot, alignment=config.alignment)
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
         self._late: float | None = None  # seconds the throttle is overdue (None: on time)
         self._instance: InstanceLock | None = None

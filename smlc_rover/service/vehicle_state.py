@@ -22,6 +22,7 @@ from smlc_rover.mavlink import (
     RangeSample,
     VehicleStatus,
 )
+from smlc_rover.service.alignment import AlignmentConfig, ClockOffset, aligned
 from smlc_rover.service.autopilot_health import AutopilotConfig, estimate_problem
 
 _NAN_MEASUREMENT = (math.nan, math.nan, math.nan)
@@ -51,9 +52,11 @@ class _Track:
     """
 
     def __init__(self, filter_config: FilterConfig, required: tuple[int, ...],
-                 gate: tuple[float, float] | None = None) -> None:
-        """gate = (position, speed) jumps beyond the prediction that reject a sample."""
+                 gate: tuple[float, float] | None = None, offset_window: float = 2.0) -> None:
+        """gate = (position, speed) jumps beyond the prediction that reject a sample;
+        offset_window = how long the sender's clock offset is judged over (alignment)."""
         self.filter = KinematicFilter(filter_config)
+        self.clock = ClockOffset(offset_window)
         self.required = required
         self.gate = gate
         self.suspicion = 0.0
@@ -81,6 +84,7 @@ class _Track:
         self.pending_time = time if self.pending_time is None else max(self.pending_time, time)
         if math.isfinite(measurement.position):
             self.fresh_at = now
+            self.clock.add(now, time)
 
     def _implausible(self, time: float, m: Measurement) -> bool:
         """Whether a sample jumps further from the estimate's prediction than the gate allows."""
@@ -117,6 +121,7 @@ class _Track:
         self.last_time = None
         self.went_backwards = False
         self._last_by_message.clear()
+        self.clock.reset()
 
     def age(self, now: float) -> float:
         """Seconds since a sample with a newer position arrived (inf if none ever did)."""
@@ -150,20 +155,24 @@ class VehicleState:
     def __init__(self, estimator: EstimatorConfig, vehicle: tuple[int, int], lead_from_range: bool,
                  fault_hold: float, ego_gate: tuple[float, float],
                  lead_gate: tuple[float, float] | None = None, standstill: float = 0.0,
-                 autopilot: AutopilotConfig | None = None) -> None:
+                 autopilot: AutopilotConfig | None = None,
+                 alignment: AlignmentConfig | None = None) -> None:
         """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
         ego_gate (lead_gate) = the (position, speed) jumps that make an ego (lead) sample
         inconsistent; a lead whose first estimate lies within `standstill` m of the ego
         makes the state invalid until it is seen beyond it; `autopilot` gates on the
-        autopilot's estimate health."""
+        autopilot's estimate health; `alignment` predicts both estimates to the instant of
+        each snapshot (service.alignment)."""
+        self.alignment = alignment or AlignmentConfig()
         self.autopilot = autopilot or AutopilotConfig()
         self.ekf: tuple[int, float] | None = None  # (flags, arrival) of the last EKF report
         self.vehicle_system, self.vehicle_component = vehicle
         self.lead_from_range = lead_from_range
         self.fault_hold = fault_hold
         self.standstill = standstill
-        self.ego = _Track(estimator.ego, required=(0, 1), gate=ego_gate)
-        self.lead = _Track(estimator.lead, required=(0,), gate=lead_gate)
+        window = self.alignment.window
+        self.ego = _Track(estimator.ego, required=(0, 1), gate=ego_gate, offset_window=window)
+        self.lead = _Track(estimator.lead, required=(0,), gate=lead_gate, offset_window=window)
         self.lead_inside: float | None = None
         """The gap [m] of a lead that appeared inside the standstill distance (None: none)."""
         self.status: VehicleStatus | None = None
@@ -221,11 +230,20 @@ class VehicleState:
                 invalid = f"{name} samples inconsistent with the estimate (jumps beyond the gate)"
                 self.forget_all()  # if an estimate itself is the odd one out, restart both
         return Snapshot(
-            self.ego.last_time, self.ego.estimate, self.lead.estimate, self.ego.age(now),
+            self.ego.last_time, self._aligned(self.ego, now, self.alignment.ego_delay),
+            self._aligned(self.lead, now, self.alignment.lead_delay), self.ego.age(now),
             self.lead.age(now), invalid, backwards, self.status,
             math.inf if self.status_at is None else now - self.status_at,
             estimate_problem(self.autopilot, self.status, self.ekf, now),
         )
+
+    def _aligned(self, track: _Track, now: float, delay: float) -> Kinematics | None:
+        """The track's estimate predicted to `now` (alignment off: as it stands)."""
+        cfg = self.alignment
+        if not cfg.enabled:
+            return track.estimate
+        return aligned(track.estimate, track.last_time, track.clock.value, now, delay,
+                       cfg.max_horizon)
 
     def _check_appearance(self, had_lead: bool) -> None:
         """Flag a new lead inside the standstill distance; clear it once the lead is beyond."""
