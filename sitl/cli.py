@@ -16,7 +16,7 @@ from sitl.clock import LockstepStalled
 from sitl.config import SitlConfig, load_config
 from sitl.faults import NAN_SENSORS
 from sitl.scenarios import SCENARIOS
-from smlc_rover.logs import add_repeat_option, limit_repeats
+from smlc_rover.logs import add_repeat_option, configure_logging
 from smlc_rover.settings import ConfigError, to_mapping
 
 if TYPE_CHECKING:
@@ -183,9 +183,8 @@ def print_or_closed_pipe(text: str) -> int:
 def run(argv: list[str]) -> int:
     """Parse the options, build the endpoint (or JSON backend) and run it until stopped or done."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
-                        format="smlc-sitl: %(message)s")
-    limit_repeats(args.log_repeat_interval)
+    configure_logging(logging.WARNING if args.quiet else logging.INFO, "smlc-sitl: %(message)s",
+                      args.log_repeat_interval)
     try:
         config = load_config(args.config, overrides_of(args))
         if args.print_config:

@@ -9,7 +9,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from smlc_rover.logs import add_repeat_option, limit_repeats
+from smlc_rover.logs import add_repeat_option, configure_logging
 from smlc_rover.outputs import require_writable
 from smlc_rover.settings import ConfigError, to_mapping
 
@@ -115,7 +115,6 @@ def cmd_tune_pid(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """The service: run until SIGTERM or SIGINT, then stop safely."""
-    import logging
     import signal
 
     from smlc_rover.service.config import load_service_config
@@ -128,9 +127,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.print_config:
         print_json(to_mapping(config))
         return 0
-    logging.basicConfig(level=args.log_level.upper(),
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    limit_repeats(args.log_repeat_interval)
+    configure_logging(args.log_level.upper(), "%(asctime)s %(levelname)s %(name)s: %(message)s",
+                      args.log_repeat_interval)
     service = ControlService(config)
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: service.stop())
@@ -183,8 +181,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
 
     from smlc_rover.fuzz import run_fuzz
 
-    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
-    limit_repeats()
+    configure_logging(logging.ERROR, "%(levelname)s %(name)s: %(message)s")
     if args.frames < 100:
         raise ConfigError(f"fuzz --frames: at least 100, got {args.frames}")
     summary = run_fuzz(args.frames, args.seed)

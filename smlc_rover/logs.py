@@ -64,9 +64,15 @@ def add_repeat_option(parser: argparse.ArgumentParser) -> None:
                         f"with a count of the dropped ones (0: every line; {DEFAULT_INTERVAL:g})")
 
 
-def limit_repeats(interval: float = DEFAULT_INTERVAL) -> RepeatFilter:
-    """Install one RepeatFilter on every handler of the root logger (after basicConfig)."""
+def configure_logging(level: int | str, fmt: str,
+                      interval: float = DEFAULT_INTERVAL) -> RepeatFilter:
+    """logging.basicConfig with one stream handler of ours that drops repeats.
+
+    Only our own handler gets the filter: when the root logger already has handlers
+    (someone else configured logging, pytest for one) basicConfig changes nothing.
+    """
     repeat = RepeatFilter(interval)
-    for handler in logging.getLogger().handlers:
-        handler.addFilter(repeat)
+    handler = logging.StreamHandler()
+    handler.addFilter(repeat)
+    logging.basicConfig(level=level, format=fmt, handlers=[handler])
     return repeat
