@@ -276,6 +276,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+OPTIONAL_PACKAGES = {"matplotlib": "plot", "mcap": "record", "foxglove": "foxglove"}
+"""Packages only some commands need, and the extra that installs each (pyproject)."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `smlc-rover` console script."""
     args = build_parser().parse_args(argv)
@@ -284,6 +288,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return func(args)
     except ConfigError as exc:
         print(f"smlc-rover: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        package = (exc.name or "").split(".")[0]
+        if package not in OPTIONAL_PACKAGES:
+            raise
+        print(f"smlc-rover: this command needs {package}, which is not installed: "
+              f"pip install 'smlc-rover[{OPTIONAL_PACKAGES[package]}]'", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
