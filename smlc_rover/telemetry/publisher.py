@@ -8,6 +8,12 @@ rather than a blocking queue, spares the loop a thread wake-up (a syscall) per
 sample. Queryable callbacks only append the query, so they never block Zenoh's
 threads, and the provider callables run on the worker, one at a time. If Zenoh
 cannot start, the object logs why and stays a no-op with `available = False`.
+
+Samples and events go out through zenoh-ext's advanced publishers (history.py):
+a late joiner gets the recent samples and the run's events from their caches, and a
+subscriber that misses payloads is told how many. zenoh-ext's publisher has no
+matching status, so a plain publisher on each key that never puts (a probe) tells
+whether anyone listens.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from typing import Any
 
 import zenoh
 
+from smlc_rover.telemetry.history import PublisherHistory, declare_publisher
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, vehicle_keys
 from smlc_rover.telemetry.schema import SCHEMA_VERSION, encode
 from smlc_rover.telemetry.zconfig import ConfigSource, load_config, peer_config
@@ -39,7 +46,8 @@ class Telemetry:
     def __init__(self, prefix: str = DEFAULT_PREFIX, vehicle: str = "rover1", *,
                  zenoh_config: ConfigSource = None, status: Provider | None = None,
                  params: Provider | None = None, queue_size: int = 256,
-                 poll_interval: float = 0.005, close_timeout: float = 1.0) -> None:
+                 poll_interval: float = 0.005, close_timeout: float = 1.0,
+                 history: PublisherHistory | None = None) -> None:
         """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet."""
         if queue_size < 1:
             raise ValueError(f"telemetry queue_size must be >= 1, got {queue_size}")
@@ -51,6 +59,7 @@ class Telemetry:
         self.failures = 0
         self.matched = False
         self._config_source = zenoh_config
+        self.history = history or PublisherHistory()
         self._providers: dict[str, Provider | None] = {_STATUS: status, _PARAMS: params}
         self._close_timeout = close_timeout
         self._pending: deque[tuple[str, Any]] = deque()
@@ -60,7 +69,8 @@ class Telemetry:
         self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
         self._warned: set[str] = set()
         self._session: zenoh.Session | None = None
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[str, Any] = {}  # zenoh.ext.AdvancedPublisher by stream
+        self._probes: dict[str, zenoh.Publisher] = {}
         self._declared: list[Any] = []
         self._worker: threading.Thread | None = None
         self._closed = False
@@ -93,17 +103,18 @@ class Telemetry:
         return True
 
     def _declare(self, session: zenoh.Session) -> None:
-        """Publishers (DROP, so no put ever waits), the liveliness token and both queryables."""
-        drop = zenoh.CongestionControl.DROP
-        json_encoding = zenoh.Encoding.APPLICATION_JSON
+        """Advanced publishers (DROP, so no put ever waits) with their probes, the liveliness
+        token and both queryables."""
         keep = self._declared.append  # as we go, so a failure half-way still undeclares the rest
-        for kind, key, priority in ((_SAMPLE, self.keys.telemetry, zenoh.Priority.DATA),
-                                    (_EVENT, self.keys.event, zenoh.Priority.DATA_HIGH)):
-            publisher = session.declare_publisher(key, encoding=json_encoding,
-                                                  congestion_control=drop, priority=priority)
-            self._publishers[kind] = publisher
-            keep(publisher)
-        samples = self._publishers[_SAMPLE]
+        h = self.history
+        for kind, key, cache, priority in (
+                (_SAMPLE, self.keys.telemetry, h.sample_cache, zenoh.Priority.DATA),
+                (_EVENT, self.keys.event, h.event_cache, zenoh.Priority.DATA_HIGH)):
+            self._publishers[kind] = declare_publisher(session, key, cache, h, priority)
+            keep(self._publishers[kind])
+            self._probes[kind] = session.declare_publisher(key)
+            keep(self._probes[kind])
+        samples = self._probes[_SAMPLE]
         keep(samples.declare_matching_listener(self._on_matching))
         self.matched = self.matched or samples.matching_status.matching
         keep(session.liveliness().declare_token(self.keys.alive))
@@ -112,8 +123,8 @@ class Telemetry:
 
     def subscribed(self) -> bool:
         """Whether subscribers match both the sample and the event key now (a rig waits on it)."""
-        publishers = dict(self._publishers)
-        return bool(publishers) and all(p.matching_status.matching for p in publishers.values())
+        probes = dict(self._probes)
+        return bool(probes) and all(p.matching_status.matching for p in probes.values())
 
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
         """Track whether any subscriber matches the sample key (`matched`; the loop may read it)."""
@@ -241,6 +252,7 @@ class Telemetry:
                 log.debug("undeclare failed: %r", exc)
         self._declared = []
         self._publishers = {}
+        self._probes = {}
         if self._session is not None:
             try:
                 self._session.close()

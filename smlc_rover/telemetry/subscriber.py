@@ -4,6 +4,12 @@ Zenoh callbacks here only decode and append under a lock (no Zenoh calls, no
 waiting); readers take snapshots or drain. Payloads with an unknown schema or a
 bad field are not raised in Zenoh's thread: they are kept, with the reason, in
 `rejected`.
+
+Samples and events are subscribed with zenoh-ext's advanced subscriber
+(history.py): on joining, and whenever a new run of a service appears, it gets
+the publisher's cached samples and events; samples missed in transit are fetched
+from the cache while it holds them, and those lost for good are counted by vehicle
+and stream (`misses`, `take_misses`).
 """
 
 from __future__ import annotations
@@ -15,7 +21,9 @@ from collections.abc import Callable
 from typing import Any
 
 import zenoh
+import zenoh.ext as zext
 
+from smlc_rover.telemetry.history import SubscriberHistory, declare_subscriber, source_of
 from smlc_rover.telemetry.keys import (
     DEFAULT_PREFIX,
     WILDCARD_VEHICLE,
@@ -30,6 +38,7 @@ from smlc_rover.telemetry.zconfig import ConfigSource, consumer_config, load_con
 _POLL_S = 0.05
 
 Decoder = Callable[[bytes], dict[str, Any]]
+SAMPLES, EVENTS = "telemetry", "event"  # the streams, named as their key's last chunk
 
 
 class QueryFailed(RuntimeError):
@@ -40,25 +49,32 @@ class TelemetrySubscriber:
     """Collects one vehicle's (or every vehicle's, with `*`) telemetry and tracks liveliness."""
 
     def __init__(self, zenoh_config: ConfigSource = None, vehicle: str = WILDCARD_VEHICLE,
-                 prefix: str = DEFAULT_PREFIX, *, max_items: int = 100_000) -> None:
+                 prefix: str = DEFAULT_PREFIX, *, max_items: int = 100_000,
+                 history: SubscriberHistory | None = None) -> None:
         """Open a session (default: a peer connecting to the service on loopback) and subscribe."""
         self.keys = subscription_keys(prefix, vehicle)
+        self.history = history or SubscriberHistory()
         self.rejected: deque[str] = deque(maxlen=1000)
         self.liveliness_changes: list[tuple[str, bool]] = []
         self._cond = threading.Condition()
         self._samples: deque[dict[str, Any]] = deque(maxlen=max_items)
         self._events: deque[dict[str, Any]] = deque(maxlen=max_items)
         self._alive: set[str] = set()
+        self._sources: dict[str, tuple[str, str]] = {}  # publisher id -> (vehicle, stream)
+        self._new_misses: list[tuple[str, str, int]] = []
+        self.misses: dict[tuple[str, str], int] = {}
         self._session = zenoh.open(load_config(zenoh_config, consumer_config()))
+        self._subscribers: list[Any] = []
         try:
-            self._subscribers = [
-                self._session.declare_subscriber(
-                    self.keys.telemetry, self._collector(self._samples, decode_sample)),
-                self._session.declare_subscriber(
-                    self.keys.event, self._collector(self._events, decode_event)),
-                self._session.liveliness().declare_subscriber(
-                    self.keys.alive, self._on_liveliness, history=True),
-            ]
+            for stream, key, store, decode, count in (
+                    (SAMPLES, self.keys.telemetry, self._samples, decode_sample,
+                     self.history.samples),
+                    (EVENTS, self.keys.event, self._events, decode_event, self.history.events)):
+                self._subscribers += declare_subscriber(
+                    self._session, key, count, self.history.recovery,
+                    self._collector(stream, store, decode), self._on_miss)
+            self._subscribers.append(self._session.liveliness().declare_subscriber(
+                self.keys.alive, self._on_liveliness, history=True))
         except Exception:
             self._session.close()
             raise
@@ -69,9 +85,10 @@ class TelemetrySubscriber:
     def __exit__(self, *_exc: object) -> None:
         self.close()
 
-    def _collector(self, store: deque[dict[str, Any]], decode: Decoder
+    def _collector(self, stream: str, store: deque[dict[str, Any]], decode: Decoder
                    ) -> Callable[[zenoh.Sample], None]:
-        """A subscriber callback that decodes into `store`, or records why it could not."""
+        """A subscriber callback that decodes into `store`, or records why it could not; it
+        files the sender under its vehicle and `stream`, so its misses can be named."""
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
             try:
@@ -82,10 +99,32 @@ class TelemetrySubscriber:
                 with self._cond:
                     self.rejected.append(f"{key}: {exc}")
                 return
+            source = source_of(sample)
             with self._cond:
+                if source is not None:
+                    self._sources[source] = (item["vehicle"], stream)
                 store.append(item)
                 self._cond.notify_all()
         return on_sample
+
+    def _on_miss(self, miss: zext.Miss) -> None:
+        """Count payloads a publisher sent that are lost for good (not in its cache any more)."""
+        with self._cond:
+            vehicle, stream = self._sources.get(str(miss.source), ("?", "?"))
+            self.misses[(vehicle, stream)] = self.misses.get((vehicle, stream), 0) + miss.nb
+            self._new_misses.append((vehicle, stream, miss.nb))
+            self._cond.notify_all()
+
+    def take_misses(self) -> list[tuple[str, str, int]]:
+        """The (vehicle, stream, count) losses reported since the last take, removing them."""
+        with self._cond:
+            taken, self._new_misses = self._new_misses, []
+            return taken
+
+    def missed(self, vehicle: str, stream: str = SAMPLES) -> int:
+        """How many payloads of `vehicle`'s `stream` were lost for good, as zenoh-ext reported."""
+        with self._cond:
+            return self.misses.get((vehicle, stream), 0)
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         """Track a vehicle's token appearing (PUT) or disappearing (DELETE)."""
