@@ -80,7 +80,7 @@ class ControlService:
             (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill,
             autopilot=config.autopilot, alignment=config.alignment)
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
-        self._late: float | None = None  # seconds the throttle is overdue (None: on time)
+        self._late_at = -math.inf  # when a step last found the throttle overdue
         self._instance: InstanceLock | None = None
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
@@ -276,7 +276,8 @@ class ControlService:
             if now >= next_checkpoint:
                 self.save_checkpoint()
                 next_checkpoint = now + cfg.checkpoint.period_s
-            if self._late is None:  # a throttle that cannot go out starves the watchdog
+            # A throttle late within the last watchdog interval starves the watchdog.
+            if now - self._late_at >= (self.notifier.interval or 0.0):
                 self.notifier.watchdog_if_due(now)
 
     def _request_rates(self, now: float) -> None:
@@ -346,14 +347,16 @@ class ControlService:
             self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
 
     def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
-        """FAILSAFE, and no watchdog, while the throttle has not gone out for delivery_timeout."""
+        """FAILSAFE while the throttle has not gone out for delivery_timeout (and no watchdog
+        for a watchdog interval after)."""
         link, timeout = self._link, self.config.failsafe.delivery_timeout
         sending = self.state in SENDING_STATES and decision.state in SENDING_STATES
-        self._late = throttle_late(sending, link.throttle_sent_at if link else None, now, timeout)
-        if self._late is None:
+        late = throttle_late(sending, link.throttle_sent_at if link else None, now, timeout)
+        if late is None:
             return decision
+        self._late_at = now
         self.counters["throttle_late"] += 1
-        return Decision(State.FAILSAFE, f"throttle not delivered for {self._late:.2f} s "
+        return Decision(State.FAILSAFE, f"throttle not delivered for {late:.2f} s "
                         f"(failsafe.delivery_timeout {timeout:g} s)")
 
     def _hold_failsafe(self, decision: Decision) -> Decision:
