@@ -73,6 +73,28 @@ def holder_of(directory: Path, endpoint: str) -> str | None:
     return None
 
 
+def port_holder(port: int) -> str | None:
+    """The process holding UDP `port` on this machine, from /proc (Linux; None elsewhere or
+    if it is not ours to see): e.g. "pid 4242 (smlc-rover run --config rover.toml)"."""
+    inodes = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for fields in (line.split() for line in lines):
+            if len(fields) > 9 and int(fields[1].rsplit(":", 1)[1], 16) == port:
+                inodes.add(f"socket:[{fields[9]}]")
+    for fd_dir in Path("/proc").glob("[0-9]*/fd") if inodes else ():
+        try:
+            if any(os.readlink(fd) in inodes for fd in fd_dir.iterdir()):
+                cmdline = (fd_dir.parent / "cmdline").read_bytes().replace(b"\0", b" ")
+                return f"pid {fd_dir.parent.name} ({' '.join(cmdline.decode(errors='replace').split())})"
+        except OSError:
+            continue
+    return None
+
+
 def _read(path: Path) -> str:
     """A lock file's one line (empty if unreadable)."""
     try:

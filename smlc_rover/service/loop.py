@@ -26,7 +26,13 @@ from smlc_rover.service.autopilot_health import RateWatch
 from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
 from smlc_rover.service.config import ServiceConfig
-from smlc_rover.service.instance import InstanceError, InstanceLock, holder_of, lock_directory
+from smlc_rover.service.instance import (
+    InstanceError,
+    InstanceLock,
+    holder_of,
+    lock_directory,
+    port_holder,
+)
 from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide, throttle_late
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
@@ -155,8 +161,10 @@ class ControlService:
             if self._instance is not None and bound:  # port 0: the one the OS chose
                 self._instance.record(f"{cfg.mavlink.parsed_endpoint.kind}:{bound[0]}:{bound[1]}")
         except (InstanceError, LinkError) as exc:
-            holder = (holder_of(lock_dir, cfg.mavlink.endpoint)
-                      if isinstance(exc, LinkError) and lock_dir is not None else None)
+            holder = None
+            if isinstance(exc, LinkError) and "already bound" in str(exc):
+                holder = ((holder_of(lock_dir, cfg.mavlink.endpoint) if lock_dir else None)
+                          or port_holder(cfg.mavlink.parsed_endpoint.number))
             log.error("cannot start: %s%s", exc, f" (held by {holder})" if holder else "")
             if self._instance is not None:
                 self._instance.release()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import socket
 import threading
 import time
@@ -11,6 +12,7 @@ import time
 import pytest
 from hardening_helpers import flood, received_anything
 from mavlink_helpers import Peer
+from process_helpers import Cli
 from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
 
 from smlc_rover.mavlink import LinkError, MavlinkSettings, VehicleLink
@@ -105,3 +107,18 @@ def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_
     finally:
         first.stop()
         thread.join(timeout=5)
+
+
+def test_a_second_smlc_rover_run_on_the_port_refuses_naming_the_first(tmp_path):
+    config = tmp_path / "rover.toml"
+    config.write_text('[mavlink]\nendpoint = "udpin:127.0.0.1:0"\n[telemetry]\nenabled = false\n')
+    with Cli("run", "--config", config, watch="stderr") as first:
+        line = first.wait_line(lambda text: "waiting for vehicle" in text, timeout=30)
+        port = re.search(r"bound 127\.0\.0\.1:(\d+)", line).group(1)
+        with Cli("run", "--config", config, "--set", f'mavlink.endpoint="udpin:127.0.0.1:{port}"',
+                 watch="stderr") as second:
+            status, lines, _ = second.finish(timeout=30)
+        assert status == 1
+        error = "\n".join(lines)
+        assert "the port is already bound by another process" in error
+        assert f"held by pid {first.proc.pid} (" in error and " run --config " in error
