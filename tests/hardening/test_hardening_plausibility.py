@@ -39,3 +39,35 @@ def test_a_lead_spoofed_inside_the_standstill_distance_fails_safe():
         time.sleep(0.5)
         assert state(rig) == "FAILSAFE"
         assert max(c.z for c in rig.vehicle.commands_since(start)) <= 300  # no +0.7 throttle
+
+
+def test_a_lead_that_jumps_away_fails_safe_and_restarts_the_estimates():
+    with running_service() as rig:
+        assert wait_for(lambda: state(rig) == "ACTIVE", 5.0)
+        start = time.monotonic()
+        rig.vehicle.faults.lead_offset = 10.0  # the lead "is" 10 m farther at once
+        assert wait_for(lambda: state(rig) == "FAILSAFE", 2.0)
+        burst = [c.z for c in rig.vehicle.commands_since(start)]
+        assert max(burst) <= 400, max(burst)  # no dash towards a phantom gap
+        # the jump persists (a real cut-out): the estimates restart on it and ACTIVE resumes
+        assert wait_for(lambda: state(rig) == "ACTIVE", 5.0)
+
+
+def test_the_speed_limit_caps_reverse_and_reverse_can_be_forbidden():
+    from smlc_rover.core.acc import AdaptiveCruise, CruiseConfig
+    from smlc_rover.core.controller import ControllerConfig
+    from smlc_rover.core.spacing import SpacingPolicy
+    from smlc_rover.core.types import Kinematics
+
+    def throttles(allow_reverse: bool, speed: float, lead_at: float) -> list[float]:
+        acc = AdaptiveCruise(ControllerConfig(), CruiseConfig(allow_reverse=allow_reverse),
+                             SpacingPolicy(), 18.0, 0.0)
+        ego, lead = Kinematics(0.0, speed, 0.0), Kinematics(lead_at, 0.0, 0.0)
+        return [acc.step(ego, lead, 0.01).throttle for _ in range(50)]
+
+    # inside the standstill distance, stopped: the controller backs off if reverse is allowed
+    assert min(throttles(True, 0.0, 0.5)) < 0
+    assert min(throttles(False, 0.0, 0.5)) >= 0  # ... and holds still if it is not
+    # past the lead (the issue's -3.45 m/s): no further reverse at max_speed (3 m/s) backwards
+    assert min(throttles(True, -2.0, -8.0)) < 0
+    assert min(throttles(True, -3.5, -8.0)) >= 0
