@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from smlc_rover.outputs import require_writable
 from smlc_rover.settings import ConfigError
+from smlc_rover.telemetry.history import SubscriberHistory
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, WILDCARD_VEHICLE
 
 if TYPE_CHECKING:  # the feed imports zenoh: only the live commands load it, when they run
@@ -32,6 +33,14 @@ def _positive(text: str) -> float:
     return value
 
 
+def _count(text: str) -> int:
+    """An argparse type: a whole number >= 0."""
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
 def _live_options(parser: argparse.ArgumentParser) -> None:
     """The options of every live consumer: which vehicle, which prefix, which Zenoh config, how long."""
     parser.add_argument("--vehicle", default=WILDCARD_VEHICLE, metavar="ID",
@@ -42,6 +51,13 @@ def _live_options(parser: argparse.ArgumentParser) -> None:
                         help="Zenoh JSON5 config (default: connect to tcp/127.0.0.1:7447, "
                              "multicast scouting off)")
     parser.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    defaults = SubscriberHistory()
+    parser.add_argument("--history-samples", type=_count, default=defaults.samples, metavar="N",
+                        help="recent samples to ask each service's cache for on joining or on a "
+                             f"restart (default {defaults.samples}; 0: none)")
+    parser.add_argument("--history-events", type=_count, default=defaults.events, metavar="N",
+                        help="events of the current run to ask for likewise "
+                             f"(default {defaults.events}; 0: none)")
 
 
 def _say(command: str, text: str) -> None:
@@ -60,7 +76,9 @@ def _open_feed(args: argparse.Namespace, command: str,
 
     refused = on_refused or (lambda reason: _say(command, f"refused {reason}"))
     try:
-        return LiveFeed(args.zenoh_config, args.vehicle, args.prefix, on_refused=refused)
+        history = SubscriberHistory(samples=args.history_samples, events=args.history_events)
+        return LiveFeed(args.zenoh_config, args.vehicle, args.prefix, on_refused=refused,
+                        history=history)
     except (ZenohConfigError, KeyExprError, zenoh.ZError) as exc:
         raise CommandError(str(exc)) from exc
 

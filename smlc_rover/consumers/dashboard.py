@@ -15,10 +15,12 @@ from typing import Any
 from smlc_rover.consumers.feed import Batch
 from smlc_rover.consumers.loss import SeqCounter
 from smlc_rover.consumers.sparkline import sparkline
+from smlc_rover.telemetry.subscriber import SAMPLES
 
 HISTORY = 40
 HISTORY_STEP_S = 0.25  # one sparkline point per 0.25 s of vehicle time: 10 s of history
 RATE_WINDOW_NS = 2_000_000_000
+RATE_MIN_SPAN_NS = 250_000_000  # a rate over less time reads the network's bursts, not the stream
 NOTICES = 6
 
 
@@ -84,10 +86,13 @@ class VehicleView:
         default_factory=lambda: {row.field: deque(maxlen=HISTORY) for row in ROWS})
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=HISTORY))
     arrivals: deque[tuple[int, int]] = field(default_factory=deque)
+    since_ns: int | None = None  # the batch before the window's first, once one left it
     history_time: float | None = None
+    lost: int = 0
 
-    def add_samples(self, samples: list[dict[str, Any]], received_ns: int) -> None:
-        """Take in this vehicle's samples of one batch."""
+    def add_samples(self, samples: list[dict[str, Any]], received_ns: int) -> bool:
+        """Take in this vehicle's samples of one batch; True if a new run began in it."""
+        restarts = self.seq.restarts
         for sample in samples:
             self.seq.observe(sample["seq"])
             if self._history_due(sample.get("time")):
@@ -97,6 +102,7 @@ class VehicleView:
                 self.latencies.append(sample["step_latency_us"])
         self.last = samples[-1]
         self.arrivals.append((received_ns, len(samples)))
+        return self.seq.restarts > restarts
 
     def _history_due(self, t: float | None) -> bool:
         """Whether a sample at vehicle time `t` adds a sparkline point (every HISTORY_STEP_S, and
@@ -107,15 +113,25 @@ class VehicleView:
             self.history_time = t
         return due
 
-    def rate(self, now_ns: int) -> float:
-        """Samples per second over the last RATE_WINDOW_NS: those after the window's first batch
-        (its samples arrived over an unknown time before it) over the time since that batch."""
+    def rate(self, now_ns: int) -> float | None:
+        """Samples per second over the last RATE_WINDOW_NS, None until it can be known.
+
+        A batch's samples arrived over an unknown time before it, so the window starts at a
+        batch: the one before the window's first if one has left it (all the window's
+        samples count), else its first (the samples after it count). The very first batch
+        (a consumer joining, history included) gives no rate on its own, nor does a span
+        shorter than RATE_MIN_SPAN_NS.
+        """
         while self.arrivals and self.arrivals[0][0] < now_ns - RATE_WINDOW_NS:
-            self.arrivals.popleft()
-        if not self.arrivals or now_ns <= self.arrivals[0][0]:
-            return 0.0
-        later = sum(n for _, n in self.arrivals) - self.arrivals[0][1]
-        return later * 1e9 / (now_ns - self.arrivals[0][0])
+            self.since_ns = self.arrivals.popleft()[0]
+        total = sum(n for _, n in self.arrivals)
+        if self.since_ns is not None:
+            start, count = self.since_ns, total
+        elif len(self.arrivals) > 1:
+            start, count = self.arrivals[0][0], total - self.arrivals[0][1]
+        else:
+            return None
+        return count * 1e9 / (now_ns - start) if now_ns - start >= RATE_MIN_SPAN_NS else None
 
     def error_unit(self) -> str:
         """The unit of e: m when following, m/s in cruise."""
@@ -151,13 +167,23 @@ class Dashboard:
         for sample in batch.samples:
             by_vehicle.setdefault(sample["vehicle"], []).append(sample)
         for vehicle, samples in by_vehicle.items():
-            self.view(vehicle).add_samples(samples, batch.received_ns)
+            if self.view(vehicle).add_samples(samples, batch.received_ns):
+                notices.append(self.notice(f"{vehicle} new run (seq went back)"))
         self.samples += len(batch.samples)
+        for vehicle, stream, count in batch.misses:
+            what = "samples" if stream == SAMPLES else "events"
+            if stream == SAMPLES:
+                self.view(vehicle).lost += count
+            notices.append(self.notice(f"{vehicle} lost {count} {what} in transit"))
         for event in batch.events:
             text = describe_event(event)
             self.view(event["vehicle"]).last_event = text
             notices.append(self.notice(f"{event['vehicle']} {text}"))
         return notices
+
+    def rates_known(self, now_ns: int) -> bool:
+        """Whether every vehicle that sent samples has a known rate (what `watch --once` waits for)."""
+        return all(view.rate(now_ns) is not None for view in self.views.values() if view.last)
 
     def _liveliness(self, alive: frozenset[str]) -> Iterable[tuple[str, bool]]:
         """The (vehicle, online) changes that `alive` brings."""
@@ -192,8 +218,9 @@ def _status(view: VehicleView, now_ns: int) -> dict[str, str]:
     latency = fmt(last.get("step_latency_us"), ".0f")
     worst = fmt(max(view.latencies, default=None), ".0f")
     return {"state": last.get("state", "-"), "regime": last.get("regime", "-"),
-            "t": fmt(last.get("time"), ".3f"), "rate": f"{view.rate(now_ns):.1f}",
-            "latency_us": latency, "latency_max_us": worst, "missed": str(view.seq.missed)}
+            "t": fmt(last.get("time"), ".3f"), "rate": fmt(view.rate(now_ns), ".1f"),
+            "latency_us": latency, "latency_max_us": worst, "missed": str(view.seq.missed),
+            "lost": str(view.lost)}
 
 
 def _plain_line(view: VehicleView, now_ns: int) -> str:
@@ -205,6 +232,7 @@ def _plain_line(view: VehicleView, now_ns: int) -> str:
     return " ".join([view.vehicle, status["state"], status["regime"], f"t={status['t']}", *values,
                      f"u_n_share={fmt(share, '.0%')}", f"rate={status['rate']}/s",
                      f"latency_us={status['latency_us']}", f"missed={status['missed']}",
+                     f"lost={status['lost']}",
                      "online" if view.alive else "offline"])
 
 
@@ -216,7 +244,7 @@ def _screen_block(view: VehicleView, now_ns: int, width: int) -> list[str]:
     lines = [f"{_BOLD}{view.vehicle}{_RESET}  {online}  {colour}{status['state']}{_RESET}  "
              f"{status['regime']}  t {status['t']} s  {status['rate']} samples/s  latency "
              f"{status['latency_us']} us (max {status['latency_max_us']})  "
-             f"missed {status['missed']}"]
+             f"missed {status['missed']} (lost in transit {status['lost']})"]
     last = view.last or {}
     for row in ROWS:
         unit = view.error_unit() if row.field == "e" else row.unit

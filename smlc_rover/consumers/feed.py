@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from smlc_rover.telemetry.history import SubscriberHistory
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, WILDCARD_VEHICLE
 from smlc_rover.telemetry.subscriber import TelemetrySubscriber
 from smlc_rover.telemetry.zconfig import ConfigSource
@@ -22,12 +23,14 @@ POLL_S = 0.05
 
 @dataclass(frozen=True, slots=True)
 class Batch:
-    """What arrived since the previous poll: decoded samples and events, and who is alive now."""
+    """What arrived since the previous poll: decoded samples and events, who is alive now, and
+    the (vehicle, stream, count) losses zenoh-ext reported meanwhile."""
 
     received_ns: int
     samples: list[dict[str, Any]]
     events: list[dict[str, Any]]
     alive: frozenset[str]
+    misses: tuple[tuple[str, str, int], ...] = ()
 
 
 class LiveFeed:
@@ -35,10 +38,11 @@ class LiveFeed:
 
     def __init__(self, zenoh_config: ConfigSource = None, vehicle: str = WILDCARD_VEHICLE,
                  prefix: str = DEFAULT_PREFIX, *,
-                 on_refused: Callable[[str], None] | None = None) -> None:
+                 on_refused: Callable[[str], None] | None = None,
+                 history: SubscriberHistory | None = None) -> None:
         """Subscribe (ZenohConfigError or KeyExprError say what is wrong); `on_refused` hears each
-        distinct reason once."""
-        self.subscriber = TelemetrySubscriber(zenoh_config, vehicle, prefix)
+        distinct reason once; `history` says what to ask a publisher's cache for."""
+        self.subscriber = TelemetrySubscriber(zenoh_config, vehicle, prefix, history=history)
         self.keys = self.subscriber.keys
         self.refused = 0
         self._reasons: set[str] = set()
@@ -60,7 +64,7 @@ class LiveFeed:
         while rejected:  # only this thread pops; Zenoh's thread appends
             self._refuse(rejected.popleft())
         return Batch(time.time_ns(), self.subscriber.take_samples(), self.subscriber.take_events(),
-                     frozenset(self.subscriber.alive()))
+                     frozenset(self.subscriber.alive()), tuple(self.subscriber.take_misses()))
 
     def _refuse(self, reason: str) -> None:
         """Count one refused payload; report its reason the first time it is seen."""

@@ -54,6 +54,7 @@ class McapRecorder:
         }
         self._channels: dict[str, int] = {}
         self.counts: dict[str, SeqCounter] = defaultdict(SeqCounter)
+        self.lost: dict[str, int] = defaultdict(int)  # by topic: lost in transit, per zenoh-ext
         self._last_ns = 0
         self._closed = False
 
@@ -64,6 +65,8 @@ class McapRecorder:
         for kind, items in ((_SAMPLE, batch.samples), (_EVENT, batch.events)):
             for item in items:
                 self._write(kind, item, log_time)
+        for vehicle, stream, count in batch.misses:
+            self.lost[f"{VehicleKeys(self.prefix, vehicle).base}/{stream}"] += count
 
     def _write(self, kind: str, item: dict[str, Any], log_time: int) -> None:
         """One message on the channel of `item`'s vehicle and `kind`."""
@@ -95,7 +98,8 @@ class McapRecorder:
         summary = {"refused": str(refused)}
         for topic, c in self.counts.items():
             summary.update({f"{topic}:written": str(c.received), f"{topic}:missed": str(c.missed),
-                            f"{topic}:restarts": str(c.restarts)})
+                            f"{topic}:restarts": str(c.restarts),
+                            f"{topic}:lost_in_transit": str(self.lost.get(topic, 0))})
         try:
             self._writer.add_metadata(METADATA_NAME, summary)
             self._writer.finish()
@@ -115,6 +119,8 @@ def record(feed: LiveFeed, recorder: McapRecorder, stop: threading.Event,
 def summary_lines(recorder: McapRecorder, refused: int) -> list[str]:
     """The report of a recording: per channel, then the totals."""
     lines = [f"  {topic}: {c.received} written, {c.missed} missed (seq gaps)"
+             + (f", {recorder.lost[topic]} lost in transit" if recorder.lost.get(topic)
+                else "")
              + (f", {c.restarts} restarts" if c.restarts else "")
              for topic, c in sorted(recorder.counts.items())]
     written, missed = recorder.totals()

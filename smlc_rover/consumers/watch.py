@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from typing import TextIO
 
 from smlc_rover.consumers.dashboard import Dashboard
@@ -15,7 +16,7 @@ _HIDE_CURSOR, _SHOW_CURSOR = "\x1b[?25l", "\x1b[?25h"
 
 class Watch:
     """Feeds batches to the dashboard and writes it every `interval` s; `once` stops after the first
-    write that shows samples."""
+    write that shows samples and their rate."""
 
     def __init__(self, dashboard: Dashboard, out: TextIO, *, screen: bool, interval: float,
                  once: bool, stop: threading.Event, err: TextIO = sys.stderr) -> None:
@@ -35,6 +36,8 @@ class Watch:
         return self
 
     def __exit__(self, *_exc: object) -> None:
+        if self.once and not self.stop.is_set() and self.dashboard.samples:
+            self._write(time.time_ns())  # the run ended before a rate was known: show what is
         if self.screen:
             self.out.write(_SHOW_CURSOR + "\n")
         self.out.flush()
@@ -51,12 +54,18 @@ class Watch:
         if not self.screen:
             for text in notices:
                 self.out.write(text + "\n")
-        if batch.received_ns >= self._next_ns:
+        ready = self._ready(batch.received_ns)
+        if batch.received_ns >= self._next_ns and (self.screen or not self.once or ready):
             self._next_ns = batch.received_ns + self.interval_ns
             self._write(batch.received_ns)
-            if self.once and self.dashboard.samples:
+            if self.once and ready:
                 self.stop.set()
         self.out.flush()
+
+    def _ready(self, now_ns: int) -> bool:
+        """Whether samples and their rate are known, so `once` may stop (the first batch alone,
+        history included, tells no rate); plain `once` output waits for it too."""
+        return self.dashboard.samples > 0 and self.dashboard.rates_known(now_ns)
 
     def _write(self, now_ns: int) -> None:
         """The whole screen, or one line per vehicle."""

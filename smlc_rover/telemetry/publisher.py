@@ -9,7 +9,7 @@ sample. Queryable callbacks only append the query, so they never block Zenoh's
 threads, and the provider callables run on the worker, one at a time. If Zenoh
 cannot start, the object logs why and stays a no-op with `available = False`.
 
-Samples and events go out through zenoh-ext's advanced publishers (history.py):
+Samples and events go out through zenoh-ext's advanced publishers (advanced.py):
 a late joiner gets the recent samples and the run's events from their caches, and a
 subscriber that misses payloads is told how many. zenoh-ext's publisher has no
 matching status, so a plain publisher on each key that never puts (a probe) tells
@@ -28,7 +28,8 @@ from typing import Any
 
 import zenoh
 
-from smlc_rover.telemetry.history import PublisherHistory, declare_publisher
+from smlc_rover.telemetry.advanced import declare_publisher
+from smlc_rover.telemetry.history import PublisherHistory
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, vehicle_keys
 from smlc_rover.telemetry.schema import SCHEMA_VERSION, encode
 from smlc_rover.telemetry.zconfig import ConfigSource, load_config, peer_config

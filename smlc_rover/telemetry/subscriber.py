@@ -6,7 +6,7 @@ bad field are not raised in Zenoh's thread: they are kept, with the reason, in
 `rejected`.
 
 Samples and events are subscribed with zenoh-ext's advanced subscriber
-(history.py): on joining, and whenever a new run of a service appears, it gets
+(advanced.py): on joining, and whenever a new run of a service appears, it gets
 the publisher's cached samples and events; samples missed in transit are fetched
 from the cache while it holds them, and those lost for good are counted by vehicle
 and stream (`misses`, `take_misses`).
@@ -23,7 +23,8 @@ from typing import Any
 import zenoh
 import zenoh.ext as zext
 
-from smlc_rover.telemetry.history import SubscriberHistory, declare_subscriber, source_of
+from smlc_rover.telemetry.advanced import declare_subscriber, source_of
+from smlc_rover.telemetry.history import SubscriberHistory
 from smlc_rover.telemetry.keys import (
     DEFAULT_PREFIX,
     WILDCARD_VEHICLE,

@@ -58,7 +58,9 @@ def test_once_exits_after_the_first_values_or_fails_without_any(telemetry, zconf
         publisher.start()
         status, lines, stderr = cli.finish(timeout=10)
     assert status == 0, stderr
-    assert any(line.startswith(f"{VEHICLE} FAILSAFE cruise t=") for line in lines), lines
+    shown = [values(line) for line in lines if line.startswith(f"{VEHICLE} FAILSAFE cruise t=")]
+    assert len(shown) == 1, lines
+    assert 100 < float(shown[0]["rate"].removesuffix("/s")) < 1000  # published at about 500 Hz
 
     with Cli("watch", "--zenoh-config", zconf, "--prefix", "nobody", "--once", "--duration",
              "0.5") as cli:
@@ -74,14 +76,20 @@ def test_dashboard_counts_gaps_and_rate_and_draws_the_screen():
     board = Dashboard("smlc/*/v1")
     assert board.update(batch(0.0, [], {"r1"})) == ["r1 online"]
     board.update(batch(0.5, [stamped(full_sample(i), i, "r1") for i in range(50)], {"r1"}))
+    # One batch (a consumer joining: history included) tells nothing of the rate.
+    assert values(board.plain_lines(int(0.5 * SECOND))[0])["rate"] == "-/s"
+    assert not board.rates_known(int(0.5 * SECOND))
     gap = [stamped(full_sample(i), i, "r1") for i in range(52, 78)]  # 50 and 51 lost
     event = stamped({"kind": "log", "level": "warning", "message": "lead lost", "time": 1.0,
                      "wall_time": 0.0}, 0, "r1")
-    assert board.update(batch(1.0, gap, {"r1"}, [event])) == ["r1 warning: lead lost"]
+    lost = batch(1.0, gap, {"r1"}, [event])
+    lost = Batch(lost.received_ns, lost.samples, lost.events, lost.alive, (("r1", "telemetry", 2),))
+    assert board.update(lost) == ["r1 lost 2 samples in transit", "r1 warning: lead lost"]
+    assert board.rates_known(int(1.0 * SECOND))
     (line,) = board.plain_lines(int(1.0 * SECOND))
     shown = values(line)
-    assert (shown["missed"], shown["rate"], shown["gap"]) == (
-        "2", "52.0/s", f"{full_sample(77)['gap']:.3f}")  # 26 samples in the 0.5 s since the first
+    assert (shown["missed"], shown["lost"], shown["rate"], shown["gap"]) == (
+        "2", "2", "52.0/s", f"{full_sample(77)['gap']:.3f}")  # 26 samples in the 0.5 s since the first
     sample = full_sample(77)
     assert shown["u_n_share"] == f"{abs(sample['u_n']) / (abs(sample['u_c']) + abs(sample['u_n'])):.0%}"
     screen = board.screen(int(1.0 * SECOND))
@@ -91,7 +99,11 @@ def test_dashboard_counts_gaps_and_rate_and_draws_the_screen():
     spark = gap_row[-40:]  # the gap grows sample by sample: the bars rise from lowest to highest
     assert spark == "".join(sorted(spark)) and (spark[0], spark[-1]) == (BARS[0], BARS[-1])
     assert board.update(batch(3.5, [], set())) == ["r1 offline"]
-    assert board.plain_lines(int(3.5 * SECOND))[0].endswith("rate=0.0/s latency_us=77 missed=2 offline")
+    assert board.plain_lines(int(3.5 * SECOND))[0].endswith(
+        "rate=0.0/s latency_us=77 missed=2 lost=2 offline")
+    restart = [stamped(full_sample(i), i, "r1") for i in range(3)]
+    assert board.update(batch(4.0, restart, {"r1"})) == ["r1 online", "r1 new run (seq went back)"]
+    assert values(board.plain_lines(int(4.5 * SECOND))[0])["rate"] == "0.9/s"  # 3 in 3.5 s since 1.0 s
 
 
 def test_watch_reports_refusals_and_redraws_on_a_terminal():
@@ -107,6 +119,8 @@ def test_watch_reports_refusals_and_redraws_on_a_terminal():
         tty.consume(batch(0.0, [], set()))
         assert "waiting for telemetry" in out.getvalue() and not stop.is_set()
         tty.consume(batch(1.5, [stamped(full_sample(), 0, "r1")], {"r1"}))
+        assert not stop.is_set()  # samples shown, but no rate yet from one batch
+        tty.consume(batch(3.0, [stamped(full_sample(1), 1, "r1")], {"r1"}))
     text = out.getvalue()
-    assert text.startswith("\x1b[?25l") and text.count("\x1b[H\x1b[J") == 2
+    assert text.startswith("\x1b[?25l") and text.count("\x1b[H\x1b[J") == 3
     assert "refused a reason" in text and stop.is_set() and text.endswith("\x1b[?25h\n")
