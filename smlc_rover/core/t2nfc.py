@@ -49,7 +49,7 @@ def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[f
 
     A rule fires exp(-N_1i^2) exp(-N_2j^2) with N = (x - c) / sigma (eqs. 5-9), so the
     normalisation (eq. 11) factorises per input. Each group's exponents are shifted by
-    their smallest N^2 before exp (the log-domain normalisation of ARCHITECTURE.md): the
+    their smallest N^2 before exp (a log-domain normalisation, docs/controller.md): the
     largest factor is exactly 1 and the sums never underflow to 0/0, however far the
     inputs are from the centres.
     """
@@ -86,7 +86,7 @@ def floor_magnitude(x: float, floor: float) -> float:
 
 @dataclass(frozen=True)
 class Guards:
-    """Numerical guards of the learning step (ARCHITECTURE.md); none of them is in the paper
+    """Numerical guards of the learning step (docs/controller.md); none of them is in the paper
     except `floor`, the paper's 0.001 on denominators, and f_gain = 1.
 
     sigma_min/sigma_max bound the widths (one Euler step of eqs. 17-20 can flip a width
