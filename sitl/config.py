@@ -25,6 +25,13 @@ Window = tuple[float, float]
 NanSensor = Literal["none", "position", "speed", "accel", "range"]
 
 
+def require_plant(plant: VehicleParams, prefix: str = "") -> None:
+    """The plant's physical ranges (the SITL's vehicle and `simulate`'s alike)."""
+    require_in(plant.mass, f"{prefix}mass", 0.1, 10_000.0, "kg")
+    require_in(plant.drag, f"{prefix}drag", 0.0, 100.0, "kg/m")
+    require_in(plant.tau, f"{prefix}tau", 0.001, 10.0, "s")
+
+
 @dataclass(frozen=True)
 class VehicleConfig:
     """The rover: paper Scenario 1 dynamics, full-scale force u_max [N], HOLD brake gain [N s/m]."""
@@ -37,10 +44,7 @@ class VehicleConfig:
     substeps: int = 2
 
     def __post_init__(self) -> None:
-        self.params()
-        require_in(self.mass, "mass", 0.1, 10_000.0, "kg")
-        require_in(self.drag, "drag", 0.0, 100.0, "kg/m")
-        require_in(self.tau, "tau", 0.001, 10.0, "s")
+        require_plant(self.params())
         require_in(self.u_max, "u_max", 0.01, 10_000.0, "N")
         require_in(self.brake_gain, "brake_gain", 0.0, 10_000.0, "N s/m")
         require_in(self.substeps, "substeps", 1, 100)

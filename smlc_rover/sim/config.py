@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from sitl.config import require_plant
 from sitl.disturbance import Disturbance
 from sitl.plant import VehicleParams
 from sitl.scenarios import Scenario, get_scenario
@@ -54,9 +55,7 @@ class RunConfig:
         require_in(self.duration, "duration", 0.01, 86_400.0, "s")
         require_in(self.control_period, "control_period", 1e-4, 1.0, "s")
         require_in(self.plant_substeps, "plant_substeps", 1, 100)
-        require_in(self.vehicle.mass, "vehicle.mass", 0.1, 10_000.0, "kg")
-        require_in(self.vehicle.drag, "vehicle.drag", 0.0, 100.0, "kg/m")
-        require_in(self.vehicle.tau, "vehicle.tau", 0.001, 10.0, "s")
+        require_plant(self.vehicle, "vehicle.")
 
 
 _SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}
