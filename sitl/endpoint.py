@@ -281,7 +281,6 @@ class Endpoint:
         """Advance the world one period with the autopilot's output."""
         throttle, braking = self.autopilot.output(self.t)
         self.world.step(throttle, braking)
-        self._acknowledged = False
         self._drain_events()
 
     def _finished(self) -> bool:
@@ -303,12 +302,11 @@ class Endpoint:
             if self._finished():
                 break
             clock.begin_period(self.awaited_ms())
-            self._acknowledged = False
             while not self._stop.is_set() and not clock.period_over():
                 if clock.resend_due():
                     self._resend()
                 self.poll(min(POLL_MAX, clock.remaining()))
-                self._acknowledged = False
+                self._acknowledged = False  # a stale one stopped the handling: go on
             self.step()
 
     def _resend(self) -> None:
