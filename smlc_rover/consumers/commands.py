@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from smlc_rover.consumers import foxglove_defaults as fox_defaults
 from smlc_rover.outputs import require_writable
 from smlc_rover.settings import ConfigError
 from smlc_rover.telemetry.history import SubscriberHistory
@@ -17,8 +18,6 @@ if TYPE_CHECKING:  # the feed imports zenoh: only the live commands load it, whe
 
 Handler = Callable[[argparse.Namespace], int]
 
-FOXGLOVE_HOST = "127.0.0.1"
-FOXGLOVE_PORT = 8765
 
 
 class CommandError(RuntimeError):
@@ -152,7 +151,8 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
     with stop_on_signals() as stop:
         feed = _open_feed(args, "foxglove")
         try:
-            bridge = FoxgloveBridge(args.host, args.port)
+            bridge = FoxgloveBridge(args.host, args.port, classic=not args.no_classic,
+                                    replay_events=args.replay_events, backlog=args.backlog)
         except Exception as exc:  # the SDK raises its own error types for bind failures
             feed.close()
             raise CommandError(f"cannot serve on {args.host}:{args.port}: {exc}") from exc
@@ -202,8 +202,17 @@ def register_consumer_commands(sub: Any) -> None:
 
     fox = sub.add_parser("foxglove", help="serve the Zenoh telemetry live to Foxglove (WebSocket)")
     _live_options(fox)
-    fox.add_argument("--host", default=FOXGLOVE_HOST,
-                     help=f"address to bind (default {FOXGLOVE_HOST}: this machine only)")
-    fox.add_argument("--port", type=int, default=FOXGLOVE_PORT,
-                     help=f"TCP port (default {FOXGLOVE_PORT}; 0 picks a free one)")
+    fox.add_argument("--host", default=fox_defaults.HOST,
+                     help=f"address to bind (default {fox_defaults.HOST}: this machine only)")
+    fox.add_argument("--port", type=int, default=fox_defaults.PORT,
+                     help=f"TCP port (default {fox_defaults.PORT}; 0 picks a free one)")
+    fox.add_argument("--no-classic", action="store_true",
+                     help="serve foxglove-sdk's subprotocol only, without the front that also "
+                          "admits foxglove.websocket.v1 clients")
+    fox.add_argument("--replay-events", type=_count, default=fox_defaults.REPLAY_EVENTS, metavar="N",
+                     help="events of a vehicle's current run sent to each new subscriber "
+                          f"(default {fox_defaults.REPLAY_EVENTS})")
+    fox.add_argument("--backlog", type=_count, default=fox_defaults.BACKLOG, metavar="N",
+                     help=f"messages buffered per client before the oldest is dropped "
+                          f"(default {fox_defaults.BACKLOG})")
     fox.set_defaults(func=_guarded("foxglove", cmd_foxglove))

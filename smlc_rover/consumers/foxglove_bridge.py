@@ -2,18 +2,34 @@
 
 Each vehicle's samples are split into signal groups, one JSON channel each
 (`/{vehicle}/spacing`, `/control`, `/learning`, `/state`), plus its events on
-`/{vehicle}/events`. Channels are advertised when a vehicle's first payload
-arrives; vehicles coming and going are announced as server status messages.
-The server binds 127.0.0.1 unless told otherwise.
+`/{vehicle}/events`. A vehicle's channels are advertised as soon as its
+liveliness token is seen (or its first payload arrives, for a publisher without
+one), so a client connected early subscribes before the first sample. Vehicles
+coming and going, and samples lost in transit, are server status messages.
+
+The SDK sends a message only to the clients subscribed when it is logged, and
+has no way to address one client, so the bridge keeps what a newcomer needs and
+sends it again: the status messages when a client first subscribes to anything,
+and the vehicle's events of its current run (up to `replay_events`) when a client
+subscribes to its events channel. Clients already subscribed receive those again
+too; an event's `seq` tells a repeat. The server binds 127.0.0.1 unless told
+otherwise; a front (subprotocol_front.py) admits clients of the classic
+subprotocol as well as the SDK's.
 """
 
 from __future__ import annotations
 
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
 import foxglove
 from foxglove import Channel, Context, Schema, StatusLevel
+from foxglove.websocket import ChannelView, Client, ServerListener
 
 from smlc_rover import __version__
 from smlc_rover.consumers.feed import Batch
+from smlc_rover.consumers.foxglove_defaults import BACKLOG, REPLAY_EVENTS
 from smlc_rover.consumers.schemas import (
     EVENT_SCHEMA_NAME,
     MESSAGE_ENCODING,
@@ -21,6 +37,7 @@ from smlc_rover.consumers.schemas import (
     event_json_schema,
     schema_bytes,
 )
+from smlc_rover.consumers.subprotocol_front import SubprotocolFront
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS, SCHEMA_VERSION, json_schema
 
 EVENTS = "events"
@@ -47,59 +64,127 @@ def topic(vehicle: str, group: str) -> str:
     return f"/{vehicle}/{group}"
 
 
-class FoxgloveBridge:
+@dataclass
+class _Vehicle:
+    """What the bridge keeps of one vehicle: its current run's events, its latest statuses."""
+
+    events: list[dict[str, Any]] = field(default_factory=list)
+    statuses: dict[str, tuple[str, StatusLevel]] = field(default_factory=dict)
+
+
+class FoxgloveBridge(ServerListener):
     """A Foxglove WebSocket server fed with telemetry batches, in a context of its own."""
 
-    def __init__(self, host: str, port: int) -> None:
-        """Start the server (port 0 picks a free one; see `port`)."""
+    def __init__(self, host: str, port: int, *, classic: bool = True,
+                 replay_events: int = REPLAY_EVENTS, backlog: int = BACKLOG) -> None:
+        """Start the server (port 0 picks a free one; see `port`); with `classic`, behind a front
+        that also admits `foxglove.websocket.v1` clients."""
         self._context = Context()
         self._schemas = {group: group_schema(group) for group in SIGNAL_GROUPS}
         self._schemas[EVENTS] = Schema(name=EVENT_SCHEMA_NAME, encoding=SCHEMA_ENCODING,
                                        data=schema_bytes(event_json_schema()))
         self._channels: dict[str, Channel] = {}
+        self._vehicles: dict[str, _Vehicle] = {}
+        self._clients: set[int] = set()
+        self._lock = threading.Lock()  # the SDK calls on_subscribe from its own thread
         self._alive: frozenset[str] = frozenset()
+        self._replay_events = replay_events
         self.forwarded = 0
         self.host = host
-        self.server = foxglove.start_server(name=f"smlc-rover {__version__}", host=host, port=port,
-                                            context=self._context)
+        self.server = foxglove.start_server(
+            name=f"smlc-rover {__version__}", host="127.0.0.1" if classic else host,
+            port=0 if classic else port, context=self._context, server_listener=self,
+            message_backlog_size=backlog)
+        try:
+            self.front = SubprotocolFront(host, port, self.server.port) if classic else None
+        except OSError:
+            self.server.stop()
+            raise
 
     @property
     def port(self) -> int:
-        """The TCP port the server listens on."""
-        return self.server.port
+        """The TCP port clients connect to."""
+        return self.front.port if self.front is not None else self.server.port
 
     def url(self) -> str:
         """The WebSocket URL to open in Foxglove (Open connection, Foxglove WebSocket)."""
         return f"ws://{self.host}:{self.port}"
 
     def forward(self, batch: Batch) -> None:
-        """Log every sample on its groups' channels and every event; announce liveliness changes."""
-        for sample in batch.samples:
-            for group, names in SIGNAL_GROUPS.items():
-                message = {name: sample.get(name) for name in names}
-                self._channel(sample["vehicle"], group).log(message, log_time=batch.received_ns)
-            self.forwarded += 1
-        for event in batch.events:
-            self._channel(event["vehicle"], EVENTS).log(event, log_time=batch.received_ns)
-        self._announce(batch.alive)
+        """Advertise newly seen vehicles, log every sample on its groups' channels and every event,
+        and announce liveliness changes and losses."""
+        with self._lock:
+            for vehicle in sorted(batch.alive - self._alive):
+                self._advertise(vehicle)
+            for sample in batch.samples:
+                for group, names in SIGNAL_GROUPS.items():
+                    message = {name: sample.get(name) for name in names}
+                    self._channel(sample["vehicle"], group).log(message,
+                                                                log_time=batch.received_ns)
+                self.forwarded += 1
+            for event in batch.events:
+                self._keep(event)
+                self._channel(event["vehicle"], EVENTS).log(event, log_time=batch.received_ns)
+            self._announce(batch)
+
+    def _advertise(self, vehicle: str) -> None:
+        """Every channel of `vehicle`, so clients can subscribe before its first payload."""
+        for group in (*SIGNAL_GROUPS, EVENTS):
+            self._channel(vehicle, group)
 
     def _channel(self, vehicle: str, group: str) -> Channel:
         """The channel of `vehicle`'s `group`, advertised the first time it is needed."""
         name = topic(vehicle, group)
         if name not in self._channels:
+            self._vehicles.setdefault(vehicle, _Vehicle())
             self._channels[name] = Channel(name, schema=self._schemas[group],
                                            message_encoding=MESSAGE_ENCODING,
                                            context=self._context, metadata={"vehicle": vehicle})
         return self._channels[name]
 
-    def _announce(self, alive: frozenset[str]) -> None:
-        """Status messages for vehicles whose liveliness token appeared or disappeared."""
-        for vehicle in sorted(alive - self._alive):
-            self.server.publish_status(f"{vehicle} online", StatusLevel.Info, id=vehicle)
-        for vehicle in sorted(self._alive - alive):
-            self.server.publish_status(f"{vehicle} offline", StatusLevel.Warning, id=vehicle)
-        self._alive = alive
+    def _keep(self, event: dict[str, Any]) -> None:
+        """Add `event` to its vehicle's current run (a seq going back starts a new run)."""
+        run = self._vehicles.setdefault(event["vehicle"], _Vehicle()).events
+        if run and event["seq"] <= run[-1]["seq"]:
+            run.clear()
+        run.append(event)
+        del run[:-self._replay_events]
+
+    def _status(self, vehicle: str, key: str, message: str, level: StatusLevel) -> None:
+        """Publish a status message about `vehicle` and keep it for clients yet to come."""
+        status_id = f"{vehicle}/{key}"
+        self._vehicles.setdefault(vehicle, _Vehicle()).statuses[status_id] = (message, level)
+        self.server.publish_status(message, level, id=status_id)
+
+    def _announce(self, batch: Batch) -> None:
+        """Status messages for vehicles whose liveliness appeared or disappeared, and for losses."""
+        for vehicle in sorted(batch.alive - self._alive):
+            self._status(vehicle, "alive", f"{vehicle} online", StatusLevel.Info)
+        for vehicle in sorted(self._alive - batch.alive):
+            self._status(vehicle, "alive", f"{vehicle} offline", StatusLevel.Warning)
+        self._alive = batch.alive
+        for vehicle, stream, count in batch.misses:
+            what = "samples" if stream == "telemetry" else "events"
+            self._status(vehicle, f"lost/{stream}", f"{vehicle}: {count} {what} lost in transit",
+                         StatusLevel.Warning)
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        """A newcomer's first subscription brings it the statuses; one to a vehicle's events
+        channel brings it the events of the vehicle's current run."""
+        with self._lock:
+            if client.id not in self._clients:
+                self._clients.add(client.id)
+                for vehicle in self._vehicles.values():
+                    for status_id, (message, level) in vehicle.statuses.items():
+                        self.server.publish_status(message, level, id=status_id)
+            vehicle_id, _, group = channel.topic.strip("/").partition("/")
+            if group == EVENTS and vehicle_id in self._vehicles:
+                events = self._channels[channel.topic]
+                for event in self._vehicles[vehicle_id].events:
+                    events.log(event)
 
     def close(self) -> None:
-        """Stop the server (clients are disconnected)."""
+        """Stop the front and the server (clients are disconnected)."""
+        if self.front is not None:
+            self.front.close()
         self.server.stop()

@@ -5,30 +5,14 @@ from __future__ import annotations
 import json
 import re
 import signal
-import struct
 import time
-from collections.abc import Callable
 
 from consumer_helpers import PREFIX, VEHICLE, Cli, Publisher, full_sample, wait_for
-from websockets.sync.client import ClientConnection, connect
+from foxglove_client import CURRENT, advertised, messages, until
+from websockets.sync.client import connect
 
 from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS
-
-SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk's server speaks (Foxglove's ws-protocol v1)
-MESSAGE_DATA = 1  # binary opcode: uint32 subscription id, uint64 log time, payload
-
-
-def until(ws: ClientConnection, done: Callable[[list], bool], timeout: float = 10.0) -> list:
-    """Every frame received (JSON ops as dicts, binary as bytes) until `done(frames)` holds."""
-    frames: list = []
-    deadline = time.monotonic() + timeout
-    while not done(frames):
-        remaining = deadline - time.monotonic()
-        assert remaining > 0, f"timed out; got {[f for f in frames if isinstance(f, dict)]}"
-        frame = ws.recv(timeout=remaining)
-        frames.append(json.loads(frame) if isinstance(frame, str) else frame)
-    return frames
 
 
 def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf):
@@ -37,8 +21,8 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
         banner = cli.wait_line(lambda line: line.startswith("Foxglove WebSocket on"), timeout=30)
         url = re.search(r"ws://127\.0\.0\.1:\d+", banner).group(0)
         assert wait_for(lambda: telemetry.matched, timeout=10)
-        with connect(url, subprotocols=[SUBPROTOCOL], open_timeout=10) as ws:
-            assert ws.subprotocol == SUBPROTOCOL
+        with connect(url, subprotocols=[CURRENT], open_timeout=10) as ws:
+            assert ws.subprotocol == CURRENT
             telemetry.publish_event({"kind": "log", "level": "info", "message": "hello fox"})
             publisher.start()
             topics = {f"/{VEHICLE}/{group}" for group in (*SIGNAL_GROUPS, EVENTS)}
@@ -53,8 +37,8 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
             subscriptions = {i: name for i, name in enumerate(sorted(topics))}
             ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                 {"id": i, "channelId": channels[name]["id"]} for i, name in subscriptions.items()]}))
-            # Samples of every signal group arriving show the subscription in force; only
-            # then is the event sent (one sent earlier could pass before the bridge subscribed).
+            # Samples of every signal group arriving show the subscription in force; the event
+            # sent before it is replayed on subscribing, this one arrives live.
             frames = until(ws, lambda got: len({data[1] for data in messages(got)}) == len(topics) - 1)
             telemetry.publish_event({"kind": "log", "level": "warning", "message": "fox 2"})
             frames += until(ws, lambda got: any(subscriptions[m[1]].endswith(EVENTS)
@@ -69,7 +53,7 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
     assert re.fullmatch(r"forwarded \d+ samples; 0 payloads refused", lines[-1])
     by_time = {full_sample(step)["time"]: full_sample(step) for step in range(telemetry.published)}
     events = [json.loads(m[3]) for m in messages(frames) if subscriptions[m[1]].endswith(EVENTS)]
-    assert [(e["seq"], e["message"]) for e in events] == [(1, "fox 2")]
+    assert sorted({(e["seq"], e["message"]) for e in events}) == [(0, "hello fox"), (1, "fox 2")]
     for _, sub_id, log_time, payload in messages(frames):
         group = subscriptions[sub_id].rsplit("/", 1)[1]
         if group == EVENTS:
@@ -82,18 +66,6 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
         assert abs(log_time / 1e9 - time.time()) < 60
     status_frame = next(f for f in offline if isinstance(f, dict) and f.get("op") == "status")
     assert status_frame["message"] == f"{VEHICLE} offline"
-
-
-def advertised(frames: list) -> dict[str, dict]:
-    """The channels advertised so far, by topic."""
-    return {ch["topic"]: ch for f in frames if isinstance(f, dict) and f["op"] == "advertise"
-            for ch in f["channels"]}
-
-
-def messages(frames: list) -> list[tuple[int, int, int, bytes]]:
-    """(opcode, subscription id, log time, payload) of the binary message-data frames."""
-    return [(*struct.unpack_from("<BIQ", f), f[13:]) for f in frames
-            if isinstance(f, bytes) and f[0] == MESSAGE_DATA]
 
 
 def test_signal_groups_cover_every_sample_field_once():

@@ -1,12 +1,16 @@
-"""Shared helpers of the telemetry tests: loopback endpoints and a sample with every field."""
+"""Shared helpers of the telemetry tests: loopback endpoints, a sample with every field, a run."""
 
 from __future__ import annotations
 
 import socket
+import time
 from typing import Any
 
 from smlc_rover.ports import free_port
+from smlc_rover.telemetry import Telemetry
+from smlc_rover.telemetry.history import PublisherHistory
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS
+from smlc_rover.telemetry.zconfig import peer_config
 
 HEADER = {"schema", "seq", "vehicle"}
 VEHICLE = "rover7"
@@ -33,3 +37,33 @@ def full_sample(step: int = 0) -> dict[str, Any]:
         else:
             sample[field.name] = step + index / 100
     return sample
+
+
+STEP_S = 0.01  # a step of vehicle time, as the paper's control period
+START_UP = (
+    {"kind": "transition", "from_state": None, "to_state": "WAITING", "reason": "started"},
+    {"kind": "transition", "from_state": "WAITING", "to_state": "ACTIVE", "reason": "armed"},
+    {"kind": "log", "level": "info", "message": "lead acquired"},
+)
+
+
+def start_run(endpoint: str, history: PublisherHistory | None = None) -> Telemetry:
+    """A service's telemetry that has just started on `endpoint`: its start-up events are out."""
+    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), queue_size=4096,
+                    history=history)
+    assert tel.start(), tel.error
+    for event in START_UP:
+        assert tel.publish_event({**event, "time": 0.0})
+    return tel
+
+
+def drive(tel: Telemetry, first: int, steps: int, timeout: float = 10.0) -> None:
+    """Publish steps `first` .. `first + steps - 1` (STEP_S of vehicle time each) and wait until
+    the worker has put them all."""
+    target = tel.published + steps
+    for step in range(first, first + steps):
+        assert tel.publish_sample({**full_sample(step), "time": step * STEP_S})
+    deadline = time.monotonic() + timeout
+    while tel.published < target:
+        assert time.monotonic() < deadline, tel.stats()
+        time.sleep(0.005)

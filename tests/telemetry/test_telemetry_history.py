@@ -11,38 +11,12 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 from link_cut import CuttableLink
-from telemetry_helpers import PREFIX, VEHICLE, full_sample
+from telemetry_helpers import PREFIX, VEHICLE, drive, start_run
 
 from smlc_rover.telemetry import Telemetry, TelemetrySubscriber
 from smlc_rover.telemetry.history import PublisherHistory, SubscriberHistory
 from smlc_rover.telemetry.schema import decode_event, decode_sample
-from smlc_rover.telemetry.zconfig import consumer_config, peer_config
-
-STEP_S = 0.01
-START_UP = (
-    {"kind": "transition", "from_state": None, "to_state": "WAITING", "reason": "started"},
-    {"kind": "transition", "from_state": "WAITING", "to_state": "ACTIVE", "reason": "armed"},
-    {"kind": "log", "level": "info", "message": "lead acquired"},
-)
-
-
-def start_run(endpoint: str, history: PublisherHistory | None = None) -> Telemetry:
-    """A service's telemetry that has just started: its start-up events are out."""
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), queue_size=4096,
-                    history=history)
-    assert tel.start(), tel.error
-    for event in START_UP:
-        assert tel.publish_event({**event, "time": 0.0})
-    return tel
-
-
-def drive(tel: Telemetry, first: int, steps: int, sub: TelemetrySubscriber) -> None:
-    """Publish steps `first` .. `first + steps - 1` (0.01 s of vehicle time each) and wait until
-    the worker has put them all."""
-    target = tel.published + steps
-    for step in range(first, first + steps):
-        assert tel.publish_sample({**full_sample(step), "time": step * STEP_S})
-    assert sub.wait_until(lambda: tel.published >= target, timeout=10.0), tel.stats()
+from smlc_rover.telemetry.zconfig import consumer_config
 
 
 def seqs(items: list[dict]) -> list[int]:
@@ -58,11 +32,7 @@ def run(endpoint: str) -> Iterator[Telemetry]:
 
 def test_a_subscriber_joining_5_s_late_gets_the_start_up_events_and_the_cached_samples(
         endpoint, run):
-    probe = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)  # paces, then leaves
-    try:
-        drive(run, 0, 600, probe)  # 6 s of vehicle time before the dashboard starts
-    finally:
-        probe.close()
+    drive(run, 0, 600)  # 6 s of vehicle time before the dashboard starts
     cache = run.history.sample_cache
     late = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     try:
@@ -72,7 +42,7 @@ def test_a_subscriber_joining_5_s_late_gets_the_start_up_events_and_the_cached_s
             (0, "WAITING", None), (1, "ACTIVE", None), (2, None, "lead acquired")]
         assert seqs(late.samples()) == list(range(600 - cache, 600))
         assert late.samples()[-1]["time"] == pytest.approx(5.99)  # the current state
-        drive(run, 600, 10, late)  # and live from there, nothing missing in between
+        drive(run, 600, 10)  # and live from there, nothing missing in between
         assert late.wait_samples(cache + 10, timeout=10.0)
         assert seqs(late.samples()) == list(range(600 - cache, 610))
         assert late.misses == {} and not late.rejected
@@ -87,12 +57,12 @@ def test_a_subscriber_whose_link_drops_reports_how_many_samples_it_missed(endpoi
     sub = TelemetrySubscriber(consumer_config([link.endpoint]), VEHICLE, PREFIX)
     try:
         assert sub.wait_until(lambda: tel.matched and len(sub.events()) == 3, timeout=10.0)
-        drive(tel, 0, 50, sub)
+        drive(tel, 0, 50)
         assert sub.wait_samples(50, timeout=10.0)
         link.cut()
         assert sub.wait_alive(VEHICLE, present=False, timeout=10.0)
         assert sub.wait_until(lambda: not tel.matched, timeout=10.0)
-        drive(tel, 50, 100, sub)  # 1 s of vehicle time with the link down
+        drive(tel, 50, 100)  # 1 s of vehicle time with the link down
         link.mend()
         # Back online, the subscriber fetches what the cache still holds (the last 20 of the
         # 100) and is told that the other 80 are lost.
@@ -100,7 +70,7 @@ def test_a_subscriber_whose_link_drops_reports_how_many_samples_it_missed(endpoi
                               timeout=15.0), (sub.misses, len(sub.samples()))
         assert sub.missed(VEHICLE) == 80 and sub.take_misses() == [(VEHICLE, "telemetry", 80)]
         assert seqs(sub.samples()) == [*range(50), *range(130, 150)]
-        drive(tel, 150, 10, sub)
+        drive(tel, 150, 10)
         assert sub.wait_samples(80, timeout=10.0)
         assert seqs(sub.samples())[-10:] == list(range(150, 160))
         assert sub.misses == {(VEHICLE, "telemetry"): 80}  # the events were all delivered
@@ -115,12 +85,12 @@ def test_a_restart_is_a_new_run_whose_start_arrives_whole(endpoint):
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     try:
         assert sub.wait_until(lambda: len(sub.events()) == 3, timeout=10.0)
-        drive(tel, 0, 30, sub)
+        drive(tel, 0, 30)
         assert sub.wait_samples(30, timeout=10.0)
         tel.close()
         assert sub.wait_alive(VEHICLE, present=False, timeout=10.0)
         tel = start_run(endpoint)  # same endpoint: the consumer reconnects when it can
-        drive(tel, 0, 40, sub)  # published before the consumer is back: the cache has them
+        drive(tel, 0, 40)  # published before the consumer is back: the cache has them
         assert sub.wait_until(lambda: len(sub.samples()) == 70 and len(sub.events()) == 6,
                               timeout=15.0), (len(sub.samples()), len(sub.events()))
         assert seqs(sub.samples()) == [*range(30), *range(40)]  # seq back to 0: a new run
@@ -143,7 +113,7 @@ def test_a_plain_zenoh_subscriber_still_gets_every_payload(endpoint, run):
     pacer = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     try:
         assert pacer.wait_until(lambda: run.subscribed(), timeout=10.0)
-        drive(run, 0, 20, pacer)
+        drive(run, 0, 20)
         run.publish_event({"kind": "log", "level": "info", "message": "plain"})
         assert pacer.wait_until(lambda: len(got["telemetry"]) == 20 and len(got["event"]) == 1,
                                 timeout=10.0), {k: len(v) for k, v in got.items()}

@@ -1,0 +1,80 @@
+"""A test client of the Foxglove WebSocket protocol (either subprotocol) over `websockets`."""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections.abc import Callable
+from contextlib import ExitStack
+
+from websockets.sync.client import ClientConnection, connect
+
+CLASSIC = "foxglove.websocket.v1"  # @foxglove/ws-protocol's default, older Foxglove Studio
+CURRENT = "foxglove.sdk.v1"  # what foxglove-sdk's server speaks
+MESSAGE_DATA = 1  # binary opcode: uint32 subscription id, uint64 log time, payload
+
+
+def until(ws: ClientConnection, done: Callable[[list], bool], timeout: float = 10.0,
+          frames: list | None = None) -> list:
+    """Every frame received (JSON ops as dicts, binary as bytes) until `done(frames)` holds,
+    appended to `frames` if given."""
+    frames = [] if frames is None else frames
+    deadline = time.monotonic() + timeout
+    while not done(frames):
+        remaining = deadline - time.monotonic()
+        assert remaining > 0, f"timed out; got {[f for f in frames if isinstance(f, dict)]}"
+        frame = ws.recv(timeout=remaining)
+        frames.append(json.loads(frame) if isinstance(frame, str) else frame)
+    return frames
+
+
+def advertised(frames: list) -> dict[str, dict]:
+    """The channels advertised so far, by topic."""
+    return {ch["topic"]: ch for f in frames if isinstance(f, dict) and f["op"] == "advertise"
+            for ch in f["channels"]}
+
+
+def messages(frames: list) -> list[tuple[int, int, int, bytes]]:
+    """(opcode, subscription id, log time, payload) of the binary message-data frames."""
+    return [(*struct.unpack_from("<BIQ", f), f[13:]) for f in frames
+            if isinstance(f, bytes) and f[0] == MESSAGE_DATA]
+
+
+class FoxgloveClient:
+    """One connection: every frame it has received, and what its subscriptions delivered."""
+
+    def __init__(self, url: str, subprotocol: str) -> None:
+        self._stack = ExitStack()
+        self.ws = self._stack.enter_context(connect(url, subprotocols=[subprotocol], open_timeout=10))
+        self.frames: list = []
+        self.topics: dict[int, str] = {}  # subscription id -> topic
+
+    def wait(self, done: Callable[[FoxgloveClient], bool], timeout: float = 10.0) -> None:
+        """Receive frames until `done(self)` holds."""
+        until(self.ws, lambda _: done(self), timeout, self.frames)
+
+    def subscribe(self, *topics: str) -> None:
+        """Subscribe to advertised `topics`, numbering the subscriptions from 0."""
+        channels = self.advertised()
+        first = len(self.topics)
+        new = {first + i: topic for i, topic in enumerate(topics)}
+        self.topics.update(new)
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": i, "channelId": channels[topic]["id"]} for i, topic in new.items()]}))
+
+    def advertised(self) -> dict[str, dict]:
+        """The channels advertised to this client so far, by topic."""
+        return advertised(self.frames)
+
+    def received(self, topic: str) -> list[dict]:
+        """The JSON messages delivered on `topic`, in order."""
+        return [json.loads(m[3]) for m in messages(self.frames) if self.topics.get(m[1]) == topic]
+
+    def statuses(self) -> list[str]:
+        """The status messages received, in order."""
+        return [f["message"] for f in self.frames if isinstance(f, dict) and f["op"] == "status"]
+
+    def close(self) -> None:
+        self._stack.close()
+

@@ -1,0 +1,98 @@
+"""The Foxglove bridge to clients of both subprotocols, connected before and after the vehicle appears.
+
+Real Zenoh on loopback, the bridge in this process (its feed pumped by a thread),
+clients speaking the Foxglove protocol over `websockets`. Every wait is on a frame
+or a counter, never a sleep.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+
+import pytest
+from consumer_helpers import PREFIX, VEHICLE, wait_for
+from foxglove_client import CLASSIC, CURRENT, FoxgloveClient
+from telemetry_helpers import START_UP, drive, start_run
+
+from smlc_rover.consumers.feed import LiveFeed, pump
+from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS, FoxgloveBridge, topic
+from smlc_rover.consumers.subprotocol_front import translate_request, translate_response
+from smlc_rover.telemetry.zconfig import consumer_config
+
+STATE, EVENTS_TOPIC = topic(VEHICLE, "state"), topic(VEHICLE, EVENTS)
+ALL_TOPICS = {topic(VEHICLE, group) for group in (*SIGNAL_GROUPS, EVENTS)}
+ONLINE = f"{VEHICLE} online"
+
+
+@pytest.fixture
+def bridge(endpoint: str) -> Iterator[FoxgloveBridge]:
+    """The bridge on a free port, fed from Zenoh by a pump thread until the test ends."""
+    feed = LiveFeed(consumer_config([endpoint]), "*", PREFIX)
+    bridge = FoxgloveBridge("127.0.0.1", 0)
+    stop = threading.Event()
+    worker = threading.Thread(target=pump, args=(feed, bridge.forward, stop), daemon=True)
+    worker.start()
+    yield bridge
+    stop.set()
+    worker.join(10)
+    bridge.close()
+
+
+def ready(client: FoxgloveClient) -> bool:
+    """Subscribed and in force: the status and the run's start-up events have arrived."""
+    return ONLINE in client.statuses() and {e["seq"] for e in client.received(EVENTS_TOPIC)} == {0, 1, 2}
+
+
+def test_both_subprotocols_before_and_after_the_vehicle_get_status_events_and_every_sample(
+        endpoint, bridge):
+    early = {proto: FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
+    clients = dict(early)
+    tel = None
+    try:
+        for proto, client in early.items():
+            assert client.ws.subprotocol == proto
+            client.wait(lambda c: c.frames and c.frames[0]["op"] == "serverInfo")
+        tel = start_run(endpoint)  # the vehicle appears, its start-up events go out
+        for client in early.values():  # advertised on liveliness, before any sample
+            client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
+            client.subscribe(STATE, EVENTS_TOPIC)
+            client.wait(ready)
+        drive(tel, 0, 50)
+        assert wait_for(lambda: bridge.forwarded == 50, timeout=10)
+        late = {f"late {proto}": FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
+        clients.update(late)
+        for client in late.values():
+            client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())  # in the first frames
+            client.subscribe(STATE, EVENTS_TOPIC)
+            client.wait(ready)  # the status and the events, sent again for the newcomer
+        drive(tel, 50, 100)
+        for client in clients.values():
+            client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [149])
+    finally:
+        for client in clients.values():
+            client.close()
+        if tel is not None:
+            tel.close()
+    assert bridge.front.classic_clients == 2
+    for name, client in clients.items():
+        seqs = [s["seq"] for s in client.received(STATE)]
+        first = 50 if name.startswith("late") else 0  # every sample from its subscription on
+        assert seqs == list(range(first, 150)), name
+        by_seq = {e["seq"]: e for e in client.received(EVENTS_TOPIC)}  # a repeat has its seq
+        assert [(e["kind"], e.get("to_state"), e.get("message")) for _, e in sorted(by_seq.items())] == [
+            (e["kind"], e.get("to_state"), e.get("message")) for e in START_UP], name
+        assert client.statuses()[0] == ONLINE, name
+
+
+def test_the_front_names_the_subprotocol_each_side_expects():
+    head = (b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n"
+            b"Sec-WebSocket-Key: k\r\n\r\n")
+    request, classic = translate_request(head)
+    assert classic and request == (b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Key: k\r\n"
+                                   b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n")
+    both = head.replace(b"foxglove.websocket.v1", b"foxglove.websocket.v1, foxglove.sdk.v1")
+    assert translate_request(both) == (both, False)  # a client that speaks the SDK's is left alone
+    answer = b"HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\n\r\n"
+    assert translate_response(answer) == (b"HTTP/1.1 101 Switching Protocols\r\n"
+                                          b"Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n")
