@@ -11,10 +11,12 @@ vehicle id on the same port; its error names the holder from the lock files here
 from __future__ import annotations
 
 import fcntl
+import logging
 import os
 from pathlib import Path
 
 LOCK_PATTERN = "smlc-rover-*.lock"
+log = logging.getLogger(__name__)
 
 
 class InstanceError(RuntimeError):
@@ -23,12 +25,16 @@ class InstanceError(RuntimeError):
 
 def lock_directory(lock_dir: str | None, checkpoint_path: str | None) -> Path | None:
     """Where the lock lives: lock_dir, else the checkpoint's directory (the state directory);
-    None without either (then only the exclusive bind keeps a second service out)."""
-    if lock_dir is not None:
-        return Path(lock_dir)
-    if checkpoint_path is not None:
-        return Path(checkpoint_path).parent
-    return None
+    None without either, or if it does not exist (a warning: then only the exclusive bind
+    keeps a second service out; a missing state directory must not stop the controller)."""
+    if lock_dir is None and checkpoint_path is None:
+        return None
+    path = Path(lock_dir) if lock_dir is not None else Path(checkpoint_path).parent
+    if not path.is_dir():
+        log.warning("lock directory %s does not exist: no lock file, only the exclusive bind "
+                    "keeps a second service out", path)
+        return None
+    return path
 
 
 class InstanceLock:

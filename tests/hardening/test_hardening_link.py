@@ -122,3 +122,13 @@ def test_a_second_smlc_rover_run_on_the_port_refuses_naming_the_first(tmp_path):
         error = "\n".join(lines)
         assert "the port is already bound by another process" in error
         assert f"held by pid {first.proc.pid} (" in error and " run --config " in error
+
+
+def test_a_missing_state_directory_warns_and_leaves_the_exclusive_bind(tmp_path, caplog):
+    from smlc_rover.service.instance import lock_directory
+
+    assert lock_directory(None, str(tmp_path / "learned.json")) == tmp_path
+    with caplog.at_level(logging.WARNING, logger="smlc_rover.service.instance"):
+        assert lock_directory(str(tmp_path / "missing"), None) is None
+    assert "does not exist: no lock file" in caplog.text
+    assert lock_directory(None, None) is None
