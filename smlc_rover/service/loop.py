@@ -459,6 +459,7 @@ class ControlService:
                      "foreign": link_counters.foreign_total,
                      "bad_data": link_counters.bad_data,
                      "signing_rejected": link_counters.signing_rejected,
+                     "strangers": link_counters.strangers,
                      "invalid_samples": link_counters.invalid_samples} if link_counters else {},
             "config": {"endpoint": cfg.mavlink.endpoint, "controller": cfg.controller.kind,
                        "rate_hz": cfg.control.rate_hz, "trigger": cfg.control.trigger,
