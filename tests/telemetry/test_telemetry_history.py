@@ -102,7 +102,8 @@ def test_a_restart_is_a_new_run_whose_start_arrives_whole(endpoint):
         tel.close()
 
 
-def test_a_plain_zenoh_subscriber_still_gets_every_payload(endpoint, run):
+def test_a_plain_zenoh_subscriber_still_gets_every_payload(endpoint, telemetry):
+    run = telemetry  # no start-up events: the plain subscriber can have no history
     session = zenoh.open(consumer_config([endpoint]))
     got: dict[str, list[dict]] = {"telemetry": [], "event": []}
     decoders = {"telemetry": decode_sample, "event": decode_event}
@@ -117,7 +118,7 @@ def test_a_plain_zenoh_subscriber_still_gets_every_payload(endpoint, run):
         run.publish_event({"kind": "log", "level": "info", "message": "plain"})
         assert pacer.wait_until(lambda: len(got["telemetry"]) == 20 and len(got["event"]) == 1,
                                 timeout=10.0), {k: len(v) for k, v in got.items()}
-        assert seqs(got["telemetry"]) == list(range(20)) and got["event"][0]["seq"] == 3
+        assert seqs(got["telemetry"]) == list(range(20)) and seqs(got["event"]) == [0]
     finally:
         pacer.close()
         for subscriber in subscribers:
