@@ -50,6 +50,8 @@ VEHICLE_ID = "ardurover"
 SPEEDUP = 1
 EKF_HEALTHY = 0x1 | 0x2 | 0x8 | 0x10  # attitude, horizontal velocity, rel. and abs. position
 BIN = Path(sys.executable).parent
+EKF_STATUS_REPORT = mavutil.mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT
+LOCAL_POSITION = mavutil.mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 
 needs_ardurover = pytest.mark.skipif(
     not ARDUROVER, reason="ARDUROVER is not set (the path of an ArduPilot Rover SITL binary, "
@@ -65,6 +67,8 @@ class Recorder:
     events: list[dict[str, Any]] = field(default_factory=list)
     truth: list[dict[str, Any]] = field(default_factory=list)
     health: list[tuple[float, int, int]] = field(default_factory=list)
+    positions: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """ArduPilot's own LOCAL_POSITION_NED: (arrival wall time, time_boot [s], x, vx)."""
 
 
 @dataclass
@@ -139,8 +143,8 @@ def _watch_health(port: int, rec: Recorder, stop: threading.Event) -> None:
     requested = False
     try:
         while not stop.is_set():
-            msg = conn.recv_match(type=["HEARTBEAT", "EKF_STATUS_REPORT"], blocking=True,
-                                  timeout=0.2)
+            msg = conn.recv_match(type=["HEARTBEAT", "EKF_STATUS_REPORT", "LOCAL_POSITION_NED"],
+                                  blocking=True, timeout=0.2)
             if msg is None or msg.get_srcSystem() != 1:
                 continue
             if msg.get_type() == "HEARTBEAT":
@@ -148,10 +152,14 @@ def _watch_health(port: int, rec: Recorder, stop: threading.Event) -> None:
                     continue
                 status = msg.system_status
                 if not requested:
-                    conn.mav.command_long_send(
-                        1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                        mavutil.mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 1e5, 0, 0, 0, 0, 0)
+                    for message, interval_us in ((EKF_STATUS_REPORT, 1e5), (LOCAL_POSITION, 2e4)):
+                        conn.mav.command_long_send(
+                            1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                            message, interval_us, 0, 0, 0, 0, 0)
                     requested = True
+            elif msg.get_type() == "LOCAL_POSITION_NED":
+                rec.positions.append((time.time(), msg.time_boot_ms * 1e-3, msg.x, msg.vx))
+                continue
             else:
                 flags = msg.flags
             rec.health.append((time.time(), flags, status))
@@ -175,7 +183,9 @@ def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
         "--scenario", rig.scenario, "--duration", str(duration),
         "--mavlink", f"udpin:127.0.0.1:{lead_port}",
         "--set", "truth.enabled=true", "--set", f"truth.vehicle_id={VEHICLE_ID}",
-        "--set", f'truth.connect=["{listen}"]', *sitl_args])
+        "--set", f'truth.connect=["{listen}"]',
+        "--set", "ardupilot.start_timeout=0",  # EKF3 took 20-41 s here: wait for the service
+        *sitl_args])
     apdir = rig.workdir / "ardurover"
     apdir.mkdir()
     serial0 = gcs_port if not mavproxy else free_port()
@@ -212,3 +222,4 @@ def stop_rig(rig: Rig) -> None:
     for sub in rig.subscribers:  # type: ignore[attr-defined]
         sub.undeclare()
     rig.session.close()  # type: ignore[attr-defined]
+    (rig.workdir / "record.json").write_text(json.dumps(rig.rec.__dict__))  # for a post-mortem

@@ -52,18 +52,23 @@ def test_killing_the_service_returns_the_throttle_to_neutral(run) -> None:
     assert neutral_after <= RC_OVERRIDE_TIME + 0.2, f"throttle held {neutral_after:.3f} s"
 
 
-def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None:
-    """A regression bound from the runs of issue 10 (true rms 0.12-0.16 m): not the goal."""
+def test_the_service_believes_what_the_truth_shows(run) -> None:
+    """Issue 10: believed spacing error within 0.01 m (rms) of the true one (was 0.09-0.11 m)."""
     _, figs, _ = run
     assert figs.active_samples > 3000
-    assert figs.true_rms <= 0.25 and figs.belief_vs_truth_rms <= 0.2, figs.line()
+    assert figs.belief_vs_truth_rms <= 0.01, figs.line()
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10 not reached: measured true rms 0.144 m, "
-                   "belief vs truth 0.108 m, u_c share 0.36 (the service's estimates are "
-                   "biased against ArduPilot's; see docs/ardupilot.md)")
+def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None:
+    """A regression bound from the runs measured for issue 10 (true rms 0.014-0.077 m with
+    this config, 0.12-0.16 m before): not the goal."""
+    _, figs, _ = run
+    assert figs.true_rms <= 0.15, figs.line()
+
+
+@pytest.mark.xfail(reason="issue 10 not reached: true rms 0.014-0.077 m over four runs (goal "
+                   "0.02), u_c share 0.35-0.63 (goal 0.15); see docs/ardupilot.md")
 def test_the_spacing_meets_issue_10(run) -> None:
     _, figs, _ = run
     assert figs.true_rms <= 0.02, figs.line()
-    assert figs.belief_vs_truth_rms <= 0.01, figs.line()
     assert figs.uc_share <= 0.15, figs.line()

@@ -1,7 +1,9 @@
 """Figures of an ArduPilot run judged by the truth, beside what the service believed.
 
 The true spacing error comes from the truth channel alone (e = gap - d0 - h v, on the
-scenario's clock). The service's believed error is compared with the true error at the
+scenario's clock). The service's believed spacing error (the same formula on its sampled
+gap and speed, whatever its regime: in cruise its `e` is a speed error) is compared with
+the true error at the
 moment its sample arrived here (wall clock, interpolated in the truth): the sample left
 the service a few ms earlier (its telemetry worker polls every 5 ms), and while following
 the true error moves by (v_lead - v - h a) dt, micrometres in that time.
@@ -47,12 +49,14 @@ def figures(rec: Recorder, headway: float, standstill: float, since: float) -> R
     e_true = np.array([r["gap"] - standstill - headway * r["ego_speed"] for r in truth])
     gap = np.array([r["gap"] for r in truth])
     late = t >= since
-    active = [(w, s) for w, s in rec.samples if s["state"] == "ACTIVE" and s.get("e") is not None]
+    active = [(w, s) for w, s in rec.samples
+              if s["state"] == "ACTIVE" and s.get("e") is not None and s.get("gap") is not None]
     arrival = np.array([w for w, _ in active])
     in_truth = (arrival >= wall[0]) & (arrival <= wall[-1]) if len(truth) else arrival < 0
     at = np.interp(arrival, wall, t) if len(truth) else arrival
     keep = in_truth & (at >= since)
-    believed = np.array([s["e"] for _, s in active])[keep]
+    believed = np.array([s["gap"] - standstill - headway * s["ego_speed"]
+                         for _, s in active])[keep]
     true_then = np.interp(arrival[keep], wall, e_true) if len(truth) else believed
     uc = np.abs([s["u_c"] for _, s in active])[keep]
     un = np.abs([s["u_n"] for _, s in active])[keep]

@@ -79,8 +79,13 @@ def test_parm_matches_the_service_and_the_backend(parm) -> None:
 def test_service_config_is_the_demos_paper_acc_against_the_backend() -> None:
     service = load_service_config(SERVICE, [])
     demo = demo_service_config("paper-acc")
-    for key in ("spacing", "controller", "cruise", "estimator", "actuator"):
+    for key in ("spacing", "controller", "cruise", "actuator"):
         assert to_mapping(getattr(service, key)) == to_mapping(getattr(demo, key)), key
+    # ArduPilot's estimates are not the ideal SITL's (docs/ardupilot.md): the ego filter
+    # trusts its biased speed and noisy accel less; the lead's is the demo's.
+    assert service.estimator.lead == demo.estimator.lead
+    ego, ideal = service.estimator.ego, demo.estimator.ego
+    assert ego.speed_std > ideal.speed_std and ego.accel_std > ideal.accel_std
     # Both step on each new position; ArduPilot runs in real time, so not on the vehicle's clock.
     assert (service.control.trigger, demo.control.trigger) == ("ego_position", "lockstep")
     sim = SitlConfig()

@@ -1,0 +1,70 @@
+"""stop-and-go under the real ArduPilot Rover SITL with MAVProxy between it and the service.
+
+MAVProxy is the master on ArduPilot's SERIAL0 and forwards to the service (the
+sim_vehicle.py layout); as a ground station it re-sends REQUEST_DATA_STREAM every 15 s,
+which overwrites the service's rates: the service must notice and ask again.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+from rig import Rig, needs_ardurover, start_rig, stop_rig
+from truth_metrics import RunFigures, figures
+
+_BESIDE = Path(sys.executable).with_name("mavproxy.py")
+HAVE_MAVPROXY = shutil.which("mavproxy.py") is not None or _BESIDE.exists()
+pytestmark = [needs_ardurover,
+              pytest.mark.skipif(not HAVE_MAVPROXY, reason="MAVProxy (the gcs extra) missing")]
+
+DURATION = 50.0  # one stop-and-go cycle (40 s) and the next start
+SINCE = 10.0  # s of scenario time: after the start from rest
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
+    """One stop-and-go run (headway 1 s, standstill 1 m) with MAVProxy attached."""
+    rig = Rig("stop-and-go", workdir=tmp_path_factory.mktemp("stop-and-go"))
+    start_rig(rig, duration=DURATION, mavproxy=True, service_args=(
+        "--set", "spacing.headway=1.0", "--set", "spacing.standstill=1.0",
+        "--set", "failsafe.min_gap=0.0", "--set", "cruise.cap_follow=true",
+        "--set", "controller.smlc.order=2", "--set", "controller.smlc.k0=5.0",
+        "--set", "controller.smlc.alpha0=10.0"))
+    try:
+        assert rig.wait(lambda: rig.truth_time() >= DURATION - 0.05, timeout=200), (
+            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
+    finally:
+        stop_rig(rig)
+    figs = figures(rig.rec, headway=1.0, standstill=1.0, since=SINCE)
+    print(f"stop-and-go under ardurover + MAVProxy: {figs.line()}")
+    return rig, figs
+
+
+def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
+    rig, figs = run
+    transitions = [(e["from_state"], e["to_state"], e["reason"]) for e in rig.rec.events
+                   if e.get("kind") == "transition"]
+    first = next(i for i, tr in enumerate(transitions) if tr[1] == "ACTIVE")
+    left = [tr for tr in transitions[first + 1:] if tr[2] != "service stopping"]
+    assert not left, f"left ACTIVE: {left}"
+    assert figs.active_samples > 3000
+
+
+def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
+    """A regression bound from the runs measured for issue 10 (true rms 1.07 m after the
+    start from rest; the cruise regime caps the rover at the lead's speed): not the goal."""
+    _, figs = run
+    assert figs.min_gap > 0.0, figs.line()
+    assert figs.true_rms <= 2.0, figs.line()
+    assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.043
+
+
+@pytest.mark.xfail(reason="issue 10 not reached under ardurover: true rms 1.07 m (goal "
+                   "0.05), mean |dthrottle| 0.039 (goal 0.005); see docs/ardupilot.md")
+def test_stop_and_go_meets_issue_10(run) -> None:
+    _, figs = run
+    assert figs.true_rms <= 0.05, figs.line()
+    assert figs.mean_abs_dthrottle <= 0.005, figs.line()
