@@ -8,6 +8,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -34,6 +35,11 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
         proc.stdin.write("".join(c + "\n" for c in commands))
         proc.stdin.flush()
 
+    output: list[str] = []
+    reader = threading.Thread(target=lambda: output.extend(proc.stdout), daemon=True)
+    reader.start()
+    expected = ("Detected vehicle 1:1", "Received 35 parameters", "SIM_MASS         12.0",
+                "AP: Mode HOLD", "AP: Armed", "HOLD>")
     try:
         deadline = time.monotonic() + 30
         while ep.world.vehicle.mass != 12.0 and time.monotonic() < deadline:
@@ -41,11 +47,11 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
             until(lambda: ep.world.vehicle.mass == 12.0, timeout=1.0)
         say("param show SIM_MASS", "mode HOLD", "arm throttle")
         assert until(lambda: ep.autopilot.mode == HOLD and ep.autopilot.armed, timeout=10)
-        armed_at = ep.t
-        assert until(lambda: ep.t >= armed_at + 1.5, timeout=10)  # a HEARTBEAT shows both
+        # Wait for MAVProxy to print what it saw (the next HEARTBEAT shows mode and arming).
+        assert until(lambda: all(text in "".join(output) for text in expected), timeout=30), \
+            "".join(output)
     finally:
+        proc.stdin.close()  # MAVProxy ends on SIGTERM once its input is closed
         proc.terminate()
-        out, _ = proc.communicate(timeout=10)
-    assert "Detected vehicle 1:1" in out and "Received 35 parameters" in out
-    assert "SIM_MASS         12.0" in out and ep.world.vehicle.mass == 12.0
-    assert "AP: Mode HOLD" in out and "AP: Armed" in out and "HOLD>" in out
+        proc.wait(timeout=10)
+    assert ep.world.vehicle.mass == 12.0

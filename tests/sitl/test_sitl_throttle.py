@@ -5,6 +5,7 @@ from __future__ import annotations
 from sitl_helpers import arm_manual, command, mavlink, until, wait_for
 
 from sitl.autopilot import HOLD
+from sitl.lockstep_client import LockstepClient, PeriodState
 
 
 def test_throttle_only_when_armed_in_manual_from_the_gcs(start_sitl) -> None:
@@ -54,15 +55,31 @@ def test_override_timeout_stops_driving_and_says_so(start_sitl) -> None:
 
 
 def test_hold_brakes_to_a_stop(start_sitl) -> None:
-    running = start_sitl("clock.speedup=20", "link.override_timeout=100")
+    """In lockstep, so that neither a slow client nor a loaded machine changes the run."""
+    running = start_sitl("clock.lockstep=true", "link.override_timeout=100")
     ep = running.endpoint
-    conn = running.client()
-    wait_for(conn, "HEARTBEAT")
-    arm_manual(conn)
-    conn.mav.manual_control_send(1, 0, 0, 1000, 0, 0)
-    assert until(lambda: ep.world.sample.ego[1] > 1.0, timeout=2)
-    assert command(conn, mavlink.MAV_CMD_DO_SET_MODE, 1, HOLD) == mavlink.MAV_RESULT_ACCEPTED
-    assert until(lambda: ep.world.sample.ego[1] == 0.0, timeout=3)
-    x, t = ep.world.sample.ego[0], ep.t
-    assert until(lambda: ep.t > t + 1.0)
-    assert ep.world.sample.ego[0] == x
+    client = LockstepClient(f"udpout:127.0.0.1:{running.port}")
+
+    def period(throttle: float) -> PeriodState:
+        client.send_throttle(throttle)
+        client.acknowledge()
+        return client.next_period()
+
+    try:
+        client.connect()
+        client.arm_manual()
+        state = client.next_period()
+        while state.ego[1] <= 1.0 and state.t < 5.0:
+            state = period(1.0)
+        assert state.ego[1] > 1.0
+        assert client.command(mavlink.MAV_CMD_DO_SET_MODE, 1, HOLD) == mavlink.MAV_RESULT_ACCEPTED
+        held = state.t
+        while ep.world.sample.ego[1] != 0.0 and state.t < held + 3.0:
+            state = period(1.0)  # refused: not MANUAL
+        assert ep.world.sample.ego[1] == 0.0 and state.t < held + 3.0
+        x = ep.world.sample.ego[0]
+        for _ in range(100):  # a simulated second later it has not moved
+            state = period(1.0)
+        assert ep.world.sample.ego[0] == x and ep.world.sample.braking
+    finally:
+        client.close()
