@@ -2,14 +2,16 @@
 
 A hostile peer can make a line repeat at the rate it sends (pymavlink logs "sig mismatch"
 for every badly signed frame: 12 051 lines in 17 s in the issue's test). The filter keys
-records by logger and unformatted message, passes the first of each key, drops repeats
-for `interval` seconds and tags the next one that passes with how many were dropped.
+records by logger and message with its numbers masked ("state stale for 0.21 s" and
+"... 0.23 s" are one kind, two different transitions two), passes the first of each kind,
+drops repeats for `interval` seconds and tags the next one that passes with how many were.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import re
 import time
 from collections.abc import Callable
 
@@ -17,6 +19,7 @@ DEFAULT_INTERVAL = 10.0
 """Seconds between two lines of the same kind (the commands' --log-repeat-interval)."""
 MAX_KEYS = 1024
 """Kinds remembered at most (a flood of distinct messages cannot grow the table)."""
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
 
 class RepeatFilter(logging.Filter):
@@ -33,7 +36,7 @@ class RepeatFilter(logging.Filter):
         """False for a repeat within the interval; the next one passing says how many were."""
         if self.interval <= 0:
             return True
-        key, now = (record.name, str(record.msg)), self.clock()
+        key, now = (record.name, _kind(record)), self.clock()
         last, dropped = self._kinds.get(key, (None, 0))
         if last is not None and now - last < self.interval:
             self._kinds[key] = (last, dropped + 1)
@@ -44,6 +47,15 @@ class RepeatFilter(logging.Filter):
             self._kinds.pop(next(iter(self._kinds)))
         self._kinds[key] = (now, 0)
         return True
+
+
+def _kind(record: logging.LogRecord) -> str:
+    """The record's message with every number masked."""
+    try:
+        text = record.getMessage()
+    except (TypeError, ValueError):  # bad arguments: logging reports those itself
+        text = str(record.msg)
+    return _NUMBER.sub("#", text)
 
 
 def _interval(text: str) -> float:

@@ -46,3 +46,16 @@ def test_a_signing_flood_logs_one_line_and_a_count(tmp_path):
     lines = [line for line in stream.getvalue().splitlines() if "sig mismatch" in line]
     assert len(lines) == 2, lines[:5]
     assert "more like this" in lines[1]
+
+
+def test_distinct_lines_pass_and_lines_differing_only_in_numbers_are_one_kind():
+    repeat = RepeatFilter(10.0, clock=lambda: 0.0)
+
+    def passes(msg: str, *args: object) -> bool:
+        return repeat.filter(logging.LogRecord("smlc_rover.service", logging.WARNING, "loop", 1,
+                                               msg, args, None))
+
+    assert passes("%s -> %s: %s", "WAITING", "STANDBY", "vehicle disarmed")
+    assert passes("%s -> %s: %s", "STANDBY", "ACTIVE", "state fresh and valid")
+    assert passes("%s -> %s: %s", "ACTIVE", "FAILSAFE", "state stale for 0.21 s")
+    assert not passes("%s -> %s: %s", "ACTIVE", "FAILSAFE", "state stale for 0.23 s")

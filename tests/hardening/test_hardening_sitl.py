@@ -99,3 +99,28 @@ def test_a_flood_from_2000_ports_neither_stalls_the_sitl_nor_is_answered(start_s
     finally:
         for s in flooders:
             s.close()
+
+
+def test_after_a_sigkill_of_the_service_the_override_lapses_after_rc_override_time(
+        tmp_path, start_sitl):
+    from process_helpers import Cli
+    from sitl_helpers import arm_manual, until
+
+    config = tmp_path / "rover.toml"
+    config.write_text('[mavlink]\nendpoint = "udpin:127.0.0.1:0"\n[telemetry]\nenabled = false\n')
+    with Cli("run", "--config", config, watch="stderr") as service:
+        line = service.wait_line(lambda text: "waiting for vehicle" in text, timeout=30)
+        port = line.rsplit("bound 127.0.0.1:", 1)[1].split(")")[0]
+        running = start_sitl(f'link.mavlink=["udpin:127.0.0.1:0", "udpout:127.0.0.1:{port}"]',
+                             "link.override_timeout=0.5")
+        ep = running.endpoint
+        conn = running.client()
+        wait_for(conn, "HEARTBEAT")
+        arm_manual(conn)
+        service.wait_line(lambda text: "-> ACTIVE" in text, timeout=30)
+        assert until(lambda: ep.autopilot.override is not None, timeout=10)
+        service.proc.kill()
+        killed = time.monotonic()
+        assert until(lambda: ep.autopilot.override is None, timeout=5)
+        assert time.monotonic() - killed < 0.5 + 1.0  # RC_OVERRIDE_TIME, slack for a loaded runner
+        assert ep.autopilot.override_timeout == 0.5
