@@ -8,6 +8,7 @@ waiting for the network). The control law itself is the pure core's AdaptiveCrui
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import threading
@@ -33,6 +34,7 @@ from smlc_rover.service.instance import (
     lock_directory,
     port_holder,
 )
+from smlc_rover.service.latency import LatencyHistogram
 from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide, throttle_late
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
@@ -76,6 +78,8 @@ class ControlService:
         self.notifier = notifier or SdNotifier()
         self.stop_event = threading.Event()
         self.started = threading.Event()
+        self.latency = LatencyHistogram()
+        """Poll-to-throttle latency of the steps that sent a throttle."""
         """Set once the link is open and telemetry has started (or failed to): the loop runs."""
         self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
                                   config.actuator.u_max, config.control.slew_rate)
@@ -227,7 +231,7 @@ class ControlService:
         if self._instance is not None:
             self._instance.release()
         self.notifier.close()
-        log.info("stopped")
+        log.info("stopped; step latency %s", json.dumps(self.latency.summary()))
 
     # ---- the loop --------------------------------------------------------------------
 
@@ -351,6 +355,8 @@ class ControlService:
             link.send_throttle(0.0)
             link.release_throttle()
         latency_us = (time.perf_counter() - received_perf) * 1e6
+        if throttle is not None:  # a step that sent a throttle: what the latency is about
+            self.latency.add(latency_us)
         if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
             self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
 
