@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from smlc_rover.sim.plots import REGIME_COLUMN
+
 # telemetry field -> simulate column (smlc_rover.sim.closed_loop.COLUMNS)
 TELEMETRY_TO_COLUMN: dict[str, str] = {
     "time": "t",
@@ -40,10 +42,17 @@ def _number(value: Any) -> float:
     return float("nan") if value is None else float(value)
 
 
+def _regime(value: Any) -> float:
+    """A sample's regime as the plot's regime column: 1 cruise, 0 follow, NaN unknown."""
+    return {"cruise": 1.0, "follow": 0.0}.get(value, float("nan"))
+
+
 def samples_to_columns(samples: Sequence[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """One column per mapped field, one row per sample; spacing-error columns are NaN in cruise."""
+    """One column per mapped field, one row per sample, and the regime column (REGIME_COLUMN);
+    spacing-error columns are NaN in cruise."""
     cols = {column: np.array([_number(s.get(field)) for s in samples], dtype=float)
             for field, column in TELEMETRY_TO_COLUMN.items()}
+    cols[REGIME_COLUMN] = np.array([_regime(s.get("regime")) for s in samples], dtype=float)
     cruise = np.array([s.get("regime") == "cruise" for s in samples], dtype=bool)
     for column in _SPACING_ONLY:
         cols[column][cruise] = np.nan

@@ -128,7 +128,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     """The paper's panels from a recording or a `simulate --csv` file."""
     from smlc_rover.consumers.plot_source import PlotSourceError, load_plot_data
-    from smlc_rover.sim.plots import plot_run
+    from smlc_rover.sim.plots import NothingToPlot, plot_run
 
     try:
         require_writable(args.out, "--out")
@@ -137,7 +137,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from exc
     for note in data.notes:
         _say("plot", note)
-    plot_run(data.columns, args.out, args.title or data.title)
+    try:
+        plot_run(data.columns, args.out, args.title or data.title)
+    except NothingToPlot as exc:
+        raise CommandError(str(exc)) from exc
     print(f"wrote {args.out} ({len(data.columns['t'])} steps)")
     return 0
 

@@ -13,9 +13,13 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 
+from sitl.scenarios import load_lead_csv
 from smlc_rover.consumers.columns import last_run, samples_to_columns
 from smlc_rover.consumers.schemas import SAMPLE_SCHEMA_NAME
+from smlc_rover.settings import ConfigError
 from smlc_rover.telemetry.schema import SchemaError, decode_sample
+
+LEAD_CSV_COLUMNS = {"t", "x"}  # a lead trajectory (`--lead-csv`) rather than a `simulate --csv` run
 
 
 class PlotSourceError(ValueError):
@@ -47,6 +51,17 @@ def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
     if table.shape[1:] != (len(header),):
         raise PlotSourceError(f"{path}: rows do not all have {len(header)} cells")
     return {name: table[:, j] for j, name in enumerate(header)}
+
+
+def lead_csv_columns(path: Path, t: np.ndarray) -> dict[str, np.ndarray]:
+    """A lead CSV (`--lead-csv`: t,x[,v,a]) as the lead's columns, read as the simulator reads it
+    (v and a derived when absent)."""
+    try:
+        table = load_lead_csv(path)
+    except ConfigError as exc:
+        raise PlotSourceError(str(exc)) from exc
+    states = np.array([table.state(float(at)) for at in t], dtype=float)
+    return {"t": t, "lead_x": states[:, 0], "lead_v": states[:, 1], "lead_a": states[:, 2]}
 
 
 def read_mcap_samples(path: Path) -> tuple[dict[str, list[dict[str, Any]]], str | None]:
@@ -114,5 +129,8 @@ def load_plot_data(path: str | Path, vehicle: str | None = None) -> PlotData:
     if suffix == ".csv":
         if vehicle is not None:
             raise PlotSourceError(f"{path}: --vehicle applies to MCAP recordings only")
-        return PlotData(read_csv_columns(path), path.name)
+        columns = read_csv_columns(path)
+        if LEAD_CSV_COLUMNS <= columns.keys() and "lead_x" not in columns:
+            return PlotData(lead_csv_columns(path, columns["t"]), f"{path.name}: lead trajectory")
+        return PlotData(columns, path.name)
     raise PlotSourceError(f"{path}: expected a .mcap recording or a .csv from `simulate --csv`")
