@@ -72,7 +72,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed figures: controller step time and simulator speed."""
+    """Speed and memory figures, with the machine they were measured on."""
     from smlc_rover.sim.bench import run_benchmarks
 
     results = run_benchmarks(args.service_seconds)
@@ -82,7 +82,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for name, figures in results.items():
         line = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                          for k, v in figures.items())
-        print(f"{name:22s} {line}")
+        print(f"{name:24s} {line}")
     return 0
 
 

@@ -1,36 +1,123 @@
-"""Benchmark of the service loop in real time: state-received-to-throttle-sent latency at 100 Hz."""
+"""Benchmark of the service in real time: a `smlc-rover run` process at 100 Hz against the
+real-time SITL (stop-and-go), as on a rover: the timer trigger, the shipped defaults.
+
+Latency (the poll that delivered the state to the throttle sent) and missed periods come
+from the service's own histogram, logged when it stops; CPU use (process CPU time over
+wall time, % of one core) and resident memory from /proc. Telemetry on (with a subscriber
+connected) and off are two runs of the same length.
+"""
 
 from __future__ import annotations
 
-from dataclasses import replace
+import json
+import queue
+import re
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
 
-import numpy as np
+from smlc_rover.ports import free_port
+from smlc_rover.service.demo import RigError, arm_as_pilot
+from smlc_rover.telemetry.zconfig import consumer_config, peer_config_dict
 
-from smlc_rover.service.demo import demo_service_config, run_rig
+VEHICLE = "bench"
+CLOCK_TICKS = 100  # os.sysconf("SC_CLK_TCK") on Linux
 
 
-def service_latency(seconds: float = 60.0) -> dict[str, float]:
-    """p50/p99/max step latency [us] and missed periods over `seconds` of real-time SITL.
+class _Lines:
+    """A process's stderr, line by line, in the background."""
 
-    The service steps on each LOCAL_POSITION_NED (100 Hz from the SITL in real time), with
-    telemetry on and a subscriber connected; latency is from the poll that delivered the
-    state to the throttle sent. A missed period is a gap of more than 1.5 periods between
-    the vehicle times of consecutive steps.
-    """
-    demo = demo_service_config("paper-acc")
-    # Real time: the companion's clock and no lockstep acknowledgements.
-    config = replace(demo, control=replace(demo.control, trigger="ego_position"))
-    run = run_rig(config, "paper-acc", seconds, [])
-    steps = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
-    latency = np.array([s["step_latency_us"] for s in steps])
-    times = np.array([s["time"] for s in steps])
-    period = config.control.period
-    gaps = np.diff(times) if len(times) > 1 else np.zeros(0)
-    return {
-        "p50_us": float(np.percentile(latency, 50)) if len(latency) else float("nan"),
-        "p99_us": float(np.percentile(latency, 99)) if len(latency) else float("nan"),
-        "max_us": float(latency.max()) if len(latency) else float("nan"),
-        "steps": len(steps),
-        "missed_periods": int(np.sum(np.round(gaps / period) - 1, where=gaps > 1.5 * period)),
-        "seconds": seconds,
-    }
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.queue: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, args=(proc,), daemon=True).start()
+
+    def _read(self, proc: subprocess.Popen[str]) -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            self.queue.put(line)
+
+    def wait(self, pattern: str, timeout: float) -> re.Match[str]:
+        """The first new line matching `pattern`; RigError after `timeout`."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                line = self.queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise RigError(f"the service never logged /{pattern}/: {self.seen[-5:]}") from None
+            self.seen.append(line)
+            if found := re.search(pattern, line):
+                return found
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process [s] (/proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def _memory_mb(pid: int) -> dict[str, float]:
+    """Resident memory now and at its peak [MB] (/proc/PID/status)."""
+    kb = dict(re.findall(r"^(VmRSS|VmHWM):\s+(\d+) kB", Path(f"/proc/{pid}/status").read_text(),
+                         re.MULTILINE))
+    return {"rss_mb": int(kb["VmRSS"]) / 1024, "peak_rss_mb": int(kb["VmHWM"]) / 1024}
+
+
+def _service(tmp: Path, telemetry: bool) -> tuple[subprocess.Popen[str], _Lines, int, str]:
+    """`smlc-rover run` on port 0; its port and Zenoh endpoint once it is up."""
+    endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    zconfig = tmp / "zenoh.json5"
+    zconfig.write_text(json.dumps(peer_config_dict(listen=(endpoint,))))
+    overrides = ['mavlink.endpoint="udpin:127.0.0.1:0"', "mavlink.lead_system=2",
+                 "mavlink.track_heading_deg=0", f'telemetry.vehicle_id="{VEHICLE}"',
+                 f"telemetry.enabled={str(telemetry).lower()}",
+                 f"telemetry.zenoh_config={json.dumps(str(zconfig))}"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "smlc_rover.cli", "run", *(a for o in overrides for a in ("--set", o))],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    lines = _Lines(proc)
+    port = int(lines.wait(r"bound 127\.0\.0\.1:(\d+)", 30).group(1))
+    return proc, lines, port, endpoint
+
+
+def service_run(seconds: float, telemetry: bool = True) -> dict[str, Any]:
+    """One real-time run of `seconds` ACTIVE: latency, missed periods, CPU and memory."""
+    from smlc_rover.telemetry.subscriber import TelemetrySubscriber
+
+    with tempfile.TemporaryDirectory() as tmp:
+        proc, lines, port, endpoint = _service(Path(tmp), telemetry)
+        subscriber = (TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE)
+                      if telemetry else None)
+        sitl = subprocess.Popen(
+            [sys.executable, "-m", "sitl", "--scenario", "stop-and-go", "--quiet", "--ready",
+             "--duration", str(seconds + 30), "--mavlink", "udpin:127.0.0.1:0",
+             "--mavlink", f"udpout:127.0.0.1:{port}"], stdout=subprocess.PIPE, text=True)
+        try:
+            assert sitl.stdout is not None
+            gcs_url = sitl.stdout.readline().split()[1]
+            if subscriber is not None and not subscriber.wait_alive(VEHICLE, timeout=10.0):
+                raise RigError("the telemetry subscriber never saw the service")
+            arm_as_pilot(gcs_url)
+            lines.wait(r"-> ACTIVE", 30)
+            cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
+            time.sleep(seconds)  # the benchmark's measuring window, on the wall clock
+            cpu, wall = _cpu_seconds(proc.pid) - cpu0, time.monotonic() - wall0
+            memory = _memory_mb(proc.pid)
+            proc.send_signal(signal.SIGTERM)
+            summary = json.loads(lines.wait(r"stopped; step latency (\{.*\})", 30).group(1))
+            received = len(subscriber.samples()) if subscriber is not None else 0
+        finally:
+            for child in (proc, sitl):
+                if child.poll() is None:
+                    child.kill()
+                child.wait()
+            if subscriber is not None:
+                subscriber.close()
+    return {**summary, "cpu_percent": 100.0 * cpu / wall, **memory, "seconds": wall,
+            "telemetry": telemetry, "samples_received": received}

@@ -224,14 +224,15 @@ class ControlService:
             link.release_throttle()
         self.save_checkpoint()
         if self._telemetry is not None:
-            self._transition(Decision(self.state, "service stopping"), force=True)
+            self._event("info", "service stopping")  # a log event: the state does not change
             self._telemetry.close()
         if link is not None:
             link.close()
         if self._instance is not None:
             self._instance.release()
         self.notifier.close()
-        log.info("stopped; step latency %s", json.dumps(self.latency.summary()))
+        summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
+        log.info("stopped; step latency %s", json.dumps(summary))
 
     # ---- the loop --------------------------------------------------------------------
 
@@ -411,16 +412,15 @@ class ControlService:
 
     # ---- telemetry -------------------------------------------------------------------
 
-    def _transition(self, decision: Decision, force: bool = False) -> None:
+    def _transition(self, decision: Decision) -> None:
         """Enter decision.state, logging and publishing the change."""
-        if decision.state is self.state and not force:
+        if decision.state is self.state:
             return
         previous, self.state = self.state, decision.state
-        if decision.state is not previous:
-            level = logging.WARNING if decision.state is State.FAILSAFE else logging.INFO
-            log.log(level, "%s -> %s: %s", previous.value, decision.state.value, decision.reason)
-            self.counters[f"entered_{decision.state.value.lower()}"] += 1
-            self.notifier.status(f"{decision.state.value}: {decision.reason}")
+        level = logging.WARNING if decision.state is State.FAILSAFE else logging.INFO
+        log.log(level, "%s -> %s: %s", previous.value, decision.state.value, decision.reason)
+        self.counters[f"entered_{decision.state.value.lower()}"] += 1
+        self.notifier.status(f"{decision.state.value}: {decision.reason}")
         if previous is State.WAITING and decision.state is not State.WAITING:
             if not self._ready_sent:
                 self._ready_sent = True

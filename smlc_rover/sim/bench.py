@@ -1,8 +1,13 @@
-"""Benchmarks that print figures: controller step time and the offline simulator's speed."""
+"""Benchmarks that print figures: the controller step, the simulator, the lockstep SITL, the demo
+and the service in real time, with the machine they ran on."""
 
 from __future__ import annotations
 
+import os
+import platform
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,14 +46,41 @@ def simulate_speed(repeats: int = 3) -> dict[str, float]:
     return {"realtime_factor": max(factors), "simulated_s": config.duration}
 
 
-def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, float]]:
-    """Every figure of `smlc-rover bench`; service_seconds 0 skips the real-time service run."""
-    from sitl.bench import bench_lockstep
-    from smlc_rover.service.bench import service_latency
+def machine() -> dict[str, Any]:
+    """What the figures were measured on: CPU model, cores, Python, and the load then."""
+    model = next((line.split(":", 1)[1].strip() for line in
+                  Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")),
+                 platform.processor() or "unknown") if Path("/proc/cpuinfo").exists() else "unknown"
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
+            "system": platform.platform(), "load_1min": os.getloadavg()[0]}
 
-    results = {f"step_{kind}": controller_step_times(kind) for kind in ("smlc", "pid", "smc")}
+
+def demo_speed(duration: float = 60.0) -> dict[str, float]:
+    """`smlc-rover demo` on paper-acc: wall time from the first step to the last."""
+    from smlc_rover.service.demo import run_demo
+
+    result = run_demo("paper-acc", duration)
+    return {"wall_s": result.wall_s, "realtime_factor": duration / result.wall_s,
+            "samples_active": result.metrics["samples_active"]}
+
+
+def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:
+    """Every figure of `smlc-rover bench`, from one run on one machine, with the ratios that
+    compare them; service_seconds 0 skips the real-time service runs."""
+    from sitl.bench import bench_lockstep
+    from smlc_rover.service.bench import service_run
+
+    results: dict[str, dict[str, Any]] = {"machine": machine()}
+    results.update({f"step_{kind}": controller_step_times(kind) for kind in ("smlc", "pid", "smc")})
     results["simulate_paper_acc"] = simulate_speed()
     results["sitl_lockstep_paper_acc"] = bench_lockstep("paper-acc")
+    results["demo_paper_acc"] = demo_speed()
+    ratios = {"demo_vs_simulate": results["demo_paper_acc"]["realtime_factor"]
+              / results["simulate_paper_acc"]["realtime_factor"]}
     if service_seconds > 0:
-        results["service_loop_realtime"] = service_latency(service_seconds)
+        on = results["service_telemetry_on"] = service_run(service_seconds, telemetry=True)
+        off = results["service_telemetry_off"] = service_run(service_seconds, telemetry=False)
+        ratios["service_p50_vs_smlc_step"] = on["p50_us"] / results["step_smlc"]["median_us"]
+        ratios["service_p50_telemetry_on_vs_off"] = on["p50_us"] / off["p50_us"]
+    results["ratios"] = ratios
     return results
