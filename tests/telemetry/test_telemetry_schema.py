@@ -150,3 +150,10 @@ def test_documented_table_is_current():
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     assert markdown_table() in readme, (
         "the sample table in the README is stale: paste markdown_table() output")
+
+
+def test_the_telemetry_reference_has_every_table_current():
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "telemetry.md").read_text()
+    for fields in (SAMPLE_FIELDS, EVENT_FIELDS, *EVENT_KIND_FIELDS.values()):
+        assert markdown_table(fields) in doc, (
+            f"a table in docs/telemetry.md is stale: paste markdown_table() of {fields[-1].name}'s")
