@@ -187,7 +187,8 @@ def register_consumer_commands(sub: Any) -> None:
     watch.add_argument("--interval", type=_positive, metavar="S",
                        help="refresh period (default 0.25 s on a terminal, 1 s otherwise)")
     watch.add_argument("--once", action="store_true",
-                       help="print once telemetry arrives, then exit (status 1 if none by --duration)")
+                       help="print once samples and their rate are known, then exit (status 1 if "
+                            "none by --duration)")
     watch.set_defaults(func=_guarded("watch", cmd_watch))
 
     rec = sub.add_parser("record", help="record the Zenoh telemetry to an MCAP file")

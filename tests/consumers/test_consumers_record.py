@@ -22,7 +22,7 @@ from consumer_helpers import (
 )
 from mcap.reader import make_reader
 
-from smlc_rover.consumers.feed import LiveFeed
+from smlc_rover.consumers.feed import Batch, LiveFeed
 from smlc_rover.consumers.record import METADATA_NAME, McapRecorder, record, summary_lines
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS, decode_event, decode_sample, encode
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config
@@ -138,3 +138,15 @@ def test_record_stops_after_duration_and_names_a_bad_config(tmp_path, zconf):
     with Cli("record", "--out", tmp_path / "x.mcap", "--zenoh-config", bad) as cli:
         status, _, stderr = cli.finish(timeout=30)
     assert status == 2 and "bad.json5" in stderr and "invalid" in stderr
+
+
+def test_losses_in_transit_are_counted_per_channel_and_kept_in_the_file(tmp_path):
+    recorder = McapRecorder(tmp_path / "lost.mcap", PREFIX)
+    samples = [stamped(full_sample(seq), seq) for seq in (*range(5), *range(85, 90))]
+    recorder.write(Batch(time.time_ns(), samples, [], frozenset({VEHICLE}),
+                         ((VEHICLE, "telemetry", 80),)))
+    recorder.close()
+    topic = f"{PREFIX}/{VEHICLE}/v1/telemetry"
+    assert summary_lines(recorder, 0)[0] == f"  {topic}: 10 written, 80 missed (seq gaps), 80 lost in transit"
+    counts = dict(read_mcap(recorder.path)[2])[METADATA_NAME]
+    assert (counts[f"{topic}:missed"], counts[f"{topic}:lost_in_transit"]) == ("80", "80")
