@@ -41,7 +41,7 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
 
     `limits` (max_speed, max_accel, max_position) bound the estimate as well as the samples:
     alternating junk within the sample limits can still drive an estimate beyond them. A
-    fresh lead must move within max_speed either way and be ahead (0 <= gap <= max_position).
+    fresh lead must move within max_speed either way, with min_gap <= gap <= max_position.
     """
     status = snapshot.status
     if status is None or snapshot.status_age > failsafe.heartbeat_timeout:
