@@ -1,4 +1,4 @@
-"""The payload schema: README table, encoding, and the decoders consumers rely on."""
+"""The payload schema: its documented tables, encoding, and the decoders consumers rely on."""
 
 from __future__ import annotations
 
@@ -144,12 +144,6 @@ def test_json_schema_requires_every_field_and_allows_null_where_documented():
     assert schema["properties"]["seq"]["type"] == "integer"
     assert schema["properties"]["state"]["enum"][0] == "WAITING"
     assert json_schema(EVENT_FIELDS, "event")["title"] == "event v1"
-
-
-def test_documented_table_is_current():
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    assert markdown_table() in readme, (
-        "the sample table in the README is stale: paste markdown_table() output")
 
 
 def test_the_telemetry_reference_has_every_table_current():
