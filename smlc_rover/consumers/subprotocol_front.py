@@ -14,14 +14,14 @@ back to it as `foxglove.websocket.v1`. Clients offering the SDK's pass unchanged
 from __future__ import annotations
 
 import socket
-import threading
+
+from smlc_rover.consumers.tcp_relay import TcpRelay
 
 CLASSIC = "foxglove.websocket.v1"
 CURRENT = "foxglove.sdk.v1"
 _HEADER = "sec-websocket-protocol"
 _END = b"\r\n\r\n"
 MAX_HANDSHAKE = 16 * 1024  # bytes of HTTP head accepted before the connection is dropped
-HANDSHAKE_TIMEOUT_S = 10.0  # a client silent this long in its handshake is dropped
 
 
 class HandshakeError(ValueError):
@@ -74,88 +74,22 @@ def read_head(sock: socket.socket) -> tuple[bytes, bytes]:
     return data[:end], data[end:]
 
 
-class SubprotocolFront:
-    """Listens on `host:port` and relays every connection to the server on 127.0.0.1:`upstream`."""
+class SubprotocolFront(TcpRelay):
+    """Relays Foxglove clients to the SDK's server on 127.0.0.1:`upstream`, translating the
+    handshake of classic ones."""
 
     def __init__(self, host: str, port: int, upstream: int) -> None:
-        """Bind now (port 0 picks a free one; see `port`), serve from a background thread."""
-        self._upstream = upstream
-        self._listener = socket.create_server((host, port))
-        self.port: int = self._listener.getsockname()[1]
+        """Bind now (port 0 picks a free one; see `port`)."""
         self.classic_clients = 0
-        self._lock = threading.Lock()
-        self._open: set[socket.socket] = set()
-        self._closed = False
-        threading.Thread(target=self._accept, name="foxglove-front", daemon=True).start()
+        super().__init__(host, port, upstream)
 
-    def _accept(self) -> None:
-        """Hand each connection to a thread of its own until the listener closes."""
-        while True:
-            try:
-                client, _ = self._listener.accept()
-            except OSError:
-                return
-            threading.Thread(target=self._serve, args=(client,), name="foxglove-front-conn",
-                             daemon=True).start()
-
-    def _track(self, sock: socket.socket) -> bool:
-        """Remember `sock` so close() can end it; False (and close it) if already closing."""
-        with self._lock:
-            if not self._closed:
-                self._open.add(sock)
-                return True
-        sock.close()
-        return False
-
-    def _serve(self, client: socket.socket) -> None:
-        """Translate the handshake if the client is classic, then relay both ways."""
-        if not self._track(client):
-            return
-        try:
-            client.settimeout(HANDSHAKE_TIMEOUT_S)
-            request, early = read_head(client)
-            request, classic = translate_request(request)
-            server = socket.create_connection(("127.0.0.1", self._upstream),
-                                              timeout=HANDSHAKE_TIMEOUT_S)
-            if not self._track(server):
-                raise HandshakeError("the bridge is closing")
-            server.sendall(request + early)
-            response, rest = read_head(server)
-            client.sendall((translate_response(response) if classic else response) + rest)
-        except (OSError, HandshakeError):
-            self._drop(client)
-            return
+    def _open(self, client: socket.socket) -> socket.socket:
+        """Pass the client's handshake on (translated if classic) and the server's answer back."""
+        request, early = read_head(client)
+        request, classic = translate_request(request)
+        server = self.connect_upstream()
+        server.sendall(request + early)
+        response, rest = read_head(server)
+        client.sendall((translate_response(response) if classic else response) + rest)
         self.classic_clients += classic
-        client.settimeout(None)
-        server.settimeout(None)
-        threading.Thread(target=self._pipe, args=(server, client), daemon=True).start()
-        self._pipe(client, server)
-
-    def _pipe(self, source: socket.socket, sink: socket.socket) -> None:
-        """Copy bytes from `source` to `sink` until either side closes, then drop both."""
-        try:
-            while data := source.recv(65536):
-                sink.sendall(data)
-        except OSError:
-            pass
-        self._drop(source)
-        self._drop(sink)
-
-    def _drop(self, sock: socket.socket) -> None:
-        """Shut `sock` down (waking its reader) and close it; forget it."""
-        with self._lock:
-            self._open.discard(sock)
-        try:
-            sock.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
-        sock.close()
-
-    def close(self) -> None:
-        """Stop listening and end every relayed connection."""
-        with self._lock:
-            self._closed = True
-            sockets = list(self._open)
-        self._listener.close()
-        for sock in sockets:
-            self._drop(sock)
+        return server

@@ -133,6 +133,7 @@ def plot_run(cols: Mapping[str, np.ndarray], path: str | Path, title: str) -> tu
                 ax.plot(t, cols[key], label=label, linewidth=1.2)
                 lines[label] = int(np.sum(np.isfinite(cols[key])))
         ax.set_title(panel.title, fontsize=10, loc="left")
+        ax.ticklabel_format(axis="y", useOffset=False)  # an offset label would sit on the title
         ax.grid(True, alpha=0.3)
         if len(lines) > 1:
             ax.legend(fontsize=8, loc="best")
