@@ -12,14 +12,15 @@ has no way to address one client, so the bridge keeps what a newcomer needs and
 sends it again: the status messages when a client first subscribes to anything,
 and the vehicle's events of its current run (up to `replay_events`) when a client
 subscribes to its events channel. Clients already subscribed receive those again
-too; an event's `seq` tells a repeat. The server binds 127.0.0.1 unless told
+too; an event's `seq` tells a repeat. Both are sent by `forward` (the consumer's thread, at its
+next poll), never from the SDK's callback thread. The server binds 127.0.0.1 unless told
 otherwise; a front (subprotocol_front.py) admits clients of the classic
 subprotocol as well as the SDK's.
 """
 
 from __future__ import annotations
 
-import threading
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,7 +87,7 @@ class FoxgloveBridge(ServerListener):
         self._channels: dict[str, Channel] = {}
         self._vehicles: dict[str, _Vehicle] = {}
         self._clients: set[int] = set()
-        self._lock = threading.Lock()  # the SDK calls on_subscribe from its own thread
+        self._subscribed: deque[tuple[int, str]] = deque()  # (client id, topic), from the SDK
         self._alive: frozenset[str] = frozenset()
         self._replay_events = replay_events
         self.forwarded = 0
@@ -111,21 +112,20 @@ class FoxgloveBridge(ServerListener):
         return f"ws://{self.host}:{self.port}"
 
     def forward(self, batch: Batch) -> None:
-        """Advertise newly seen vehicles, log every sample on its groups' channels and every event,
-        and announce liveliness changes and losses."""
-        with self._lock:
-            for vehicle in sorted(batch.alive - self._alive):
-                self._advertise(vehicle)
-            for sample in batch.samples:
-                for group, names in SIGNAL_GROUPS.items():
-                    message = {name: sample.get(name) for name in names}
-                    self._channel(sample["vehicle"], group).log(message,
-                                                                log_time=batch.received_ns)
-                self.forwarded += 1
-            for event in batch.events:
-                self._keep(event)
-                self._channel(event["vehicle"], EVENTS).log(event, log_time=batch.received_ns)
-            self._announce(batch)
+        """Welcome new subscribers, advertise newly seen vehicles, log every sample on its groups'
+        channels and every event, and announce liveliness changes and losses."""
+        self._welcome()
+        for vehicle in sorted(batch.alive - self._alive):
+            self._advertise(vehicle)
+        for sample in batch.samples:
+            for group, names in SIGNAL_GROUPS.items():
+                message = {name: sample.get(name) for name in names}
+                self._channel(sample["vehicle"], group).log(message, log_time=batch.received_ns)
+            self.forwarded += 1
+        for event in batch.events:
+            self._keep(event)
+            self._channel(event["vehicle"], EVENTS).log(event, log_time=batch.received_ns)
+        self._announce(batch)
 
     def _advertise(self, vehicle: str) -> None:
         """Every channel of `vehicle`, so clients can subscribe before its first payload."""
@@ -169,19 +169,24 @@ class FoxgloveBridge(ServerListener):
                          StatusLevel.Warning)
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        """A newcomer's first subscription brings it the statuses; one to a vehicle's events
-        channel brings it the events of the vehicle's current run."""
-        with self._lock:
-            if client.id not in self._clients:
-                self._clients.add(client.id)
+        """Note a subscription for `forward` to answer: the SDK calls this from its own thread,
+        which must not wait for, nor call back into, the SDK."""
+        self._subscribed.append((client.id, channel.topic))  # deque appends are atomic
+
+    def _welcome(self) -> None:
+        """A client's first subscription brings it the statuses; one to a vehicle's events channel
+        brings it the events of the vehicle's current run."""
+        while self._subscribed:
+            client_id, name = self._subscribed.popleft()
+            if client_id not in self._clients:
+                self._clients.add(client_id)
                 for vehicle in self._vehicles.values():
                     for status_id, (message, level) in vehicle.statuses.items():
                         self.server.publish_status(message, level, id=status_id)
-            vehicle_id, _, group = channel.topic.strip("/").partition("/")
+            vehicle_id, _, group = name.strip("/").partition("/")
             if group == EVENTS and vehicle_id in self._vehicles:
-                events = self._channels[channel.topic]
                 for event in self._vehicles[vehicle_id].events:
-                    events.log(event)
+                    self._channels[name].log(event)
 
     def close(self) -> None:
         """Stop the front and the server (clients are disconnected)."""
