@@ -102,6 +102,7 @@ class VehicleRates:
     global_position_int: float = 100.0
     vfr_hud: float = 10.0
     distance_sensor: float = 100.0
+    ekf_status_report: float = 0.0
     local_position_ned: float = 100.0
 
     def __post_init__(self) -> None:
@@ -234,6 +235,33 @@ class ArdupilotConfig:
                 "must be >= 0 s (0: wait for the throttle)")
 
 
+ProfileKind = Literal["ideal", "autopilot"]
+
+
+@dataclass(frozen=True)
+class ProfileConfig:
+    """How the MAVLink endpoint's vehicle reports its state (sitl.profile): "ideal" as the
+    world measures it, or "autopilot" as ArduPilot Rover SITL was measured to (defaults:
+    docs/ardupilot.md): lagged, speed-biased, noisy, with an unhealthy boot phase."""
+
+    kind: ProfileKind = "ideal"
+    estimate_lag: float = 0.06
+    speed_scale: float = 0.99
+    position_noise: float = 0.012
+    noise_tau: float = 1.0
+    speed_noise: float = 0.007
+    accel_noise: float = 0.05
+    boot_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(0.0 <= self.estimate_lag <= 1.0, "estimate_lag", "must be in 0..1 s")
+        require(0.5 <= self.speed_scale <= 1.5, "speed_scale", "must be in 0.5..1.5")
+        for key in ("position_noise", "speed_noise", "accel_noise", "boot_s"):
+            require(math.isfinite(getattr(self, key)) and getattr(self, key) >= 0, key,
+                    "must be finite and >= 0")
+        require(0.01 <= self.noise_tau <= 100.0, "noise_tau", "must be in 0.01..100 s")
+
+
 @dataclass(frozen=True)
 class TruthConfig:
     """The true state on Zenoh (sitl.truth): key `{prefix}/{vehicle_id}/v1/truth`, a record
@@ -268,6 +296,7 @@ class SitlConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)
     ardupilot: ArdupilotConfig = field(default_factory=ArdupilotConfig)
     truth: TruthConfig = field(default_factory=TruthConfig)
+    profile: ProfileConfig = field(default_factory=ProfileConfig)
 
     def __post_init__(self) -> None:
         require(self.lead.sysid != self.link.gcs_sysid, "lead.sysid",

@@ -40,9 +40,11 @@ from sitl.mavlink_out import (
 )
 from sitl.noise import SnrNoise
 from sitl.param_bindings import lead_params, vehicle_params
+from sitl.profile import AutopilotProfile
 from sitl.scenarios import LeadTrajectory, get_scenario, load_lead_csv
 from sitl.streams import StreamSet
 from sitl.system import EmulatedSystem
+from sitl.truth import TruthPublisher
 from sitl.world import World
 from smlc_rover.settings import ConfigError
 
@@ -115,6 +117,9 @@ class Endpoint:
         self.systems = [s for s in (self.lead, self.vehicle) if s is not None]
         """Emission order: the lead first, the vehicle (whose LOCAL_POSITION_NED ends it) last."""
         self.clock = make_clock(config.clock)
+        self.profile = AutopilotProfile(config.profile, config.seed + 2)
+        self.truth = (TruthPublisher(config.truth) if config.truth.enabled and not lead_only
+                      else None)  # lead only, the JSON backend publishes the truth
         key = load_signing_key(link.signing_key) if link.signing_key else None
         self.links: list[Link] = []
         try:
@@ -141,9 +146,11 @@ class Endpoint:
     def view(self) -> View:
         """The current period as the message builders see it."""
         ap = self.autopilot
+        ekf_flags, system_status = self.profile.health(self.t)
         return View(
-            self.world.sample, ap.armed, ap.mode, self.counters.bad_total(), self.epoch_us,
-            self.config.home, self.config.sensor,
+            self.profile.observe(self.world.sample), ap.armed, ap.mode,
+            self.counters.bad_total(), self.epoch_us, self.config.home, self.config.sensor,
+            ekf_flags, system_status,
         )
 
     # -- output ---------------------------------------------------------------------------
@@ -272,6 +279,7 @@ class Endpoint:
     def restart(self, world: World) -> None:
         """Continue with a new world from its t: fresh link faults, every stream due at once."""
         self.world = world
+        self.profile.reset()
         self.link_faults = LinkFaults(self.config.faults, self.config.seed + 1)
         for system in self.systems:
             system.streams.rewind(world.t)
@@ -281,6 +289,8 @@ class Endpoint:
         """Advance the world one period with the autopilot's output."""
         throttle, braking = self.autopilot.output(self.t)
         self.world.step(throttle, braking)
+        if self.truth is not None:
+            self.truth.publish(self.t, self.world.sample)
         self._drain_events()
 
     def _finished(self) -> bool:
@@ -323,9 +333,11 @@ class Endpoint:
         self._stop.set()
 
     def close(self) -> None:
-        """Close every link."""
+        """Close every link and the truth publisher."""
         for link in self.links:
             link.close()
+        if self.truth is not None:
+            self.truth.close()
 
     def __enter__(self) -> Endpoint:
         return self

@@ -46,6 +46,10 @@ class View:
     epoch_us: int
     home: HomeConfig
     sensor: SensorConfig
+    ekf_flags: int = 0x33F
+    """EKF_STATUS_REPORT flags (sitl.profile: healthy unless an autopilot profile boots)."""
+    system_status: int | None = None
+    """The heartbeat's MAV_STATE if the profile overrides it (None: from the arming state)."""
 
 
 def _ms(view: View) -> int:
@@ -92,6 +96,8 @@ def heartbeat(view: View) -> Message:
     if view.armed:
         base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     status = mavlink.MAV_STATE_ACTIVE if view.armed else mavlink.MAV_STATE_STANDBY
+    if view.system_status is not None:
+        status = view.system_status
     return mavlink.MAVLink_heartbeat_message(
         mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, view.mode,
         status, 3,
@@ -192,6 +198,13 @@ def distance_sensor(view: View) -> Message:
     )
 
 
+def ekf_status_report(view: View) -> Message:
+    """EKF_STATUS_REPORT: the profile's flags; variances small when healthy, as ArduPilot's."""
+    variance = 0.02 if view.ekf_flags & mavlink.EKF_POS_HORIZ_ABS else 1.0
+    return mavlink.MAVLink_ekf_status_report_message(
+        view.ekf_flags, variance, variance, variance, variance, 0.0, 0.0)
+
+
 def local_position_ned(view: View) -> Message:
     """The vehicle's LOCAL_POSITION_NED (measured); the last message of each lockstep batch."""
     x, v, _ = view.sample.ego_measured
@@ -244,6 +257,7 @@ VEHICLE_STREAMS: dict[str, Builder] = {
     "GLOBAL_POSITION_INT": global_position_int,
     "VFR_HUD": vfr_hud,
     "DISTANCE_SENSOR": distance_sensor,
+    "EKF_STATUS_REPORT": ekf_status_report,
     "LOCAL_POSITION_NED": local_position_ned,
 }
 LEAD_STREAMS: dict[str, Builder] = {

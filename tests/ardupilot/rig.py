@@ -136,9 +136,11 @@ def _subscribe(session: zenoh.Session, rec: Recorder) -> list[Any]:
             session.declare_subscriber(truth_key("smlc", VEHICLE_ID), truth)]
 
 
-def _watch_health(port: int, rec: Recorder, stop: threading.Event) -> None:
-    """A ground station on ArduPilot's SERIAL0: EKF_STATUS_REPORT flags and heartbeat state."""
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250)
+def _watch_health(port: int, rec: Recorder, stop: threading.Event, arm: bool = False) -> None:
+    """A ground station on the vehicle's GCS port: EKF_STATUS_REPORT flags and heartbeat
+    state; with `arm`, it also arms the vehicle as a pilot would (our SITL boots disarmed)."""
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                      source_component=190)  # a pilot: the GCS id
     status, flags = -1, 0
     requested = False
     try:
@@ -151,6 +153,9 @@ def _watch_health(port: int, rec: Recorder, stop: threading.Event) -> None:
                 if msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID:
                     continue
                 status = msg.system_status
+                if arm and not msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+                    conn.mav.command_long_send(
+                        1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
                 if not requested:
                     for message, interval_us in ((EKF_STATUS_REPORT, 1e5), (LOCAL_POSITION, 2e4)):
                         conn.mav.command_long_send(
@@ -211,6 +216,32 @@ def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
     watcher = threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop), daemon=True)
     watcher.start()
     rig.stop_watch = stop  # type: ignore[attr-defined]
+
+
+def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = ()) -> None:
+    """Our own SITL as the vehicle instead of ArduPilot (real time, as ArduPilot runs),
+    the service with the ArduPilot config, the same recorder: for the autopilot profile."""
+    gcs_port, svc_port = free_port(), free_port()
+    listen = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    service_zenoh = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    zconf = rig.workdir / "zenoh-service.json5"
+    zconf.write_text(json.dumps(peer_config_dict(listen=(service_zenoh,), connect=(listen,))))
+    session = zenoh.open(peer_config(listen=(listen,)))
+    rig.session, rig.subscribers = session, _subscribe(session, rig.rec)  # type: ignore[attr-defined]
+    stop = threading.Event()
+    watcher = threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop, True),
+                               daemon=True)
+    watcher.start()
+    rig.stop_watch = stop  # type: ignore[attr-defined]
+    _spawn(rig, "service", [
+        str(BIN / "smlc-rover"), "run", "--config", "config/rover-ardupilot.toml",
+        "--set", f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
+        "--set", f'telemetry.zenoh_config="{zconf}"'])
+    _spawn(rig, "sitl", [
+        str(BIN / "smlc-sitl"), "--scenario", rig.scenario, "--duration", str(duration),
+        "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--mavlink", f"udpout:127.0.0.1:{svc_port}",
+        "--set", "truth.enabled=true", "--set", f"truth.vehicle_id={VEHICLE_ID}",
+        "--set", f'truth.connect=["{listen}"]', *sitl_args])
 
 
 def stop_rig(rig: Rig) -> None:

@@ -1,0 +1,90 @@
+"""What an ArduPilot-like autopilot reports of the true state: the MAVLink endpoint's profile.
+
+The ideal profile reports the world's measurement as it is (the paper's reproduction).
+The `autopilot` profile reports what ArduPilot Rover SITL was measured to report against
+the truth channel (docs/ardupilot.md): its position and speed estimate trail the truth by
+`estimate_lag` s, its speed reads `speed_scale` times the truth, its position wanders with
+GPS-like Gauss-Markov noise (`position_noise` m, correlation `noise_tau` s), its speed and
+IMU acceleration carry white noise, and for `boot_s` s after the start its EKF reports no
+position solution and its heartbeat says MAV_STATE_CRITICAL. Seeded: a run repeats.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from bisect import bisect_left
+from collections import deque
+from dataclasses import replace
+
+from sitl.config import ProfileConfig
+from sitl.world import Sample
+
+EKF_HEALTHY = 0x33F
+"""EKF_STATUS_REPORT flags ArduPilot reported once EKF3 used GPS (attitude, velocities,
+positions, predicted positions)."""
+EKF_BOOTING = 0xA7
+"""Its flags before (attitude, horizontal and vertical velocity, vertical position, const pos)."""
+MAV_STATE_CRITICAL = 5
+
+
+class AutopilotProfile:
+    """Turns each period's sample into what the profile's autopilot would report."""
+
+    def __init__(self, config: ProfileConfig, seed: int) -> None:
+        self.config = config
+        self._seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history (the world restarted)."""
+        self._rng = random.Random(self._seed)
+        self._history: deque[tuple[float, tuple[float, float, float]]] = deque()
+        self._wander = 0.0
+        self._cached: tuple[float, Sample] | None = None
+
+    @property
+    def ideal(self) -> bool:
+        """True when the sample is reported as it is."""
+        return self.config.kind == "ideal"
+
+    def observe(self, sample: Sample) -> Sample:
+        """The sample with the ego measurement as the profile's autopilot reports it."""
+        if self.ideal:
+            return sample
+        if self._cached is not None and self._cached[0] == sample.t:
+            return self._cached[1]
+        cfg, rng = self.config, self._rng
+        self._history.append((sample.t, sample.ego))
+        while len(self._history) > 2 and self._history[1][0] <= sample.t - cfg.estimate_lag:
+            self._history.popleft()
+        x, v, _ = self._lagged(sample.t - cfg.estimate_lag)
+        dt = self._history[-1][0] - self._history[-2][0] if len(self._history) > 1 else 0.0
+        keep = math.exp(-dt / cfg.noise_tau)
+        self._wander = keep * self._wander + math.sqrt(1 - keep * keep) * rng.gauss(
+            0.0, cfg.position_noise)
+        measured = (x + self._wander, cfg.speed_scale * v + rng.gauss(0.0, cfg.speed_noise),
+                    sample.ego[2] + rng.gauss(0.0, cfg.accel_noise))
+        measured = tuple(m if math.isfinite(o) else o  # a NaN fault stays a NaN
+                         for m, o in zip(measured, sample.ego_measured, strict=True))
+        reported = replace(sample, ego_measured=measured)
+        self._cached = (sample.t, reported)
+        return reported
+
+    def _lagged(self, t: float) -> tuple[float, float, float]:
+        """The true ego state at time t, interpolated in the history (its oldest before it)."""
+        times = [h[0] for h in self._history]
+        i = bisect_left(times, t)
+        if i == 0:
+            return self._history[0][1]
+        if i >= len(times):
+            return self._history[-1][1]
+        (t0, s0), (t1, s1) = self._history[i - 1], self._history[i]
+        w = (t - t0) / (t1 - t0)
+        return tuple(a + w * (b - a) for a, b in zip(s0, s1, strict=True))  # type: ignore[return-value]
+
+    def health(self, t: float) -> tuple[int, int | None]:
+        """(EKF_STATUS_REPORT flags, heartbeat system_status override or None) at time t."""
+        if not self.ideal and t < self.config.boot_s:
+            return EKF_BOOTING, MAV_STATE_CRITICAL
+        return EKF_HEALTHY, None

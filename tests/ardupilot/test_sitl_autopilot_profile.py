@@ -1,0 +1,44 @@
+"""Our SITL with its autopilot profile against the same service config as ArduPilot.
+
+It runs without the firmware: CI without ARDUROVER still drives the service on estimates
+that trail, read low and wander as ArduPilot's do (sitl.profile, docs/ardupilot.md).
+"""
+
+from __future__ import annotations
+
+import pytest
+from rig import Rig, start_sitl_rig, stop_rig
+from truth_metrics import RunFigures, figures
+
+DURATION = 45.0
+SINCE = 20.0
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> RunFigures:
+    """paper-acc in real time with the autopilot profile; the ArduPilot service config."""
+    rig = Rig("paper-acc", workdir=tmp_path_factory.mktemp("profile"))
+    start_sitl_rig(rig, DURATION, ('--set', 'profile.kind="autopilot"'))
+    try:
+        assert rig.wait(lambda: rig.truth_time() >= DURATION - 0.05, timeout=120), (
+            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
+    finally:
+        stop_rig(rig)
+    figs = figures(rig.rec, headway=0.0, standstill=0.0, since=SINCE)
+    print(f"paper-acc, our SITL with the autopilot profile: {figs.line()}")
+    return figs
+
+
+ARDUROVER_PAPER_ACC = {"true_rms": (0.014, 0.077), "uc_share": (0.55, 0.63),
+                       "mean_abs_dthrottle": (0.0079, 0.0093)}
+"""What the same service config gave under ardurover (two runs, docs/ardupilot.md)."""
+
+
+def test_the_profile_gives_what_ardurover_gave_within_a_factor_of_two(run) -> None:
+    assert run.active_samples > 2000
+    for key, (low, high) in ARDUROVER_PAPER_ACC.items():
+        assert low / 2 <= getattr(run, key) <= 2 * high, f"{key}: {run.line()}"
+
+
+def test_the_service_believes_nearly_what_the_truth_shows(run) -> None:
+    assert run.belief_vs_truth_rms <= 0.03, run.line()  # measured 0.013 (ardurover 0.006)
