@@ -31,7 +31,8 @@ def test_samples_carry_every_field_and_increasing_seq(telemetry, subscriber):
         assert got["schema"] == SCHEMA_VERSION and got["vehicle"] == VEHICLE
         assert {k: got[k] for k in want} == want
     assert not subscriber.rejected
-    assert telemetry.stats()["published"] == N_SAMPLES
+    # The worker counts a put once it returns, which may be after the sample arrived.
+    assert subscriber.wait_until(lambda: telemetry.stats()["published"] == N_SAMPLES, timeout=5.0)
 
 
 def test_non_finite_values_arrive_as_null(telemetry, subscriber):
