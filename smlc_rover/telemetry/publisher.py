@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import zenoh
+import zenoh.ext as zext
 
 from smlc_rover.telemetry.advanced import declare_publisher
 from smlc_rover.telemetry.history import PublisherHistory
@@ -49,7 +50,8 @@ class Telemetry:
                  params: Provider | None = None, queue_size: int = 256,
                  poll_interval: float = 0.005, close_timeout: float = 1.0,
                  history: PublisherHistory | None = None) -> None:
-        """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet."""
+        """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet. `history`
+        says what the caches keep for late joiners (default PublisherHistory())."""
         if queue_size < 1:
             raise ValueError(f"telemetry queue_size must be >= 1, got {queue_size}")
         self.keys = vehicle_keys(prefix, vehicle)
@@ -70,7 +72,7 @@ class Telemetry:
         self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
         self._warned: set[str] = set()
         self._session: zenoh.Session | None = None
-        self._publishers: dict[str, Any] = {}  # zenoh.ext.AdvancedPublisher by stream
+        self._publishers: dict[str, zext.AdvancedPublisher] = {}
         self._probes: dict[str, zenoh.Publisher] = {}
         self._declared: list[Any] = []
         self._worker: threading.Thread | None = None

@@ -62,7 +62,7 @@ class TelemetrySubscriber:
         self._events: deque[dict[str, Any]] = deque(maxlen=max_items)
         self._alive: set[str] = set()
         self._sources: dict[str, tuple[str, str]] = {}  # publisher id -> (vehicle, stream)
-        self._new_misses: list[tuple[str, str, int]] = []
+        self._new_misses: deque[tuple[str, str, int]] = deque(maxlen=1000)  # until taken
         self.misses: dict[tuple[str, str], int] = {}
         self._session = zenoh.open(load_config(zenoh_config, consumer_config()))
         self._subscribers: list[Any] = []
@@ -119,7 +119,8 @@ class TelemetrySubscriber:
     def take_misses(self) -> list[tuple[str, str, int]]:
         """The (vehicle, stream, count) losses reported since the last take, removing them."""
         with self._cond:
-            taken, self._new_misses = self._new_misses, []
+            taken = list(self._new_misses)
+            self._new_misses.clear()
             return taken
 
     def missed(self, vehicle: str, stream: str = SAMPLES) -> int:
