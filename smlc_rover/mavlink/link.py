@@ -3,7 +3,9 @@
 Nothing here blocks except `wait_heartbeat`: `poll` drains what has arrived, rate
 requests are resent from `poll` until acknowledged, sends never wait. Hostile input
 (random bytes, truncated frames, bad CRC, unknown ids, bad or missing signatures,
-MAVLink 1 frames, other system ids) is dropped and counted, never raised.
+MAVLink 1 frames, other system ids) is dropped and counted, never raised. On UDP the link
+talks to one autopilot address (smlc_rover.mavlink.pinning): senders from anywhere else
+are dropped unread and counted as strangers, and nothing is ever sent to them.
 
 Checked in ArduPilot's sources: MANUAL_CONTROL and RC_CHANNELS_OVERRIDE are accepted only
 from the GCS system id (SYSID_MYGCS, default 255; MAV_GCS_SYSID with an optional range
@@ -258,7 +260,8 @@ class VehicleLink:
 
     def wait_heartbeat(self, timeout: float) -> VehicleStatus | None:
         """Block up to `timeout` s for the vehicle autopilot's heartbeat, sending ours at 1 Hz
-        meanwhile (so that a udpin peer learns our address); other samples are dropped."""
+        meanwhile (on udpout at once; on udpin once the autopilot has proven itself, as no
+        one else is ever answered); other samples are dropped."""
         deadline = self._clock() + timeout
         next_heartbeat = self._clock()
         while True:

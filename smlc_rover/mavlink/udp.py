@@ -27,9 +27,11 @@ class PinnedUdp(mavutil.mavudp):
         """Bind host:port exclusively (listen), or send to host:port from the port the OS picks."""
         self.port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
+            fixed = None if listen else (socket.gethostbyname(host), port)
             if listen:
                 self.port.bind((host, port))
-            fixed = None if listen else (socket.gethostbyname(host), port)
+            else:  # a loopback peer is answered from loopback only
+                self.port.bind(("127.0.0.1" if fixed[0].startswith("127.") else "0.0.0.0", 0))
         except OSError:
             self.port.close()
             raise

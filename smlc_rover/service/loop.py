@@ -162,7 +162,8 @@ class ControlService:
                                               cfg.mavlink.endpoint)
             self._link = VehicleLink.open(cfg.mavlink, clock=self.clock)
             bound = self._link.local_address
-            if self._instance is not None and bound:  # port 0: the one the OS chose
+            listening = cfg.mavlink.parsed_endpoint.kind in ("udpin", "tcpin")
+            if self._instance is not None and bound and listening:  # port 0: the OS's pick
                 self._instance.record(f"{cfg.mavlink.parsed_endpoint.kind}:{bound[0]}:{bound[1]}")
         except (InstanceError, LinkError) as exc:
             holder = None
