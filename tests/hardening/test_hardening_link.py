@@ -132,3 +132,48 @@ def test_a_missing_state_directory_warns_and_leaves_the_exclusive_bind(tmp_path,
         assert lock_directory(str(tmp_path / "missing"), None) is None
     assert "does not exist: no lock file" in caplog.text
     assert lock_directory(None, None) is None
+
+
+def test_a_configured_autopilot_address_is_the_only_one_ever_answered():
+    vehicle_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle_socket.bind(("127.0.0.1", 0))
+    address = f"127.0.0.1:{vehicle_socket.getsockname()[1]}"
+    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
+                                            autopilot_address=address))
+    port = link.local_address[1]
+    stranger = Peer(port, 1)
+    mav = stranger.mav
+    try:
+        assert link.peer == vehicle_socket.getsockname()  # known before it says anything
+        stranger.send(mav.heartbeat_encode(10, 3, 0, 0, 4))  # first, and valid: still no one
+        vehicle_socket.sendto(bytes(mav.heartbeat_encode(10, 3, 0, 0, 4).pack(mav)),
+                              ("127.0.0.1", port))
+        assert wait_for(lambda: link.poll() != [] or link.counters.received, 2.0)
+        link.send_throttle(0.3)
+        vehicle_socket.settimeout(2.0)
+        assert vehicle_socket.recv(1024)  # the throttle went to the configured address
+        assert stranger.collect("MANUAL_CONTROL", timeout=0.3) == []
+    finally:
+        for end in (link, stranger, vehicle_socket):
+            end.close()
+
+
+def test_a_silent_autopilot_is_released_and_a_restarted_one_found_again():
+    now = [0.0]
+    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
+                                            peer_release_timeout=5.0), clock=lambda: now[0])
+    port = link.local_address[1]
+    first, restarted = Peer(port, 1), Peer(port, 1)
+    try:
+        first.send(first.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        assert wait_for(lambda: bool(link.poll()), 2.0)
+        assert link.peer[1] == first.conn.port.getsockname()[1]
+        now[0] = 6.0  # silent for longer than peer_release_timeout
+        link.poll()
+        assert link.peer is None and link.counters.peers_released == 1
+        restarted.send(restarted.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        assert wait_for(lambda: bool(link.poll()), 2.0)
+        assert link.peer[1] == restarted.conn.port.getsockname()[1]
+    finally:
+        for end in (link, first, restarted):
+            end.close()
