@@ -32,6 +32,14 @@ def _positive(text: str) -> float:
     return value
 
 
+def _non_negative(text: str) -> float:
+    """An argparse type: a finite number of seconds >= 0."""
+    value = float(text)
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be >= 0 and finite, got {text}")
+    return value
+
+
 def _count(text: str) -> int:
     """An argparse type: a whole number >= 0."""
     value = int(text)
@@ -155,7 +163,8 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
         feed = _open_feed(args, "foxglove")
         try:
             bridge = FoxgloveBridge(args.host, args.port, classic=not args.no_classic,
-                                    replay_events=args.replay_events, backlog=args.backlog)
+                                    replay_events=args.replay_events, backlog=args.backlog,
+                                    grace_s=args.grace)
         except Exception as exc:  # the SDK raises its own error types for bind failures
             feed.close()
             raise CommandError(f"cannot serve on {args.host}:{args.port}: {exc}") from exc
@@ -219,4 +228,7 @@ def register_consumer_commands(sub: Any) -> None:
     fox.add_argument("--backlog", type=_count, default=fox_defaults.BACKLOG, metavar="N",
                      help=f"messages buffered per client before the oldest is dropped "
                           f"(default {fox_defaults.BACKLOG})")
+    fox.add_argument("--grace", type=_non_negative, default=fox_defaults.GRACE_S, metavar="S",
+                     help="hold a newly seen vehicle's payloads S seconds, so connected clients "
+                          f"subscribe before they flow (default {fox_defaults.GRACE_S})")
     fox.set_defaults(func=_guarded("foxglove", cmd_foxglove))

@@ -4,7 +4,9 @@ Each vehicle's samples are split into signal groups, one JSON channel each
 (`/{vehicle}/spacing`, `/control`, `/learning`, `/state`), plus its events on
 `/{vehicle}/events`. A vehicle's channels are advertised as soon as its
 liveliness token is seen (or its first payload arrives, for a publisher without
-one), so a client connected early subscribes before the first sample. Vehicles
+one), and its payloads are held for a grace period then, so a client connected
+early has subscribed before they flow (the feed may bring the run's cache in one
+burst right away). Vehicles
 coming and going, and samples lost in transit, are server status messages.
 
 The SDK sends a message only to the clients subscribed when it is logged, and
@@ -30,7 +32,7 @@ from foxglove.websocket import ChannelView, Client, ServerListener
 
 from smlc_rover import __version__
 from smlc_rover.consumers.feed import Batch
-from smlc_rover.consumers.foxglove_defaults import BACKLOG, REPLAY_EVENTS
+from smlc_rover.consumers.foxglove_defaults import BACKLOG, GRACE_S, REPLAY_EVENTS
 from smlc_rover.consumers.schemas import (
     EVENT_SCHEMA_NAME,
     MESSAGE_ENCODING,
@@ -42,6 +44,7 @@ from smlc_rover.consumers.subprotocol_front import SubprotocolFront
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS, SCHEMA_VERSION, json_schema
 
 EVENTS = "events"
+_SAMPLE = "sample"
 
 # Every sample field but the header's schema and vehicle, each in exactly one group (plus time).
 SIGNAL_GROUPS: dict[str, tuple[str, ...]] = {
@@ -67,19 +70,25 @@ def topic(vehicle: str, group: str) -> str:
 
 @dataclass
 class _Vehicle:
-    """What the bridge keeps of one vehicle: its current run's events, its latest statuses."""
+    """What the bridge keeps of one vehicle: its current run's events, its latest statuses, and
+    its payloads held until `release_ns` (Unix ns), while clients subscribe to its new channels."""
 
+    release_ns: int
     events: list[dict[str, Any]] = field(default_factory=list)
     statuses: dict[str, tuple[str, StatusLevel]] = field(default_factory=dict)
+    held: list[tuple[str, dict[str, Any], int]] = field(default_factory=list)
 
 
 class FoxgloveBridge(ServerListener):
     """A Foxglove WebSocket server fed with telemetry batches, in a context of its own."""
 
     def __init__(self, host: str, port: int, *, classic: bool = True,
-                 replay_events: int = REPLAY_EVENTS, backlog: int = BACKLOG) -> None:
+                 replay_events: int = REPLAY_EVENTS, backlog: int = BACKLOG,
+                 grace_s: float = GRACE_S) -> None:
         """Start the server (port 0 picks a free one; see `port`); with `classic`, behind a front
-        that also admits `foxglove.websocket.v1` clients."""
+        that also admits `foxglove.websocket.v1` clients. A vehicle's payloads are held for
+        `grace_s` after its channels are first advertised, so that connected clients subscribe
+        before they flow (a consumer joining gets the run's cache at once)."""
         self._context = Context()
         self._schemas = {group: group_schema(group) for group in SIGNAL_GROUPS}
         self._schemas[EVENTS] = Schema(name=EVENT_SCHEMA_NAME, encoding=SCHEMA_ENCODING,
@@ -90,6 +99,7 @@ class FoxgloveBridge(ServerListener):
         self._subscribed: deque[tuple[int, str]] = deque()  # (client id, topic), from the SDK
         self._alive: frozenset[str] = frozenset()
         self._replay_events = replay_events
+        self._grace_ns = round(grace_s * 1e9)
         self.forwarded = 0
         self.host = host
         self.server = foxglove.start_server(
@@ -114,37 +124,47 @@ class FoxgloveBridge(ServerListener):
     def forward(self, batch: Batch) -> None:
         """Welcome new subscribers, advertise newly seen vehicles, log every sample on its groups'
         channels and every event, and announce liveliness changes and losses."""
+        now = batch.received_ns
         self._welcome()
         for vehicle in sorted(batch.alive - self._alive):
-            self._advertise(vehicle)
-        for sample in batch.samples:
-            for group, names in SIGNAL_GROUPS.items():
-                message = {name: sample.get(name) for name in names}
-                self._channel(sample["vehicle"], group).log(message, log_time=batch.received_ns)
-            self.forwarded += 1
-        for event in batch.events:
-            self._keep(event)
-            self._channel(event["vehicle"], EVENTS).log(event, log_time=batch.received_ns)
+            self._vehicle(vehicle, now)
+        for kind, items in ((_SAMPLE, batch.samples), (EVENTS, batch.events)):
+            for item in items:
+                self._vehicle(item["vehicle"], now).held.append((kind, item, now))
+        for vehicle in self._vehicles.values():
+            if vehicle.release_ns <= now:
+                for kind, item, log_time in vehicle.held:
+                    self._log(kind, item, log_time)
+                vehicle.held.clear()
         self._announce(batch)
 
-    def _advertise(self, vehicle: str) -> None:
-        """Every channel of `vehicle`, so clients can subscribe before its first payload."""
-        for group in (*SIGNAL_GROUPS, EVENTS):
-            self._channel(vehicle, group)
+    def _vehicle(self, vehicle: str, now_ns: int) -> _Vehicle:
+        """What is kept of `vehicle`; the first time, its channels are advertised (all of them,
+        so clients can subscribe before its first payload) and its payloads start held."""
+        if vehicle not in self._vehicles:
+            self._vehicles[vehicle] = _Vehicle(release_ns=now_ns + self._grace_ns)
+            for group in (*SIGNAL_GROUPS, EVENTS):
+                name = topic(vehicle, group)
+                self._channels[name] = Channel(name, schema=self._schemas[group],
+                                               message_encoding=MESSAGE_ENCODING,
+                                               context=self._context, metadata={"vehicle": vehicle})
+        return self._vehicles[vehicle]
 
-    def _channel(self, vehicle: str, group: str) -> Channel:
-        """The channel of `vehicle`'s `group`, advertised the first time it is needed."""
-        name = topic(vehicle, group)
-        if name not in self._channels:
-            self._vehicles.setdefault(vehicle, _Vehicle())
-            self._channels[name] = Channel(name, schema=self._schemas[group],
-                                           message_encoding=MESSAGE_ENCODING,
-                                           context=self._context, metadata={"vehicle": vehicle})
-        return self._channels[name]
+    def _log(self, kind: str, item: dict[str, Any], log_time: int) -> None:
+        """A sample on its groups' channels, or an event on its channel (and kept for replay)."""
+        vehicle = item["vehicle"]
+        if kind == EVENTS:
+            self._keep(item)
+            self._channels[topic(vehicle, EVENTS)].log(item, log_time=log_time)
+            return
+        for group, names in SIGNAL_GROUPS.items():
+            message = {name: item.get(name) for name in names}
+            self._channels[topic(vehicle, group)].log(message, log_time=log_time)
+        self.forwarded += 1
 
     def _keep(self, event: dict[str, Any]) -> None:
         """Add `event` to its vehicle's current run (a seq going back starts a new run)."""
-        run = self._vehicles.setdefault(event["vehicle"], _Vehicle()).events
+        run = self._vehicles[event["vehicle"]].events
         if run and event["seq"] <= run[-1]["seq"]:
             run.clear()
         run.append(event)
@@ -153,7 +173,7 @@ class FoxgloveBridge(ServerListener):
     def _status(self, vehicle: str, key: str, message: str, level: StatusLevel) -> None:
         """Publish a status message about `vehicle` and keep it for clients yet to come."""
         status_id = f"{vehicle}/{key}"
-        self._vehicles.setdefault(vehicle, _Vehicle()).statuses[status_id] = (message, level)
+        self._vehicles[vehicle].statuses[status_id] = (message, level)
         self.server.publish_status(message, level, id=status_id)
 
     def _announce(self, batch: Batch) -> None:
@@ -164,6 +184,8 @@ class FoxgloveBridge(ServerListener):
             self._status(vehicle, "alive", f"{vehicle} offline", StatusLevel.Warning)
         self._alive = batch.alive
         for vehicle, stream, count in batch.misses:
+            if vehicle not in self._vehicles:  # a loss zenoh-ext could not attribute
+                continue
             what = "samples" if stream == "telemetry" else "events"
             self._status(vehicle, f"lost/{stream}", f"{vehicle}: {count} {what} lost in transit",
                          StatusLevel.Warning)

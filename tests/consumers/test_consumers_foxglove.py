@@ -42,7 +42,7 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
             frames = until(ws, lambda got: len({data[1] for data in messages(got)}) == len(topics) - 1)
             telemetry.publish_event({"kind": "log", "level": "warning", "message": "fox 2"})
             frames += until(ws, lambda got: any(subscriptions[m[1]].endswith(EVENTS)
-                                                for m in messages(got)))
+                                                and b"fox 2" in m[3] for m in messages(got)))
             publisher.stop()
             telemetry.close()
             offline = until(ws, lambda got: any(f.get("op") == "status" for f in got

@@ -20,6 +20,8 @@ from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS, Foxglove
 from smlc_rover.consumers.subprotocol_front import translate_request, translate_response
 from smlc_rover.telemetry.zconfig import consumer_config
 
+GRACE_S = 2.0  # the bridge holds a new vehicle's payloads this long: the test subscribes within it
+
 STATE, EVENTS_TOPIC = topic(VEHICLE, "state"), topic(VEHICLE, EVENTS)
 ALL_TOPICS = {topic(VEHICLE, group) for group in (*SIGNAL_GROUPS, EVENTS)}
 ONLINE = f"{VEHICLE} online"
@@ -29,7 +31,7 @@ ONLINE = f"{VEHICLE} online"
 def bridge(endpoint: str) -> Iterator[FoxgloveBridge]:
     """The bridge on a free port, fed from Zenoh by a pump thread until the test ends."""
     feed = LiveFeed(consumer_config([endpoint]), "*", PREFIX)
-    bridge = FoxgloveBridge("127.0.0.1", 0)
+    bridge = FoxgloveBridge("127.0.0.1", 0, grace_s=GRACE_S)
     stop = threading.Event()
     worker = threading.Thread(target=pump, args=(feed, bridge.forward, stop), daemon=True)
     worker.start()
@@ -54,11 +56,12 @@ def test_both_subprotocols_before_and_after_the_vehicle_get_status_events_and_ev
             assert client.ws.subprotocol == proto
             client.wait(lambda c: c.frames and c.frames[0]["op"] == "serverInfo")
         tel = start_run(endpoint)  # the vehicle appears, its start-up events go out
-        for client in early.values():  # advertised on liveliness, before any sample
+        drive(tel, 0, 50)  # and its samples, at once: the bridge holds them for GRACE_S
+        for client in early.values():  # advertised on liveliness
             client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
             client.subscribe(STATE, EVENTS_TOPIC)
+        for client in early.values():
             client.wait(ready)
-        drive(tel, 0, 50)
         assert wait_for(lambda: bridge.forwarded == 50, timeout=10)
         late = {f"late {proto}": FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
         clients.update(late)
