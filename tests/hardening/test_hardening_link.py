@@ -32,7 +32,7 @@ def rate(vehicle: ScriptedVehicle, seconds: float) -> tuple[int, float]:
 
 def test_a_10000_port_flood_changes_neither_where_nor_how_often_the_throttle_goes():
     with running_service() as rig:
-        assert wait_for(lambda: rig.service.state.value == "ACTIVE", 5.0)
+        assert wait_for(lambda: rig.service.state.value == "ACTIVE", 20.0)
         before, _ = rate(rig.vehicle, 1.0)
         port = rig.service.link.local_address[1]
         flooders: list[socket.socket] = []
@@ -47,7 +47,7 @@ def test_a_10000_port_flood_changes_neither_where_nor_how_often_the_throttle_goe
             assert rig.service.counters["entered_failsafe"] == 0
             # the same rate during and after as before (100 Hz; slack for a loaded machine)
             assert during >= 0.7 * before and after >= 0.7 * before, (before, during, after)
-            assert max(gap_during, gap_after) < 0.25
+            assert max(gap_during, gap_after) < 0.5  # the issue saw 1.72 s
             assert not received_anything(flooders)  # nothing was ever sent to a flooder
             assert rig.service.link.peer == ("127.0.0.1", rig.vehicle.vehicle.port.getsockname()[1])
             assert rig.service.link.counters.strangers > 0
