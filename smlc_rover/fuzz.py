@@ -67,12 +67,12 @@ def _drain(sock: socket.socket, parser: mavlink.MAVLink, timeout: float) -> list
             break
         try:
             out.extend(parser.parse_buffer(data) or [])
-        except Exception:  # noqa: BLE001  (a reply we cannot parse is not the target's fault)
+        except Exception:  # a reply we cannot parse is not the target's fault
             parser.buf, parser.buf_index = bytearray(), 0
     return out
 
 
-def _throttle_ok(z: int, allow_reverse: bool) -> bool:
+def throttle_ok(z: int, allow_reverse: bool) -> bool:
     """A MANUAL_CONTROL throttle within the configured limits (or the release value)."""
     return z == INT16_MAX or (-1000 <= z <= 1000 and (allow_reverse or z >= 0))
 
@@ -118,7 +118,7 @@ def fuzz_service(frames: int, seed: int) -> PartResult:
             for msg in _drain(sock, replies, PERIOD):
                 if msg.get_type() == "MANUAL_CONTROL":
                     result.throttle_commands += 1
-                    if not _throttle_ok(msg.z, config.cruise.allow_reverse):
+                    if not throttle_ok(msg.z, config.cruise.allow_reverse):
                         result.out_of_limits += 1
                         result.notes.append(f"throttle z={msg.z} outside the limits")
             k += 1
@@ -151,7 +151,7 @@ def fuzz_sitl(frames: int, seed: int) -> PartResult:
     def run() -> None:
         try:
             endpoint.run()
-        except BaseException as exc:  # noqa: BLE001  (a crash is what the fuzzer counts)
+        except BaseException as exc:  # a crash is what the fuzzer counts
             errors.append(exc)
 
     thread = threading.Thread(target=run, name="fuzzed-sitl", daemon=True)

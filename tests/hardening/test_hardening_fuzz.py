@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from smlc_rover import cli
-from smlc_rover.fuzz import _throttle_ok
+from smlc_rover.fuzz import throttle_ok
 
 
 def test_fuzz_summary_has_no_crash_and_no_throttle_outside_the_limits(capsys):
@@ -22,8 +22,8 @@ def test_fuzz_summary_has_no_crash_and_no_throttle_outside_the_limits(capsys):
 
 
 def test_the_throttle_check_can_fail():
-    assert _throttle_ok(1000, True) and _throttle_ok(2**15 - 1, False)
-    assert not _throttle_ok(1001, True) and not _throttle_ok(-1, False)
+    assert throttle_ok(1000, True) and throttle_ok(2**15 - 1, False)
+    assert not throttle_ok(1001, True) and not throttle_ok(-1, False)
 
 
 def test_too_few_frames_is_a_message(capsys):
