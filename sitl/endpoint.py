@@ -118,6 +118,8 @@ class Endpoint:
         """Emission order: the lead first, the vehicle (whose LOCAL_POSITION_NED ends it) last."""
         self.clock = make_clock(config.clock)
         self.profile = AutopilotProfile(config.profile, config.seed + 2)
+        self.clock_offset = 0.0
+        """Added to simulation time in time_boot_ms (the JSON backend: physics time)."""
         self.truth = (TruthPublisher(config.truth) if config.truth.enabled and not lead_only
                       else None)  # lead only, the JSON backend publishes the truth
         key = load_signing_key(link.signing_key) if link.signing_key else None
@@ -150,7 +152,7 @@ class Endpoint:
         return View(
             self.profile.observe(self.world.sample), ap.armed, ap.mode,
             self.counters.bad_total(), self.epoch_us, self.config.home, self.config.sensor,
-            ekf_flags, system_status,
+            ekf_flags, system_status, self.clock_offset,
         )
 
     # -- output ---------------------------------------------------------------------------

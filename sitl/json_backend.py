@@ -93,7 +93,7 @@ class JsonBackend:
                 self.sock.sendto(reply, peer)
             except OSError as exc:
                 log.debug("JSON reply to %s failed: %s", peer, exc)
-            self.endpoint.emit_period()
+            self._emit_lead()
             if self.session.finished:
                 break
 
@@ -101,6 +101,17 @@ class JsonBackend:
         """The JSON socket (udpin:HOST:PORT) and the lead's links, with the ports bound."""
         host, port = self.sock.getsockname()[:2]
         return [f"udpin:{host}:{port}", *self.endpoint.bound_urls()]
+
+    def _emit_lead(self) -> None:
+        """The lead's messages now due, stamped with physics time (ArduPilot's clock).
+
+        A held scenario starts in a fresh world at t = 0; stamped with the world's time the
+        lead would go back in time there, and a service would take it for a new lead.
+        """
+        world = self.session.world
+        assert world is not None
+        self.endpoint.clock_offset = self.session.timestamp - world.t
+        self.endpoint.emit_period()
 
     def stop(self) -> None:
         """Ask `run` to return (safe from another thread)."""

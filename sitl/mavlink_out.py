@@ -50,10 +50,13 @@ class View:
     """EKF_STATUS_REPORT flags (sitl.profile: healthy unless an autopilot profile boots)."""
     system_status: int | None = None
     """The heartbeat's MAV_STATE if the profile overrides it (None: from the arming state)."""
+    clock_offset: float = 0.0
+    """Added to the sample's time in time_boot_ms: the JSON backend's lead keeps one clock
+    (physics time) across the held phase and the scenario's start."""
 
 
 def _ms(view: View) -> int:
-    return round(view.sample.t * 1000.0)
+    return round((view.sample.t + view.clock_offset) * 1000.0)
 
 
 def _track(view: View, position: float, speed: float) -> tuple[float, float, float, float]:

@@ -218,7 +218,8 @@ def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
     rig.stop_watch = stop  # type: ignore[attr-defined]
 
 
-def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = ()) -> None:
+def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = (),
+                   service_args: tuple[str, ...] = ()) -> None:
     """Our own SITL as the vehicle instead of ArduPilot (real time, as ArduPilot runs),
     the service with the ArduPilot config, the same recorder: for the autopilot profile."""
     gcs_port, svc_port = free_port(), free_port()
@@ -236,7 +237,7 @@ def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = ()) -
     _spawn(rig, "service", [
         str(BIN / "smlc-rover"), "run", "--config", "config/rover-ardupilot.toml",
         "--set", f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
-        "--set", f'telemetry.zenoh_config="{zconf}"'])
+        "--set", f'telemetry.zenoh_config="{zconf}"', *service_args])
     _spawn(rig, "sitl", [
         str(BIN / "smlc-sitl"), "--scenario", rig.scenario, "--duration", str(duration),
         "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--mavlink", f"udpout:127.0.0.1:{svc_port}",

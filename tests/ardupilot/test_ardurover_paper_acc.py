@@ -60,14 +60,15 @@ def test_the_service_believes_what_the_truth_shows(run) -> None:
 
 
 def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None:
-    """A regression bound from the runs measured for issue 10 (true rms 0.014-0.077 m with
+    """A regression bound from the runs measured for issue 10 (true rms 0.015-0.065 m with
     this config, 0.12-0.16 m before): not the goal."""
     _, figs, _ = run
     assert figs.true_rms <= 0.15, figs.line()
 
 
-@pytest.mark.xfail(reason="issue 10 not reached: true rms 0.014-0.077 m over four runs (goal "
-                   "0.02), u_c share 0.35-0.63 (goal 0.15); see docs/ardupilot.md")
+@pytest.mark.xfail(reason="issue 10 reached in one run of two: true rms 0.015 and 0.065 m "
+                   "(goal 0.02; a jump of the learned part u_n when q leaves its bound), u_c "
+                   "share 0.13-0.15 (goal 0.15); see docs/ardupilot.md")
 def test_the_spacing_meets_issue_10(run) -> None:
     _, figs, _ = run
     assert figs.true_rms <= 0.02, figs.line()

@@ -29,15 +29,16 @@ def run(tmp_path_factory) -> RunFigures:
     return figs
 
 
-ARDUROVER_PAPER_ACC = {"true_rms": (0.014, 0.077), "uc_share": (0.55, 0.63),
-                       "mean_abs_dthrottle": (0.0079, 0.0093)}
-"""What the same service config gave under ardurover (two runs, docs/ardupilot.md)."""
+ARDUROVER_TRUE_RMS = (0.0153, 0.0645)
+"""True rms spacing error of paper-acc under ardurover with the same service config, t >= 20 s
+(two runs, docs/ardupilot.md)."""
 
 
-def test_the_profile_gives_what_ardurover_gave_within_a_factor_of_two(run) -> None:
+def test_the_profile_gives_ardurovers_true_error_within_a_factor_of_two(run) -> None:
+    """The issue's criterion: CI without the firmware sees what the firmware would."""
     assert run.active_samples > 2000
-    for key, (low, high) in ARDUROVER_PAPER_ACC.items():
-        assert low / 2 <= getattr(run, key) <= 2 * high, f"{key}: {run.line()}"
+    low, high = ARDUROVER_TRUE_RMS
+    assert low / 2 <= run.true_rms <= 2 * high, run.line()
 
 
 def test_the_service_believes_nearly_what_the_truth_shows(run) -> None:

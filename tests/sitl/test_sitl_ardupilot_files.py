@@ -80,7 +80,11 @@ def test_service_config_is_the_demos_paper_acc_against_the_backend() -> None:
     service = load_service_config(SERVICE, [])
     demo = demo_service_config("paper-acc")
     for key in ("spacing", "controller", "cruise", "actuator"):
-        assert to_mapping(getattr(service, key)) == to_mapping(getattr(demo, key)), key
+        ours, theirs = to_mapping(getattr(service, key)), to_mapping(getattr(demo, key))
+        for section in (ours, ours.get("controller", {}), theirs, theirs.get("controller", {})):
+            section.get("smlc", {}).pop("chi", None)  # ArduPilot's noise: a wider layer
+        assert ours == theirs, key
+    assert service.controller.smlc.chi > demo.controller.smlc.chi
     # ArduPilot's estimates are not the ideal SITL's (docs/ardupilot.md): the ego filter
     # trusts its biased speed and noisy accel less; the lead's is the demo's.
     assert service.estimator.lead == demo.estimator.lead

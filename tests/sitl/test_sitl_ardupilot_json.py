@@ -317,3 +317,29 @@ def test_the_held_lead_stands_still_at_its_start(start_json, peer) -> None:
     peer(backend).drive(range(20), NEUTRAL)
     held = backend.session.world.sample.lead
     assert held == (get_scenario("paper-acc").make_lead().state(0.0)[0], 0.0, 0.0)
+
+
+def test_the_lead_keeps_one_clock_across_the_scenarios_start(start_json, peer) -> None:
+    """Stamped on physics time, a held lead does not go back in time when the scenario starts
+    (a service would take it for a new lead appearing at the standstill distance)."""
+    backend = start_json('ardupilot.lead_links=["udpin:127.0.0.1:0"]',
+                         'ardupilot.start="throttle"', "ardupilot.start_timeout=0")
+    conn = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{backend.endpoint.links[0].local_port}", source_system=255,
+        source_component=190)
+    stamps: list[tuple[int, float]] = []
+    try:
+        conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        deadline = time.monotonic() + 5
+        while not backend.endpoint.links[0].heard and time.monotonic() < deadline:
+            time.sleep(0.005)
+        ap = peer(backend)
+        for count, pwm in enumerate([NEUTRAL] * 100 + [FULL] * 100):
+            ap.exchange(count, pwm)
+            while (msg := conn.recv_match(type="LOCAL_POSITION_NED", blocking=False)):
+                stamps.append((msg.time_boot_ms, msg.x))
+    finally:
+        conn.close()
+    assert backend.session.started and len(stamps) > 30
+    times = [ms for ms, _ in stamps]
+    assert times == sorted(times) and times[-1] == pytest.approx(200 * DT * 1000, abs=11)
