@@ -105,16 +105,25 @@ class FailsafeConfig:
 @dataclass(frozen=True)
 class TelemetryConfig:
     """Zenoh telemetry: key prefix and vehicle id (keys `{prefix}/{vehicle_id}/v1/...`),
-    one sample every `decimation` steps, and an optional Zenoh JSON5 config file."""
+    one sample every `decimation` steps, and an optional Zenoh JSON5 config file. For late
+    and lossy subscribers the publisher caches the last `sample_cache` samples and
+    `event_cache` events of the run, and sends a miss-detection heartbeat every
+    `heartbeat_s` (docs/telemetry.md)."""
 
     enabled: bool = True
     prefix: str = "smlc"
     vehicle_id: str = "rover1"
     decimation: int = 1
     zenoh_config: str | None = None
+    sample_cache: int = 500
+    event_cache: int = 1000
+    heartbeat_s: float = 0.5
 
     def __post_init__(self) -> None:
         require_in(self.decimation, "decimation", 1, 100_000, "steps")
+        require_in(self.sample_cache, "sample_cache", 1, 1_000_000, "samples")
+        require_in(self.event_cache, "event_cache", 1, 1_000_000, "events")
+        require_in(self.heartbeat_s, "heartbeat_s", 0.01, 60.0, "s")
         for key, check in (("prefix", validate_prefix), ("vehicle_id", validate_vehicle_id)):
             try:
                 check(getattr(self, key))

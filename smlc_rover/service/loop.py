@@ -39,6 +39,7 @@ from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide, throttle_late
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
 from smlc_rover.telemetry import Telemetry
+from smlc_rover.telemetry.history import PublisherHistory
 
 log = logging.getLogger("smlc_rover.service")
 mavlink = mavutil.mavlink
@@ -205,8 +206,10 @@ class ControlService:
         """Telemetry if Zenoh starts; otherwise a warning, and control goes on without it."""
         t = self.config.telemetry
         try:
+            history = PublisherHistory(t.sample_cache, t.event_cache, t.heartbeat_s)
             self._telemetry = Telemetry(t.prefix, t.vehicle_id, zenoh_config=self.zenoh_config,
-                                        status=lambda: self._status, params=lambda: self._params)
+                                        status=lambda: self._status, params=lambda: self._params,
+                                        history=history)
             started = self._telemetry.start()
         except Exception as exc:  # Telemetry.start never raises; this guards the constructor
             log.warning("telemetry unavailable (%s): controlling without it", exc)

@@ -169,3 +169,11 @@ def test_without_zenoh_the_service_still_controls_and_says_so(tmp_path, caplog):
             thread.join(timeout=5)
             vehicle.close()
     assert any("telemetry unavailable" in r.getMessage() for r in caplog.records)
+
+
+def test_the_telemetry_history_is_configured_from_the_service_config():
+    overrides = ("telemetry.sample_cache=7", "telemetry.event_cache=9", "telemetry.heartbeat_s=0.25")
+    with running_service(*overrides) as rig:
+        assert rig.service.started.wait(10)
+        history = rig.service.telemetry.history
+        assert (history.sample_cache, history.event_cache, history.heartbeat_s) == (7, 9, 0.25)
