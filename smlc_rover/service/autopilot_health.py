@@ -12,8 +12,8 @@ ArduPilot Rover SITL (docs/ardupilot.md):
 - Another ground station (MAVProxy re-sends REQUEST_DATA_STREAM every 15 s) can overwrite
   the intervals the service set with SET_MESSAGE_INTERVAL. The service watches the
   position stream that paces it: once it has streamed, a gap of more than
-  `rate_watch_periods` control periods re-requests every rate, at most once per
-  `rerequest_hold` s.
+  `rate_watch_periods` control periods (default 10: within failsafe.state_timeout, above
+  a loaded companion's jitter) re-requests every rate, at most once per `rerequest_hold` s.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ class AutopilotConfig:
     ekf_flags: int = 0
     ekf_timeout: float = 1.0
     ekf_rate_hz: float = 10.0
-    rate_watch_periods: float = 3.0
+    rate_watch_periods: float = 10.0
     rerequest_hold: float = 1.0
 
     def __post_init__(self) -> None:

@@ -267,9 +267,9 @@ class ControlService:
             if self.vehicle.new_ego_position:
                 self._rate_watch.position(now)
             elif not self.lockstep and self._rate_watch.due(now):
-                self.counters["rates_rerequested"] += 1
-                self._event("warning", "vehicle position stream went quiet (another ground "
-                            "station may have changed its rates): requesting them again")
+                self.counters["rates_rerequested"] += 1  # in the status, not an event:
+                log.info("vehicle position stream went quiet (another ground station may "
+                         "have changed its rates): requesting them again")  # jitter repeats it
                 self._request_rates(now)
             if timer:
                 due = now >= next_tick
