@@ -31,6 +31,7 @@ def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
     start_rig(rig, duration=DURATION, mavproxy=True, service_args=(
         "--set", "spacing.headway=1.0", "--set", "spacing.standstill=1.0",
         "--set", "failsafe.min_gap=0.0", "--set", "cruise.cap_follow=true",
+        "--set", "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
         "--set", "controller.smlc.order=2", "--set", "controller.smlc.k0=5.0",
         "--set", "controller.smlc.alpha0=10.0"))
     try:
@@ -54,16 +55,16 @@ def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
 
 
 def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
-    """A regression bound from the runs measured for issue 10 (true rms 1.07 m after the
-    start from rest; the cruise regime caps the rover at the lead's speed): not the goal."""
+    """A regression bound from the runs measured for issue 10 (true rms 0.43 m with a set
+    speed above the lead's, 0.96-2.06 m with set_speed = the lead's 2 m/s): not the goal."""
     _, figs = run
     assert figs.min_gap > 0.0, figs.line()
-    assert figs.true_rms <= 2.0, figs.line()
+    assert figs.true_rms <= 1.5, figs.line()
     assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.043
 
 
-@pytest.mark.xfail(reason="issue 10 not reached under ardurover: true rms 1.07 m (goal "
-                   "0.05), mean |dthrottle| 0.039 (goal 0.005); see docs/ardupilot.md")
+@pytest.mark.xfail(reason="issue 10 not reached under ardurover: true rms 0.43 m (goal "
+                   "0.05), mean |dthrottle| 0.026 (goal 0.005); see docs/ardupilot.md")
 def test_stop_and_go_meets_issue_10(run) -> None:
     _, figs = run
     assert figs.true_rms <= 0.05, figs.line()
