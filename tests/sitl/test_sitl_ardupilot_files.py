@@ -1,4 +1,4 @@
-"""The files shipped for ArduPilot SITL: the parameter file, the service config, the README commands."""
+"""The files shipped for ArduPilot SITL: the parameter file, the service config, the documented commands."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PARM = ROOT / "config" / "ardupilot-rover.parm"
 SERVICE = ROOT / "config" / "rover-ardupilot.toml"
 README = ROOT / "README.md"
+ARDUPILOT_DOC = ROOT / "docs" / "ardupilot.md"
 AP_MAX_NAME = 16
 AP_LINE = 100
 """AP_Param reads a defaults file in 100-byte lines (fgets) and names of at most 16 chars."""
@@ -107,25 +108,32 @@ def _option(argv: list[str], name: str) -> str:
     return argv[argv.index(name) + 1]
 
 
-def test_readme_commands_match_the_configs() -> None:
-    readme = README.read_text()
-    assert "not** been run against a running" in readme
-    (ardurover,) = _commands(readme, "ardurover")
-    (sim_vehicle,) = _commands(readme, "sim_vehicle.py")
+def _ardurover_commands(doc: str) -> list[list[str]]:
+    """The ardurover argv of each `(cd "$dir" && exec "$ARDUROVER" ...)` line."""
+    return [shlex.split(line.split('exec "$ARDUROVER"', 1)[1].rsplit(")", 1)[0])
+            for line in doc.splitlines() if 'exec "$ARDUROVER"' in line]
+
+
+def test_documented_commands_match_the_configs() -> None:
+    doc = ARDUPILOT_DOC.read_text()
+    ardurover = _ardurover_commands(doc)[0]  # the three commands (the service on SERIAL1)
+    (sim_vehicle,) = [shlex.split(line.split("`sim_vehicle.py", 1)[1].split("`", 1)[0])
+                      for line in doc.splitlines() if "`sim_vehicle.py -v Rover" in line]
     backend = load_config(None, [])
     service = load_service_config(SERVICE, [])
     location = home_argument(backend.home)
     assert _option(ardurover, "--home") == location
     assert f"--custom-location={location}" in sim_vehicle
     assert _option(ardurover, "--model") == f"JSON:{backend.ardupilot.address}"
-    assert _option(ardurover, "--defaults") == "config/ardupilot-rover.parm"
+    assert _option(ardurover, "--defaults") == "$parm"
+    assert 'parm="$PWD/config/ardupilot-rover.parm"' in doc
     service_port = service.mavlink.endpoint.rsplit(":", 1)[1]
     assert _option(ardurover, "--serial1") == f"udpclient:127.0.0.1:{service_port}"
     lead_port = backend.ardupilot.lead_links[0].rsplit(":", 1)[1]
     assert _option(ardurover, "--serial2") == f"udpclient:127.0.0.1:{lead_port}"
     assert f"--serial2 udpclient:127.0.0.1:{lead_port}" in sim_vehicle
-    for argv in _commands(readme, "smlc-rover"):
-        if argv[1] == "run" and "rover-ardupilot.toml" in argv:
-            assert (ROOT / _option(argv, "--config")).is_file()
-    assert ["smlc-sitl", "--ardupilot-json", "--scenario", "paper-acc"] in _commands(
-        readme, "smlc-sitl")
+    runs = [argv for argv in _commands(doc, "smlc-rover") if argv[1] == "run"]
+    assert runs and all((ROOT / _option(argv, "--config")).is_file() for argv in runs)
+    assert any(argv[:4] == ["smlc-sitl", "--ardupilot-json", "--scenario", "paper-acc"]
+               for argv in _commands(doc, "smlc-sitl"))
+    assert "docs/ardupilot.md" in README.read_text()
