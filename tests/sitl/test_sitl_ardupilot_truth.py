@@ -11,7 +11,7 @@ import zenoh
 from ardupilot_peer import ArduPilotPeer
 
 from sitl.truth import TRUTH_FIELDS, truth_key
-from smlc_rover.service.demo import free_port
+from smlc_rover.ports import free_port
 from smlc_rover.telemetry.zconfig import peer_config
 
 FULL = {3: 2000}
