@@ -57,11 +57,18 @@ class PeerPins:
         return self.addresses[name] is None
 
     def expire(self, now: float) -> list[str]:
-        """Release the peers silent for release_after seconds (never the fixed ones)."""
+        """Release the peers silent for release_after seconds (never the fixed ones, nor one
+        that shares its address with a peer still heard: a lead routed by a live autopilot
+        stays its own, however long the lead itself is silent)."""
         if self.release_after <= 0:
             return []
+
+        def silent(name: str) -> bool:
+            return now - self.heard_at[name] > self.release_after
+
         gone = [n for n, a in self.addresses.items() if a is not None and n not in self.fixed
-                and now - self.heard_at[n] > self.release_after]
+                and silent(n) and not any(m != n and b == a and not silent(m)
+                                          for m, b in self.addresses.items())]
         for name in gone:
             self.addresses[name] = None
             self.released += 1
