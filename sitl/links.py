@@ -99,7 +99,13 @@ class Link:
         return self.conn.fd
 
     def read(self) -> list[mavlink.MAVLink_message]:
-        """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n."""
+        """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
+
+        A silent pinned peer is released first: strangers' datagrams are dropped unread,
+        so a restarted ground station on a new port would otherwise never be admitted.
+        """
+        if self.pins is not None:
+            self.pins.expire(time.monotonic())
         out: list[mavlink.MAVLink_message] = []
         for _ in range(256):
             accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import time
 
 from sitl_helpers import arm_manual, command, mavlink, until, wait_for
 
@@ -107,3 +108,20 @@ def test_non_finite_command_parameters_are_denied_not_a_crash(start_sitl) -> Non
         assert command(conn, cmd, *params) == mavlink.MAV_RESULT_DENIED
     assert running.endpoint.counters.malformed >= 3
     assert command(conn, ARM, 1) == mavlink.MAV_RESULT_ACCEPTED  # still serving
+
+
+def test_a_restarted_ground_station_on_a_new_port_is_admitted_once_the_old_one_is_silent(
+        start_sitl) -> None:
+    running = start_sitl("link.peer_release_timeout=1")
+    first = running.client()
+    wait_for(first, "HEARTBEAT")  # pinned to the first ground station's port
+    first.close()
+    second = running.client()  # a new socket: a new port
+    ack = None
+    deadline = time.monotonic() + 8.0
+    while ack is None and time.monotonic() < deadline:  # as a GCS repeats until answered
+        second.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0,
+                                     0, 0, 0, 0, 0, 0)
+        ack = second.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+    second.close()
+    assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
