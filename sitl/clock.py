@@ -72,6 +72,8 @@ class LockstepClock:
         self.peer = "the controller"
         """Who acknowledges (named in the dead-peer error); the endpoint sets it."""
         self._awaited_ms: int | None = None
+        self._delivered_ms = -1
+        """The newest position delivered so far: no acknowledgement counts beyond it."""
         self._since = self._sent = time.monotonic()
 
     def start(self) -> None:
@@ -80,10 +82,14 @@ class LockstepClock:
     def begin_period(self, awaited_ms: int | None) -> None:
         """Open a period that waits for `awaited_ms` to be acknowledged (None: for nothing)."""
         self._awaited_ms = awaited_ms
+        if awaited_ms is not None:
+            self._delivered_ms = max(self._delivered_ms, awaited_ms)
         self._since = self._sent = time.monotonic()
 
     def acknowledge(self, time_boot_ms: int) -> None:
-        """The controller's clock reached `time_boot_ms` (stale acknowledgements change nothing)."""
+        """The controller's clock reached `time_boot_ms`. Stale acknowledgements change
+        nothing, and none reaches past the awaited period: each period needs its own."""
+        time_boot_ms = min(time_boot_ms, self._delivered_ms)
         self.acknowledged_ms = max(self.acknowledged_ms, time_boot_ms)
 
     def period_over(self) -> bool:

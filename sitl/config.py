@@ -164,13 +164,15 @@ class LinkConfig:
 @dataclass(frozen=True)
 class ClockConfig:
     """Control period [s], real-time speed-up, lockstep, its dead-peer timeout and re-send
-    interval [wall s], duration [s] (see sitl.clock for the lockstep protocol)."""
+    interval [wall s], the controller's link (index in link.mavlink; -1: the first to
+    acknowledge), duration [s] (see sitl.clock for the lockstep protocol)."""
 
     dt: float = 0.01
     speedup: float = 1.0
     lockstep: bool = False
     lockstep_timeout: float = 10.0
     lockstep_resend: float = 0.5
+    lockstep_link: int = -1
     duration: float = 0.0
 
     def __post_init__(self) -> None:
@@ -179,6 +181,8 @@ class ClockConfig:
         require(0 <= self.lockstep_timeout < math.inf, "lockstep_timeout",
                 "must be >= 0 s (0: wait forever)")
         require(0 < self.lockstep_resend < math.inf, "lockstep_resend", "must be > 0 s")
+        require(-1 <= self.lockstep_link < 64, "lockstep_link",
+                "must be the index of a link.mavlink entry, or -1 (the first to acknowledge)")
         require(self.duration >= 0, "duration", "must be >= 0 s (0: run until stopped)")
 
 
@@ -304,6 +308,9 @@ class SitlConfig:
         paced = self.ardupilot.enabled and (self.clock.lockstep or self.clock.speedup != 1.0)
         require(not paced, "clock", "ArduPilot paces the JSON backend (use its --speedup, "
                 "SIM_SPEEDUP); drop --lockstep and --speedup with --ardupilot-json")
+        require(self.clock.lockstep_link < len(self.link.mavlink), "clock.lockstep_link",
+                f"{self.clock.lockstep_link} is not an index of link.mavlink "
+                f"({len(self.link.mavlink)} links)")
 
 
 def load_config(path: Path | None = None, overrides: list[str] | None = None) -> SitlConfig:

@@ -246,12 +246,22 @@ class Endpoint:
     # -- input ----------------------------------------------------------------------------
 
     def acknowledge(self, link: Link, time_boot_ms: int) -> None:
-        """The GCS's SYSTEM_TIME: in lockstep, the controller is done up to `time_boot_ms`."""
+        """The GCS's SYSTEM_TIME: in lockstep, the controller is done up to `time_boot_ms`.
+
+        Only the controller's link counts: `clock.lockstep_link` (its index in
+        link.mavlink), or else the link of the first acknowledgement. A ground station's
+        SYSTEM_TIME on another link is no acknowledgement.
+        """
         if not self.clock.lockstep:
             return
         if self.controller_link is None:
-            self.controller_link = link
-            self.clock.peer = f"system {self.handlers.policy.gcs_sysid} on {link.url}"
+            index = self.config.clock.lockstep_link
+            self.controller_link = self.links[index] if index >= 0 else link
+            self.clock.peer = (f"system {self.handlers.policy.gcs_sysid} "
+                               f"on {self.controller_link.url}")
+        if link is not self.controller_link:
+            self.counters.not_for_us += 1
+            return
         self.clock.acknowledge(time_boot_ms)
         self._acknowledged = True
 

@@ -132,8 +132,9 @@ def _start_sitl(scenario: str, duration: float, sitl_clock: list[str],
     sitl = subprocess.Popen(
         [sys.executable, "-m", "sitl", "--scenario", scenario, *sitl_clock,
          "--duration", str(duration), "--quiet", "--ready",
-         "--mavlink", "udpin:127.0.0.1:0",
-         "--mavlink", f"udpout:127.0.0.1:{service_port}"],
+         "--mavlink", "udpin:127.0.0.1:0",  # the pilot's
+         "--mavlink", f"udpout:127.0.0.1:{service_port}",
+         "--set", "clock.lockstep_link=1"],  # only the service acknowledges periods
         env={**os.environ, "MAVLINK20": "1"}, stdout=subprocess.PIPE, text=True)
     assert sitl.stdout is not None
     words = sitl.stdout.readline().split()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from sitl_helpers import until, wait_for
+from sitl_helpers import mavlink, mavutil, until, wait_for
 
 from sitl.bench import pd_throttle
 from sitl.clock import LockstepStalled
@@ -87,3 +87,29 @@ def test_lead_dropout_and_nan_sensor_in_lockstep(start_sitl) -> None:
     assert by_t[0.6].lead is not None and by_t[0.6].range is not None
     assert math.isnan(by_t[0.25].ego[1]) and not math.isnan(by_t[0.25].ego[0])
     assert not math.isnan(by_t[0.3].ego[1])
+
+
+def test_only_the_controllers_link_acknowledges_and_never_past_the_awaited_period(
+        start_sitl) -> None:
+    """A ground station's SYSTEM_TIME (MAVProxy sends its uptime) is no acknowledgement."""
+    running = start_sitl('link.mavlink=["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"]',
+                         "clock.lockstep=true", "clock.lockstep_link=1")
+    ep = running.endpoint
+    pilot = running.client()
+    controller = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{ep.links[1].local_port}", source_system=255, source_component=191)
+    try:
+        controller.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                      mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        assert wait_for(controller, "LOCAL_POSITION_NED").time_boot_ms == 0
+        pilot.mav.system_time_send(0, 0xFFFFFFFF)  # from the pilot's link: ignored
+        assert until(lambda: ep.counters.not_for_us >= 1)
+        assert ep.t == 0.0
+        controller.mav.system_time_send(0, 0xFFFFFFFF)  # ends t = 0 only
+        assert wait_for(controller, "LOCAL_POSITION_NED",
+                        where=lambda m: m.time_boot_ms > 0).time_boot_ms == 10
+        assert wait_for(controller, "LOCAL_POSITION_NED").time_boot_ms == 10  # re-sent: held
+        assert ep.t == 0.01
+    finally:
+        controller.close()
+        pilot.close()
