@@ -7,6 +7,7 @@ import json
 import math
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from smlc_rover.logs import add_repeat_option, configure_logging
@@ -127,6 +128,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.print_config:
         print_json(to_mapping(config))
         return 0
+    checkpoint = config.checkpoint.path
+    if checkpoint is not None and not Path(checkpoint).parent.is_dir():
+        raise ConfigError(f"checkpoint.path: the directory of {checkpoint} does not exist")
     configure_logging(args.log_level.upper(), "%(asctime)s %(levelname)s %(name)s: %(message)s",
                       args.log_repeat_interval)
     service = ControlService(config)
@@ -139,7 +143,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """SITL in lockstep + the service + a telemetry subscriber: the README's main job."""
     import logging
 
-    from smlc_rover.service.demo import run_demo
+    from smlc_rover.service.demo import RigError, run_demo
 
     require_writable(args.plot, "--plot")
     if args.zenoh_config is not None:
@@ -153,7 +157,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise ConfigError(f"demo --duration: must be a positive number of seconds, got "
                           f"{args.duration:g}")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    result = run_demo(args.scenario, args.duration, args.zenoh_config)
+    try:
+        result = run_demo(args.scenario, args.duration, args.zenoh_config)
+    except RigError as exc:  # a piece of the rig died or never started: say which
+        print(f"smlc-rover demo: {exc}", file=sys.stderr)
+        return 1
     if args.plot and result.samples:
         from smlc_rover.consumers.columns import samples_to_columns
         from smlc_rover.sim.plots import plot_run

@@ -179,6 +179,9 @@ class ControlService:
             self._start_telemetry()
         self.started.set()
         bound = self._link.local_address
+        if self.lockstep:
+            log.warning("control.trigger = lockstep: the loop runs on the vehicle's clock and "
+                        "steps only on new positions; for a lockstep SITL, never a vehicle")
         log.info("smlc-rover %s: link %s%s, waiting for vehicle %d", __version__,
                  cfg.mavlink.endpoint, f" (bound {bound[0]}:{bound[1]})" if bound else "",
                  cfg.mavlink.vehicle_system)
@@ -236,7 +239,9 @@ class ControlService:
             self._instance.release()
         self.notifier.close()
         summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
-        log.info("stopped; step latency %s", json.dumps(summary))
+        log.info("stopped; step latency %s",  # valid JSON: NaN (no step) as null
+                 json.dumps({k: None if isinstance(v, float) and math.isnan(v) else v
+                             for k, v in summary.items()}))
 
     # ---- the loop --------------------------------------------------------------------
 

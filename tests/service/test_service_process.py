@@ -159,3 +159,13 @@ def test_print_config_shows_the_effective_configuration(tmp_path):
     assert config["cruise"]["set_speed"] == 1.25
     assert config["mavlink"]["endpoint"] == "udpin:127.0.0.1:14999"
     assert config["failsafe"]["state_timeout"] == 0.2 and config["telemetry"]["enabled"] is False
+
+
+def test_a_checkpoint_in_a_missing_directory_is_refused_at_start(tmp_path):
+    path = tmp_path / "rover.toml"
+    path.write_text(f'[checkpoint]\npath = "{tmp_path / "absent" / "learned.json"}"\n')
+    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config", str(path)],
+                          capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 2
+    assert "checkpoint.path" in proc.stderr and "does not exist" in proc.stderr
+    assert "Traceback" not in proc.stderr
