@@ -40,7 +40,7 @@ from pymavlink import mavutil
 from sitl.config import HomeConfig
 from sitl.json_backend import home_argument
 from sitl.truth import truth_key
-from smlc_rover.service.demo import free_port
+from smlc_rover.ports import free_port
 from smlc_rover.telemetry.keys import vehicle_keys
 from smlc_rover.telemetry.zconfig import peer_config, peer_config_dict
 
@@ -172,23 +172,49 @@ def _watch_health(port: int, rec: Recorder, stop: threading.Event, arm: bool = F
         conn.close()
 
 
-def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
-              sitl_args: tuple[str, ...] = (), service_args: tuple[str, ...] = ()) -> None:
-    """Start the processes of one run; ArduPilot boots, the service drives when it may."""
-    assert ARDUROVER and Path(ARDUROVER).is_file(), f"ARDUROVER={ARDUROVER!r} is not a file"
-    json_port, lead_port, gcs_port, svc_port = (free_port() for _ in range(4))
+def _record(rig: Rig) -> tuple[str, Path]:
+    """Open the test's Zenoh peer and its subscribers; (its endpoint, the service's config)."""
     listen = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     service_zenoh = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     zconf = rig.workdir / "zenoh-service.json5"
     zconf.write_text(json.dumps(peer_config_dict(listen=(service_zenoh,), connect=(listen,))))
     session = zenoh.open(peer_config(listen=(listen,)))
     rig.session, rig.subscribers = session, _subscribe(session, rig.rec)  # type: ignore[attr-defined]
+    return listen, zconf
+
+
+def _watch(rig: Rig, gcs_port: int, arm: bool) -> None:
+    """The ground station of `_watch_health` in a thread, stopped by stop_rig."""
+    stop = threading.Event()
+    threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop, arm),
+                     daemon=True).start()
+    rig.stop_watch = stop  # type: ignore[attr-defined]
+
+
+def _truth_args(listen: str) -> list[str]:
+    """smlc-sitl's options that publish the truth to the test's peer."""
+    return ["--set", "truth.enabled=true", "--set", f"truth.vehicle_id={VEHICLE_ID}",
+            "--set", f'truth.connect=["{listen}"]']
+
+
+def _spawn_service(rig: Rig, svc_port: int, zconf: Path, service_args: tuple[str, ...]) -> None:
+    """`smlc-rover run` with the ArduPilot config on `svc_port`, telemetry to the test."""
+    _spawn(rig, "service", [
+        str(BIN / "smlc-rover"), "run", "--config", "config/rover-ardupilot.toml",
+        "--set", f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
+        "--set", f'telemetry.zenoh_config="{zconf}"', *service_args])
+
+
+def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
+              sitl_args: tuple[str, ...] = (), service_args: tuple[str, ...] = ()) -> None:
+    """Start the processes of one run; ArduPilot boots, the service drives when it may."""
+    assert ARDUROVER and Path(ARDUROVER).is_file(), f"ARDUROVER={ARDUROVER!r} is not a file"
+    json_port, lead_port, gcs_port, svc_port = (free_port() for _ in range(4))
+    listen, zconf = _record(rig)
     _spawn(rig, "sitl", [
         str(BIN / "smlc-sitl"), "--ardupilot-json", "--port", str(json_port),
         "--scenario", rig.scenario, "--duration", str(duration),
-        "--mavlink", f"udpin:127.0.0.1:{lead_port}",
-        "--set", "truth.enabled=true", "--set", f"truth.vehicle_id={VEHICLE_ID}",
-        "--set", f'truth.connect=["{listen}"]',
+        "--mavlink", f"udpin:127.0.0.1:{lead_port}", *_truth_args(listen),
         "--set", "ardupilot.start_timeout=0",  # EKF3 took 20-41 s here: wait for the service
         *sitl_args])
     apdir = rig.workdir / "ardurover"
@@ -208,14 +234,8 @@ def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
             mavproxy_py, f"--master=udpin:127.0.0.1:{serial0}", "--non-interactive",
             f"--out=udp:127.0.0.1:{svc_port}", f"--out=udp:127.0.0.1:{gcs_port}",
             "--target-system", "1"], cwd=apdir)
-    _spawn(rig, "service", [
-        str(BIN / "smlc-rover"), "run", "--config", "config/rover-ardupilot.toml",
-        "--set", f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
-        "--set", f'telemetry.zenoh_config="{zconf}"', *service_args])
-    stop = threading.Event()
-    watcher = threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop), daemon=True)
-    watcher.start()
-    rig.stop_watch = stop  # type: ignore[attr-defined]
+    _spawn_service(rig, svc_port, zconf, service_args)
+    _watch(rig, gcs_port, arm=False)
 
 
 def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = (),
@@ -223,26 +243,22 @@ def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = (),
     """Our own SITL as the vehicle instead of ArduPilot (real time, as ArduPilot runs),
     the service with the ArduPilot config, the same recorder: for the autopilot profile."""
     gcs_port, svc_port = free_port(), free_port()
-    listen = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    service_zenoh = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    zconf = rig.workdir / "zenoh-service.json5"
-    zconf.write_text(json.dumps(peer_config_dict(listen=(service_zenoh,), connect=(listen,))))
-    session = zenoh.open(peer_config(listen=(listen,)))
-    rig.session, rig.subscribers = session, _subscribe(session, rig.rec)  # type: ignore[attr-defined]
-    stop = threading.Event()
-    watcher = threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop, True),
-                               daemon=True)
-    watcher.start()
-    rig.stop_watch = stop  # type: ignore[attr-defined]
-    _spawn(rig, "service", [
-        str(BIN / "smlc-rover"), "run", "--config", "config/rover-ardupilot.toml",
-        "--set", f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
-        "--set", f'telemetry.zenoh_config="{zconf}"', *service_args])
+    listen, zconf = _record(rig)
+    _watch(rig, gcs_port, arm=True)
+    _spawn_service(rig, svc_port, zconf, service_args)
     _spawn(rig, "sitl", [
         str(BIN / "smlc-sitl"), "--scenario", rig.scenario, "--duration", str(duration),
         "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--mavlink", f"udpout:127.0.0.1:{svc_port}",
-        "--set", "truth.enabled=true", "--set", f"truth.vehicle_id={VEHICLE_ID}",
-        "--set", f'truth.connect=["{listen}"]', *sitl_args])
+        *_truth_args(listen), *sitl_args])
+
+
+def run_to_the_end(rig: Rig, duration: float, timeout: float) -> None:
+    """Wait until the truth reaches `duration` s of scenario time, then stop every process."""
+    try:
+        assert rig.wait(lambda: rig.truth_time() >= duration - 0.05, timeout=timeout), (
+            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
+    finally:
+        stop_rig(rig)
 
 
 def stop_rig(rig: Rig) -> None:

@@ -66,9 +66,9 @@ def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None
     assert figs.true_rms <= 0.15, figs.line()
 
 
-@pytest.mark.xfail(reason="issue 10 reached in two runs of four: true rms 0.015-0.065 m "
+@pytest.mark.xfail(reason="issue 10 reached in two runs of six: true rms 0.015-0.065 m "
                    "(goal 0.02; transients of the learned part u_n when q leaves its bound), "
-                   "u_c share 0.12-0.15 (goal 0.15); see docs/ardupilot.md")
+                   "u_c share 0.12-0.17 (goal 0.15); see docs/ardupilot.md")
 def test_the_spacing_meets_issue_10(run) -> None:
     _, figs, _ = run
     assert figs.true_rms <= 0.02, figs.line()

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from rig import Rig, needs_ardurover, start_rig, stop_rig
+from rig import Rig, needs_ardurover, run_to_the_end, start_rig
 from truth_metrics import RunFigures, figures
 
 _BESIDE = Path(sys.executable).with_name("mavproxy.py")
@@ -34,11 +34,7 @@ def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
         "--set", "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
         "--set", "controller.smlc.order=2", "--set", "controller.smlc.k0=5.0",
         "--set", "controller.smlc.alpha0=10.0"))
-    try:
-        assert rig.wait(lambda: rig.truth_time() >= DURATION - 0.05, timeout=200), (
-            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
-    finally:
-        stop_rig(rig)
+    run_to_the_end(rig, DURATION, timeout=200)
     figs = figures(rig.rec, headway=1.0, standstill=1.0, since=SINCE)
     print(f"stop-and-go under ardurover + MAVProxy: {figs.line()}")
     return rig, figs
@@ -55,16 +51,16 @@ def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
 
 
 def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
-    """A regression bound from the runs measured for issue 10 (true rms 0.43 m with a set
-    speed above the lead's, 0.96-2.06 m with set_speed = the lead's 2 m/s): not the goal."""
+    """A regression bound from the runs measured for issue 10 (true rms 0.057-0.53 m with a
+    set speed above the lead's, 0.96-2.06 m with set_speed = the lead's 2 m/s): not the goal."""
     _, figs = run
     assert figs.min_gap > 0.0, figs.line()
     assert figs.true_rms <= 1.5, figs.line()
     assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.043
 
 
-@pytest.mark.xfail(reason="issue 10 not reached under ardurover: true rms 0.43 m (goal "
-                   "0.05), mean |dthrottle| 0.026 (goal 0.005); see docs/ardupilot.md")
+@pytest.mark.xfail(reason="issue 10 not reached under ardurover: true rms 0.057-0.53 m (goal "
+                   "0.05), mean |dthrottle| 0.024-0.026 (goal 0.005); see docs/ardupilot.md")
 def test_stop_and_go_meets_issue_10(run) -> None:
     _, figs = run
     assert figs.true_rms <= 0.05, figs.line()

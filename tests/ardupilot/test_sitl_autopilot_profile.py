@@ -7,7 +7,7 @@ that trail, read low and wander as ArduPilot's do (sitl.profile, docs/ardupilot.
 from __future__ import annotations
 
 import pytest
-from rig import Rig, start_sitl_rig, stop_rig
+from rig import Rig, run_to_the_end, start_sitl_rig
 from truth_metrics import RunFigures, figures
 
 DURATION = 45.0
@@ -19,11 +19,7 @@ def run(tmp_path_factory) -> RunFigures:
     """paper-acc in real time with the autopilot profile; the ArduPilot service config."""
     rig = Rig("paper-acc", workdir=tmp_path_factory.mktemp("profile"))
     start_sitl_rig(rig, DURATION, ('--set', 'profile.kind="autopilot"'))
-    try:
-        assert rig.wait(lambda: rig.truth_time() >= DURATION - 0.05, timeout=120), (
-            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
-    finally:
-        stop_rig(rig)
+    run_to_the_end(rig, DURATION, timeout=120)
     figs = figures(rig.rec, headway=0.0, standstill=0.0, since=SINCE)
     print(f"paper-acc, our SITL with the autopilot profile: {figs.line()}")
     return figs
