@@ -222,8 +222,9 @@ def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
     serial0 = gcs_port if not mavproxy else free_port()
     ports = ["--serial0", f"udpclient:127.0.0.1:{serial0}",
              "--serial2", f"udpclient:127.0.0.1:{lead_port}"]
-    if not mavproxy:
-        ports += ["--serial1", f"udpclient:127.0.0.1:{svc_port}"]
+    # With MAVProxy in between, SERIAL1 goes to a port nobody reads: left to its default it
+    # listens on TCP 5762, which a second ardurover on the machine cannot bind.
+    ports += ["--serial1", f"udpclient:127.0.0.1:{free_port() if mavproxy else svc_port}"]
     _spawn(rig, "ardurover", [
         ARDUROVER, "-w", "--model", "JSON:127.0.0.1", "--sim-port-out", str(json_port),
         "--speedup", str(SPEEDUP), "--defaults", str(ROOT / "config" / "ardupilot-rover.parm"),
