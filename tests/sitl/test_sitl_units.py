@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import tomllib
 from dataclasses import fields
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from sitl.params import Param, ParamTable
 from sitl.scenarios import PaperLead
 from sitl.streams import StreamSet
 from sitl.world import World
-from smlc_rover.settings import ConfigError
+from smlc_rover.settings import ConfigError, to_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,8 +34,15 @@ def make_world(seed: int = 0, snr: float | None = None, faults: FaultConfig | No
     )
 
 
-def test_shipped_config_equals_embedded_defaults() -> None:
+def test_shipped_config_equals_embedded_defaults_and_lists_every_key() -> None:
     assert load_config(ROOT / "config" / "sitl.toml") == SitlConfig()
+
+    def keys(table: dict, prefix: str = "") -> set[str]:
+        return {name for key, value in table.items() for name in (
+            keys(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key})}
+
+    shipped = tomllib.loads((ROOT / "config" / "sitl.toml").read_text())
+    assert keys(to_mapping(SitlConfig())) == keys(shipped)
 
 
 def test_overrides_and_errors_name_the_key() -> None:
