@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import pytest
 import zenoh
+from telemetry_helpers import free_endpoint
 
 from smlc_rover.telemetry.zconfig import (
     DEFAULT_ENDPOINT,
@@ -39,11 +41,27 @@ def test_default_stays_on_loopback_without_multicast():
     assert json.loads(consumer.get_json("connect/endpoints")) == [DEFAULT_ENDPOINT]
 
 
-def test_shipped_client_file_is_a_client_of_a_router():
+def test_shipped_client_file_reaches_a_router_that_starts_after_it():
     client = zenoh.Config.from_file(str(CONFIG_DIR / "zenoh-client.json5"))
-    assert json.loads(client.get_json("mode")) == "client"
     assert json.loads(client.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(client.get_json("listen/endpoints")) == []  # it opens no listener
     assert json.loads(client.get_json("scouting/multicast/enabled")) is False
+    endpoint = free_endpoint()
+    client.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    received: list[bytes] = []
+    with zenoh.open(client) as rover:  # no router yet: it opens all the same
+        router_config = zenoh.Config()
+        router_config.insert_json5("mode", '"router"')
+        router_config.insert_json5("listen/endpoints", json.dumps([endpoint]))
+        router_config.insert_json5("scouting/multicast/enabled", "false")
+        with zenoh.open(router_config) as router:
+            router.declare_subscriber("late/**", lambda s: received.append(s.payload.to_bytes()))
+            publisher = rover.declare_publisher("late/router")
+            deadline = time.monotonic() + 20.0
+            while not received and time.monotonic() < deadline:
+                publisher.put(b"telemetry")  # until the rover's retry reaches the router
+                time.sleep(0.05)
+    assert received and received[0] == b"telemetry"
 
 
 def test_load_config_passes_through_or_reads_files(tmp_path: Path):
