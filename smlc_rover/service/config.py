@@ -75,6 +75,8 @@ class FailsafeConfig:
     A throttle that has not gone out for delivery_timeout s while driving fails the state
     and stops the systemd watchdog. A lead estimate nearer than min_gap m (0: behind the
     ego; negative for a virtual reference the rover may pass, as paper-acc's) fails safe.
+    A lead lost for blind_cruise s brings the rover to a stop (cruise limit 0) until a lead
+    is seen again (0: cruise on at the speed it had, without a time limit).
     Ranges: docs/hardening.md.
     """
 
@@ -88,9 +90,11 @@ class FailsafeConfig:
     lead_speed_jump: float = 5.0
     delivery_timeout: float = 0.5
     min_gap: float = 0.0
+    blind_cruise: float = 5.0
 
     def __post_init__(self) -> None:
         require_in(self.state_timeout, "state_timeout", 0.001, 10.0, "s")
+        require_in(self.blind_cruise, "blind_cruise", 0.0, 3600.0, "s (0: no limit)")
         require_in(self.lead_timeout, "lead_timeout", 0.001, 60.0, "s")
         require_in(self.heartbeat_timeout, "heartbeat_timeout", 0.1, 60.0, "s")
         require_in(self.recovery_steps, "recovery_steps", 1, 100_000, "steps")

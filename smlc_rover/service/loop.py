@@ -97,6 +97,7 @@ class ControlService:
         self.counters: Counter[str] = Counter()
         self.speed_limit = math.inf
         self._lead_present = False
+        self._lead_lost_at: float | None = None  # vehicle time the lead was lost
         self._last_control_time: float | None = None
         self._ready_sent = False
         self._good_steps = 0
@@ -407,15 +408,24 @@ class ControlService:
         return dt if 0 < dt <= 1.0 else None
 
     def _lead(self, snap: Snapshot) -> Kinematics | None:
-        """The lead if fresh; on losing it, hold the current speed as the cruise limit."""
-        fresh = snap.lead is not None and snap.lead_age <= self.config.failsafe.lead_timeout
+        """The lead if fresh; on losing it, hold the current speed as the cruise limit, and
+        after failsafe.blind_cruise s without it stop (limit 0) until one is seen again."""
+        failsafe = self.config.failsafe
+        fresh = snap.lead is not None and snap.lead_age <= failsafe.lead_timeout
         if fresh and not self._lead_present:
             self.speed_limit = math.inf
+            self._lead_lost_at = None
             self._event("info", "lead acquired")
         elif not fresh and self._lead_present:
             self.speed_limit = max(0.0, snap.ego.speed) if snap.ego is not None else 0.0
+            self._lead_lost_at = snap.time
             self.vehicle.forget_lead()
             self._event("warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most")
+        elif (not fresh and self._lead_lost_at is not None and snap.time is not None
+              and failsafe.blind_cruise > 0 and self.speed_limit > 0
+              and snap.time - self._lead_lost_at > failsafe.blind_cruise):
+            self.speed_limit = 0.0
+            self._event("warning", f"lead lost for {failsafe.blind_cruise:g} s: stopping")
         self._lead_present = fresh
         return snap.lead if fresh else None
 

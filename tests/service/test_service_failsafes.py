@@ -1,5 +1,6 @@
 """The service against a scripted autopilot over real UDP, telemetry over real Zenoh on loopback."""
 
+import math
 import os
 import random
 import threading
@@ -177,3 +178,23 @@ def test_the_telemetry_history_is_configured_from_the_service_config():
         assert rig.service.started.wait(10)
         history = rig.service.telemetry.history
         assert (history.sample_cache, history.event_cache, history.heartbeat_s) == (7, 9, 0.25)
+
+
+def test_a_lead_lost_for_blind_cruise_seconds_brings_the_rover_to_a_stop():
+    with running_service("failsafe.blind_cruise=1") as rig:
+        assert wait_for(lambda: active(rig) and rig.service.acc.regime == "follow", 5.0)
+        assert driving(rig)
+        rig.vehicle.faults.no_lead = True
+        assert wait_for(lambda: rig.service.speed_limit == 0.0, 5.0)
+        assert wait_for(lambda: any("stopping" in e.get("message", "")
+                                    for e in rig.telemetry.events()), 2.0)
+        assert wait_for(lambda: abs(rig.vehicle.plant.state[1]) < 0.05, 20.0)  # it stopped
+        assert rig.service.state.value == "ACTIVE"
+        rig.vehicle.faults.no_lead = False  # seen again (far ahead now: cruise catches up)
+        assert wait_for(lambda: rig.service.speed_limit == math.inf, 3.0)
+
+        def lead_events() -> list[str]:
+            return [e["message"] for e in rig.telemetry.events()
+                    if e.get("kind") == "log" and "lead" in e.get("message", "")]
+
+        assert wait_for(lambda: lead_events()[-1] == "lead acquired", 3.0), lead_events()
