@@ -2,7 +2,8 @@
 
 WAITING   no vehicle heartbeat: nothing is sent but our heartbeat.
 STANDBY   link up, but the vehicle is not armed, not in MANUAL, or the service is
-          disabled: no throttle is sent (the pilot has it).
+          disabled, or no state has arrived yet within state_timeout of the first
+          heartbeat: no throttle is sent (the pilot has it).
 ACTIVE    the controller drives the throttle.
 FAILSAFE  armed in MANUAL but the state is stale, invalid (NaN, out of range) or its
           time went backwards: throttle 0 every period until the data are good again.
@@ -11,6 +12,7 @@ FAILSAFE  armed in MANUAL but the state is stale, invalid (NaN, out of range) or
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 from smlc_rover.mavlink import MavlinkSettings
@@ -60,6 +62,10 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
         return Decision(State.FAILSAFE, f"autopilot estimate unhealthy: "
                         f"{snapshot.estimate_problem}")
     ego = snapshot.ego
+    if (ego is None and math.isinf(snapshot.ego_age)
+            and snapshot.heard_for <= failsafe.state_timeout):
+        # The heartbeat came first (the usual order): no state yet is not a stale state.
+        return Decision(State.STANDBY, "no vehicle state yet")
     if ego is None or snapshot.ego_age > failsafe.state_timeout:
         return Decision(State.FAILSAFE, f"state stale for {snapshot.ego_age:.2f} s")
     if not (abs(ego.speed) <= limits.max_speed and abs(ego.accel) <= limits.max_accel

@@ -143,6 +143,8 @@ class Snapshot:
     status_age: float
     estimate_problem: str | None = None
     """Why the autopilot's own estimate must not be driven on (service.autopilot_health)."""
+    heard_for: float = math.inf
+    """Seconds since the vehicle's first heartbeat (inf: never heard)."""
 
 
 class VehicleState:
@@ -177,6 +179,7 @@ class VehicleState:
         """The gap [m] of a lead that appeared inside the standstill distance (None: none)."""
         self.status: VehicleStatus | None = None
         self.status_at: float | None = None
+        self.first_status_at: float | None = None
         self.faults: dict[str, tuple[str, float]] = {}
         self._range: tuple[float, float | None, float] | None = None  # (time, distance, arrived)
         self.new_ego_position = False
@@ -188,6 +191,8 @@ class VehicleState:
             if (event.system_id, event.component_id) == (self.vehicle_system,
                                                          self.vehicle_component):
                 self.status, self.status_at = event, now
+                if self.first_status_at is None:
+                    self.first_status_at = now
         elif isinstance(event, EstimatorReport):
             if event.system_id == self.vehicle_system:
                 self.ekf = (event.flags, now)
@@ -235,6 +240,7 @@ class VehicleState:
             self.lead.age(now), invalid, backwards, self.status,
             math.inf if self.status_at is None else now - self.status_at,
             estimate_problem(self.autopilot, self.status, self.ekf, now),
+            math.inf if self.first_status_at is None else now - self.first_status_at,
         )
 
     def _aligned(self, track: _Track, now: float, delay: float) -> Kinematics | None:

@@ -70,6 +70,7 @@ class Telemetry:
         self._poll_interval = poll_interval
         self._stop = threading.Event()
         self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
+        self._stamped = {_SAMPLE: 0, _EVENT: 0}  # payloads stamped per stream (the next seq)
         self._warned: set[str] = set()
         self._session: zenoh.Session | None = None
         self._publishers: dict[str, zext.AdvancedPublisher] = {}
@@ -159,6 +160,7 @@ class Telemetry:
     def _stamp(self, kind: str, data: Mapping[str, Any]) -> dict[str, Any]:
         """`data` after the header; seq counts every call, so queue drops show as gaps."""
         seq = next(self._seq[kind])  # itertools.count is atomic under the GIL: any thread may call
+        self._stamped[kind] = max(self._stamped[kind], seq + 1)
         return {"schema": SCHEMA_VERSION, "seq": seq, "vehicle": self.keys.vehicle, **data}
 
     def publish_sample(self, sample: Mapping[str, Any]) -> bool:
@@ -170,9 +172,11 @@ class Telemetry:
         return self._publish(_EVENT, {"time": None, "wall_time": time.time(), **event})
 
     def stats(self) -> dict[str, int]:
-        """Counters of this publisher: published, dropped (queue full), failures, queued now."""
+        """Counters of this publisher: published, dropped (queue full), failures, queued now, and
+        the samples and events stamped (each stream's next seq)."""
         return {"published": self.published, "dropped": self.dropped,
-                "failures": self.failures, "queued": len(self._pending)}
+                "failures": self.failures, "queued": len(self._pending),
+                "samples": self._stamped[_SAMPLE], "events": self._stamped[_EVENT]}
 
     def _run(self) -> None:
         """Worker: drain the deque every poll_interval until stopped, then flush what is left."""

@@ -9,7 +9,9 @@ Samples and events are subscribed with zenoh-ext's advanced subscriber
 (advanced.py): on joining, and whenever a new run of a service appears, it gets
 the publisher's cached samples and events; samples missed in transit are fetched
 from the cache while it holds them, and those lost for good are counted by vehicle
-and stream (`misses`, `take_misses`).
+and stream (`misses`, `take_misses`). A publisher that appears after the
+subscriber (a restart) has the start of its run fetched from its cache by the
+backfill (backfill.py), which zenoh-ext alone can lose.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import zenoh
 import zenoh.ext as zext
 
 from smlc_rover.telemetry.advanced import declare_subscriber, source_of
+from smlc_rover.telemetry.backfill import Backfill
 from smlc_rover.telemetry.history import SubscriberHistory
 from smlc_rover.telemetry.keys import (
     DEFAULT_PREFIX,
@@ -66,6 +69,7 @@ class TelemetrySubscriber:
         self.misses: dict[tuple[str, str], int] = {}
         self._session = zenoh.open(load_config(zenoh_config, consumer_config()))
         self._subscribers: list[Any] = []
+        self._backfill = Backfill(self._session, self._cond, self._release)
         try:
             for stream, key, store, decode, count in (
                     (SAMPLES, self.keys.telemetry, self._samples, decode_sample,
@@ -73,11 +77,11 @@ class TelemetrySubscriber:
                     (EVENTS, self.keys.event, self._events, decode_event, self.history.events)):
                 self._subscribers += declare_subscriber(
                     self._session, key, count, self.history.recovery,
-                    self._collector(stream, store, decode), self._on_miss)
+                    self._collector(stream, store, decode, backfill=count > 0), self._on_miss)
             self._subscribers.append(self._session.liveliness().declare_subscriber(
                 self.keys.alive, self._on_liveliness, history=True))
         except Exception:
-            self._session.close()
+            self.close()
             raise
 
     def __enter__(self) -> TelemetrySubscriber:
@@ -86,27 +90,45 @@ class TelemetrySubscriber:
     def __exit__(self, *_exc: object) -> None:
         self.close()
 
-    def _collector(self, stream: str, store: deque[dict[str, Any]], decode: Decoder
-                   ) -> Callable[[zenoh.Sample], None]:
-        """A subscriber callback that decodes into `store`, or records why it could not; it
-        files the sender under its vehicle and `stream`, so its misses can be named."""
+    def _collector(self, stream: str, store: deque[dict[str, Any]], decode: Decoder,
+                   backfill: bool) -> Callable[[zenoh.Sample], None]:
+        """A subscriber callback that decodes into `store` (with `backfill`, through the
+        backfill, which may hold a new publisher's samples until the start of its run is
+        fetched); it files the sender under its vehicle and `stream`, so its misses can be
+        named."""
+        def decoded(sample: zenoh.Sample) -> dict[str, Any] | None:
+            return self._decode(sample, decode)
+
         def on_sample(sample: zenoh.Sample) -> None:
-            key = str(sample.key_expr)
-            try:
-                item = decode(sample.payload.to_bytes())
-                if item.get("vehicle") != vehicle_of(self.keys.prefix, key):
-                    raise SchemaError(f"vehicle {item.get('vehicle')!r} does not match the key")
-            except (SchemaError, KeyExprError) as exc:
-                with self._cond:
-                    self.rejected.append(f"{key}: {exc}")
+            item = decoded(sample)
+            if item is None:
                 return
             source = source_of(sample)
             with self._cond:
                 if source is not None:
                     self._sources[source] = (item["vehicle"], stream)
-                store.append(item)
-                self._cond.notify_all()
+                if not backfill or self._backfill.admit(sample, stream, item, decoded):
+                    store.append(item)
+                    self._cond.notify_all()
         return on_sample
+
+    def _decode(self, sample: zenoh.Sample, decode: Decoder) -> dict[str, Any] | None:
+        """The sample's item, or None after recording why it was rejected."""
+        key = str(sample.key_expr)
+        try:
+            item = decode(sample.payload.to_bytes())
+            if item.get("vehicle") != vehicle_of(self.keys.prefix, key):
+                raise SchemaError(f"vehicle {item.get('vehicle')!r} does not match the key")
+        except (SchemaError, KeyExprError) as exc:
+            with self._cond:
+                self.rejected.append(f"{key}: {exc}")
+            return None
+        return item
+
+    def _release(self, stream: str, items: list[dict[str, Any]]) -> None:
+        """Deliver a new publisher's fetched start and held samples (the lock is held)."""
+        (self._samples if stream == SAMPLES else self._events).extend(items)
+        self._cond.notify_all()
 
     def _on_miss(self, miss: zext.Miss) -> None:
         """Count payloads a publisher sent that are lost for good (not in its cache any more)."""
@@ -215,8 +237,9 @@ class TelemetrySubscriber:
         raise QueryFailed(f"query {key}: {why}")
 
     def close(self) -> None:
-        """Undeclare the subscribers and close the session."""
+        """Undeclare the subscribers, stop the backfill and close the session."""
         for subscriber in self._subscribers:
             subscriber.undeclare()
         self._subscribers = []
+        self._backfill.close()
         self._session.close()

@@ -105,6 +105,8 @@ def snap(**changes) -> Snapshot:
     ({"status": VehicleStatus(1, 1, True, 4, 4, 10, 3)}, State.STANDBY, "HOLD"),
     ({"ego_age": 0.25}, State.FAILSAFE, "stale"),
     ({"ego": None}, State.FAILSAFE, "stale"),
+    ({"ego": None, "ego_age": math.inf, "heard_for": 0.1}, State.STANDBY, "no vehicle state yet"),
+    ({"ego": None, "ego_age": math.inf, "heard_for": 0.25}, State.FAILSAFE, "stale"),
     ({"invalid": "x is NaN"}, State.FAILSAFE, "x is NaN"),
     ({"time_backwards": True}, State.FAILSAFE, "backwards"),
     ({"ego": Kinematics(0.0, 3223.0, 0.0)}, State.FAILSAFE, "implausible"),

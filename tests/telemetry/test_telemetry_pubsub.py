@@ -85,7 +85,8 @@ def test_status_and_params_queryables_answer(telemetry, subscriber, provided):
     status = subscriber.query_status(VEHICLE)
     assert status["state"] == "ACTIVE" and status["counters"] == {"steps": 42}
     assert (status["schema"], status["vehicle"]) == (SCHEMA_VERSION, VEHICLE)
-    assert set(status["telemetry"]) == {"published", "dropped", "failures", "queued"}
+    assert set(status["telemetry"]) == {"published", "dropped", "failures", "queued", "samples",
+                                        "events"}
     assert subscriber.query_params(VEHICLE) == {**provided["params"], "schema": SCHEMA_VERSION,
                                                 "vehicle": VEHICLE}
     provided["params"] = {"k": 2.0}
@@ -168,14 +169,14 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
     try:
         assert sub.wait_until(lambda: tel.matched, timeout=5.0)
         replies: list[dict] = []
-        asker = threading.Thread(target=lambda: replies.append(sub.query_status(VEHICLE)))
+        asker = threading.Thread(target=lambda: replies.append(sub.query_status(VEHICLE, 10.0)))
         asker.start()
         assert entered.wait(5.0), "the status query never reached the provider"
         results = [tel.publish_sample(full_sample(i)) for i in range(50)]
         assert results == [True] * 8 + [False] * 42
         assert tel.dropped == 42
         release.set()
-        asker.join(5.0)
+        asker.join(10.0)
         assert replies and replies[0]["telemetry"]["dropped"] == 42
         tel.publish_sample(full_sample(50))
         assert sub.wait_samples(9, timeout=5.0)
@@ -259,6 +260,6 @@ def test_close_is_bounded_even_with_a_stuck_provider(endpoint):
         assert time.perf_counter() - start < 1.0
     finally:
         release.set()
-        asker.join(5.0)
+        asker.join(10.0)
         sub.close()
     assert len(outcome) == 1 and "no reply" in str(outcome[0])

@@ -22,13 +22,17 @@ from smlc_rover.telemetry.zconfig import consumer_config, peer_config  # noqa: E
 
 START_UP = [("transition", "ACTIVE", None), ("log", None, "lead acquired")]
 LATE_STATES = 500  # 5 s of the vehicle's time at 100 Hz
+# The scripted vehicle runs on the wall clock: on a loaded runner its thread can pause past
+# the 0.2 s staleness failsafe, which this test is not about (test_service_failsafes is).
+PATIENT = ("failsafe.state_timeout=2.0",)
 
 
 class Service:
     """One run of the service on `endpoint`, with a scripted vehicle driving it."""
 
     def __init__(self, endpoint: str) -> None:
-        self.service = ControlService(service_config(0), zenoh_config=peer_config(listen=(endpoint,)))
+        self.service = ControlService(service_config(0, *PATIENT),
+                                      zenoh_config=peer_config(listen=(endpoint,)))
         self.thread = threading.Thread(target=self.service.run, daemon=True)
         self.thread.start()
         self.vehicle = ScriptedVehicle(bound_port(self.service)).start()
@@ -60,6 +64,10 @@ def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
 
         first.stop()
         assert sub.wait_alive(VEHICLE_ID, present=False, timeout=10)
+        # The token's removal can overtake the run's last payloads: wait for them by count.
+        sent = first.service.telemetry.stats()
+        assert sub.wait_until(lambda: sub.samples()[-1]["seq"] == sent["samples"] - 1
+                              and sub.events()[-1]["seq"] == sent["events"] - 1, timeout=10)
         stopping = sub.events()[-1]
         assert (stopping["kind"], stopping["message"]) == ("log", "service stopping")
         assert all(e["from_state"] != e["to_state"] for e in sub.events() if e["kind"] == "transition")
