@@ -141,21 +141,13 @@ def fuzz_service(frames: int, seed: int) -> PartResult:
 
 def fuzz_sitl(frames: int, seed: int) -> PartResult:
     """`frames` hostile frames at a running SITL endpoint from its ground station's address."""
+    from sitl.background import run_in_thread
     from sitl.config import load_config
     from sitl.endpoint import Endpoint
 
     result = PartResult()
     endpoint = Endpoint(load_config(None, ['link.mavlink=["udpin:127.0.0.1:0"]']))
-    errors: list[BaseException] = []
-
-    def run() -> None:
-        try:
-            endpoint.run()
-        except BaseException as exc:  # a crash is what the fuzzer counts
-            errors.append(exc)
-
-    thread = threading.Thread(target=run, name="fuzzed-sitl", daemon=True)
-    thread.start()
+    thread, errors = run_in_thread(endpoint, "fuzzed-sitl")  # a crash is what it counts
     target = ("127.0.0.1", endpoint.links[0].local_port)
     sock, rng = _udp(), random.Random(seed + 1)
     maker = FrameMaker(rng, gcs_corpus())

@@ -14,6 +14,7 @@ import sitl  # noqa: F401  (selects MAVLink 2: must come before pymavlink)
 # isort: split
 from pymavlink import mavutil
 
+from sitl.background import run_in_thread
 from sitl.config import load_config
 from sitl.endpoint import Endpoint
 
@@ -51,16 +52,7 @@ def start_sitl() -> Iterator[Callable[..., Running]]:
     def start(*overrides: str) -> Running:
         config = load_config(None, ['link.mavlink=["udpin:127.0.0.1:0"]', *overrides])
         endpoint = Endpoint(config)
-        errors: list[BaseException] = []
-
-        def run() -> None:
-            try:
-                endpoint.run()
-            except Exception as exc:  # kept for the test to assert on
-                errors.append(exc)
-
-        thread = threading.Thread(target=run, daemon=True)
-        thread.start()
+        thread, errors = run_in_thread(endpoint)  # what it raised, for the test to assert on
         started.append(Running(endpoint, thread, errors))
         return started[-1]
 
