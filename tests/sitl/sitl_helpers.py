@@ -68,9 +68,10 @@ def wait_for(
     kind: str,
     sysid: int | None = 1,
     where: Callable[[mavlink.MAVLink_message], bool] = lambda m: True,
-    timeout: float = 3.0,
+    timeout: float = 10.0,
 ) -> mavlink.MAVLink_message:
-    """The next `kind` message from `sysid` that satisfies `where`; fails after `timeout`."""
+    """The next `kind` message from `sysid` that satisfies `where`; fails after `timeout` (a
+    generous default: it only detects a message that never comes, on a loaded runner too)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         msg = conn.recv_match(type=kind, blocking=True, timeout=deadline - time.monotonic())
@@ -93,7 +94,7 @@ def arm_manual(conn: mavutil.mavfile) -> None:
     assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
 
 
-def until(condition: Callable[[], bool], timeout: float = 3.0) -> bool:
+def until(condition: Callable[[], bool], timeout: float = 10.0) -> bool:
     """Poll `condition` until true or `timeout`; its last value."""
     deadline = time.monotonic() + timeout
     while not condition() and time.monotonic() < deadline:

@@ -56,7 +56,7 @@ def test_bad_frames_are_counted_and_change_nothing(start_sitl) -> None:
     conn.mav.param_request_read_send(1, 1, b"STAT_TRUNCATED", -1)
     value = wait_for(conn, "PARAM_VALUE", 1, lambda m: m.param_id == "STAT_TRUNCATED")
     assert value.param_value == 1
-    assert wait_for(conn, "SYS_STATUS", timeout=2).errors_comm == ep.counters.bad_total()
+    assert wait_for(conn, "SYS_STATUS").errors_comm == ep.counters.bad_total()
 
 
 def test_random_bytes_never_crash_nor_drive(start_sitl) -> None:

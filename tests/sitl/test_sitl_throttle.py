@@ -49,7 +49,7 @@ def test_override_timeout_stops_driving_and_says_so(start_sitl) -> None:
     arm_manual(conn)
     conn.mav.manual_control_send(1, 0, 0, 1000, 0, 0)
     assert until(lambda: ep.world.sample.throttle == 1.0)
-    text = wait_for(conn, "STATUSTEXT", 1, lambda m: "timed out" in m.text, timeout=2).text
+    text = wait_for(conn, "STATUSTEXT", 1, lambda m: "timed out" in m.text).text
     assert "0.3 s" in text
     assert ep.autopilot.override is None and ep.world.sample.throttle == 0.0
 

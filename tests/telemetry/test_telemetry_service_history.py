@@ -22,9 +22,10 @@ from smlc_rover.telemetry.zconfig import consumer_config, peer_config  # noqa: E
 
 START_UP = [("transition", "ACTIVE", None), ("log", None, "lead acquired")]
 LATE_STATES = 500  # 5 s of the vehicle's time at 100 Hz
-# The scripted vehicle runs on the wall clock: on a loaded runner its thread can pause past
-# the 0.2 s staleness failsafe, which this test is not about (test_service_failsafes is).
-PATIENT = ("failsafe.state_timeout=2.0",)
+# The scripted vehicle and the service run on the wall clock: on a loaded runner either can
+# pause past the staleness (0.2 s) or delivery (0.5 s) failsafe, which this test is not about
+# (test_service_failsafes is).
+PATIENT = ("failsafe.state_timeout=2.0", "failsafe.delivery_timeout=2.0")
 
 
 class Service:
