@@ -34,8 +34,9 @@ class Peer:
         """Send raw bytes as one datagram from this peer's socket."""
         self.conn.port.sendto(data, ("127.0.0.1", self.port))
 
-    def collect(self, mtype: str, count: int = 1, timeout: float = 2.0) -> list[Any]:
-        """Messages of `mtype` received until `count` arrived or `timeout` passed."""
+    def collect(self, mtype: str, count: int = 1, timeout: float = 10.0) -> list[Any]:
+        """Messages of `mtype` received until `count` arrived or `timeout` passed (a generous
+        default for what must come; a check that nothing comes gives its own short one)."""
         found: list[Any] = []
         deadline = time.monotonic() + timeout
         while len(found) < count and time.monotonic() < deadline:

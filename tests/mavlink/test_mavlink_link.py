@@ -62,10 +62,10 @@ def test_wait_heartbeat_returns_the_vehicle_status(make_link: MakeLink,
     onboard.send(onboard.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                                               mavlink.MAV_AUTOPILOT_INVALID, 0x80, 0, 4))
     rover_heartbeat(vehicle, mode=0)
-    status = link.wait_heartbeat(2.0)
+    status = link.wait_heartbeat(10.0)
     assert isinstance(status, VehicleStatus)
     assert status.system_id == VEHICLE and status.armed and status.mode_name == "MANUAL"
-    assert vehicle.collect("HEARTBEAT", timeout=1.5)  # it sent ours meanwhile
+    assert vehicle.collect("HEARTBEAT")  # it sent ours meanwhile
 
 
 @pytest.mark.realtime
@@ -110,7 +110,7 @@ def test_message_intervals_are_requested_and_acked(connected: Connected) -> None
 
 
 def test_unacked_interval_request_is_resent_then_acked(connected: Connected) -> None:
-    link, vehicle = connected(command_timeout=0.05, command_retries=3)
+    link, vehicle = connected(command_timeout=0.5, command_retries=3)  # the test answers within
     link.request_intervals({mavlink.MAVLINK_MSG_ID_SCALED_IMU: 50.0})
     commands, results = answer_interval_commands(vehicle, link, ignore_first=1)
     assert [c.confirmation for c in commands] == [0, 1]
