@@ -19,8 +19,11 @@ from smlc_rover.telemetry.subscriber import SAMPLES
 
 HISTORY = 40
 HISTORY_STEP_S = 0.25  # one sparkline point per 0.25 s of vehicle time: 10 s of history
-RATE_WINDOW_NS = 2_000_000_000
-RATE_MIN_SPAN_NS = 250_000_000  # a rate over less time reads the network's bursts, not the stream
+RATE_WINDOW_S = 2.0  # the rate is counted over the last 2 s of the vehicle's clock
+RATE_MIN_SPAN_S = 0.25  # ... once its samples span this much of it
+RATE_WINDOW_NS = 2_000_000_000  # samples received longer ago than this do not count (stopped: 0/s)
+RATE_MAX_SAMPLES = 100_000  # bound of the samples kept for the rate (a very fast stream)
+SETTLE_NS = 250_000_000  # a joining consumer's cache burst is over this long after it began
 NOTICES = 6
 
 
@@ -85,23 +88,34 @@ class VehicleView:
     history: dict[str, deque[float | None]] = field(
         default_factory=lambda: {row.field: deque(maxlen=HISTORY) for row in ROWS})
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=HISTORY))
-    arrivals: deque[tuple[int, int]] = field(default_factory=deque)
-    since_ns: int | None = None  # the batch before the window's first, once one left it
+    recent: deque[tuple[int, float]] = field(  # (received_ns, vehicle time) of this run's samples
+        default_factory=lambda: deque(maxlen=RATE_MAX_SAMPLES))
     history_time: float | None = None
+    first_ns: int | None = None  # when its first samples arrived (a joiner: the cache's burst)
+    last_ns: int | None = None  # when its latest samples arrived
     lost: int = 0
 
     def add_samples(self, samples: list[dict[str, Any]], received_ns: int) -> bool:
         """Take in this vehicle's samples of one batch; True if a new run began in it."""
         restarts = self.seq.restarts
         for sample in samples:
+            seen = self.seq.restarts
             self.seq.observe(sample["seq"])
-            if self._history_due(sample.get("time")):
+            t = sample.get("time")
+            if self.seq.restarts > seen or (t is not None and self.recent
+                                            and t < self.recent[-1][1]):
+                self.recent.clear()  # a new run (or the vehicle's clock went back): count anew
+            if t is not None:
+                self.recent.append((received_ns, t))
+            if self._history_due(t):
                 for name, values in self.history.items():
                     values.append(sample.get(name))
             if sample.get("step_latency_us") is not None:
                 self.latencies.append(sample["step_latency_us"])
         self.last = samples[-1]
-        self.arrivals.append((received_ns, len(samples)))
+        if self.first_ns is None:
+            self.first_ns = received_ns
+        self.last_ns = received_ns
         return self.seq.restarts > restarts
 
     def _history_due(self, t: float | None) -> bool:
@@ -114,24 +128,32 @@ class VehicleView:
         return due
 
     def rate(self, now_ns: int) -> float | None:
-        """Samples per second over the last RATE_WINDOW_NS, None until it can be known.
+        """Samples received per second of the vehicle's clock (their `time`), None until known.
 
-        A batch's samples arrived over an unknown time before it, so the window starts at a
-        batch: the one before the window's first if one has left it (all the window's
-        samples count), else its first (the samples after it count). The very first batch
-        (a consumer joining, history included) gives no rate on its own, nor does a span
-        shorter than RATE_MIN_SPAN_NS.
+        Counted over the samples of the current run received in the last RATE_WINDOW_NS
+        and, of those, stamped within the last RATE_WINDOW_S of vehicle time: (n - 1)
+        samples over the vehicle time between the first and the last. Arrival times do
+        not enter it, so the history a consumer joins with (the service's cache, in a
+        burst over one or several batches), a recovery from the cache after a link drop,
+        or a network stall do not change it: a vehicle that publishes at 100 Hz shows
+        100/s. It is unknown (None) until the samples span RATE_MIN_SPAN_S of vehicle
+        time, and 0 once none has arrived for RATE_WINDOW_NS (the vehicle stopped).
         """
-        while self.arrivals and self.arrivals[0][0] < now_ns - RATE_WINDOW_NS:
-            self.since_ns = self.arrivals.popleft()[0]
-        total = sum(n for _, n in self.arrivals)
-        if self.since_ns is not None:
-            start, count = self.since_ns, total
-        elif len(self.arrivals) > 1:
-            start, count = self.arrivals[0][0], total - self.arrivals[0][1]
-        else:
-            return None
-        return count * 1e9 / (now_ns - start) if now_ns - start >= RATE_MIN_SPAN_NS else None
+        while self.recent and self.recent[0][0] < now_ns - RATE_WINDOW_NS:
+            self.recent.popleft()
+        if not self.recent:
+            return None if self.last is None else 0.0
+        newest = self.recent[-1][1]
+        times = [t for _, t in self.recent if t >= newest - RATE_WINDOW_S]
+        span = newest - times[0]
+        return (len(times) - 1) / span if span >= RATE_MIN_SPAN_S else None
+
+    def settled(self, now_ns: int) -> bool:
+        """Whether its samples have kept arriving for SETTLE_NS since the first ones: what a
+        consumer joins with (the cache, in one burst over a few batches) is in, so the latest
+        sample is the vehicle's current state."""
+        return (self.first_ns is not None and self.last_ns is not None
+                and self.last_ns > self.first_ns and now_ns - self.first_ns >= SETTLE_NS)
 
     def error_unit(self) -> str:
         """The unit of e: m when following, m/s in cruise."""
@@ -182,8 +204,14 @@ class Dashboard:
         return notices
 
     def rates_known(self, now_ns: int) -> bool:
-        """Whether every vehicle that sent samples has a known rate (what `watch --once` waits for)."""
+        """Whether every vehicle that sent samples has a known rate."""
         return all(view.rate(now_ns) is not None for view in self.views.values() if view.last)
+
+    def current(self, now_ns: int) -> bool:
+        """Whether every vehicle that sent samples has a known rate and is past the burst it
+        joined with (what `watch --once` waits for)."""
+        return all(view.rate(now_ns) is not None and view.settled(now_ns)
+                   for view in self.views.values() if view.last)
 
     def _liveliness(self, alive: frozenset[str]) -> Iterable[tuple[str, bool]]:
         """The (vehicle, online) changes that `alive` brings."""

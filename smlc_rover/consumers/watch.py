@@ -16,7 +16,7 @@ _HIDE_CURSOR, _SHOW_CURSOR = "\x1b[?25l", "\x1b[?25h"
 
 class Watch:
     """Feeds batches to the dashboard and writes it every `interval` s; `once` stops after the first
-    write that shows samples and their rate."""
+    write that shows samples, their rate and the current state."""
 
     def __init__(self, dashboard: Dashboard, out: TextIO, *, screen: bool, interval: float,
                  once: bool, stop: threading.Event, err: TextIO = sys.stderr) -> None:
@@ -63,9 +63,10 @@ class Watch:
         self.out.flush()
 
     def _ready(self, now_ns: int) -> bool:
-        """Whether samples and their rate are known, so `once` may stop (the first batch alone,
-        history included, tells no rate); plain `once` output waits for it too."""
-        return self.dashboard.samples > 0 and self.dashboard.rates_known(now_ns)
+        """Whether samples, their rate and the current state are known, so `once` may stop (the
+        cache a consumer joins with comes in a burst over a few batches: the first ones do not
+        show the current state); plain `once` output waits for it too."""
+        return self.dashboard.samples > 0 and self.dashboard.current(now_ns)
 
     def _write(self, now_ns: int) -> None:
         """The whole screen, or one line per vehicle."""

@@ -53,20 +53,29 @@ def wait_for(condition: Callable[[], bool], timeout: float, poll: float = 0.01) 
 
 
 class Publisher:
-    """Full samples at about 500 Hz from a background thread, from `start()` until `stop()` (or
-    the end of the `with` block)."""
+    """Full samples every `period` s (about 500 Hz) from a background thread, from `start()` until
+    `stop()` (or the end of the `with` block), numbered from step `first`. With `step_s`, a
+    sample's `time` (the vehicle's clock) is step * step_s; otherwise full_sample's."""
 
-    def __init__(self, telemetry: Telemetry, limit: int = 20_000) -> None:
+    def __init__(self, telemetry: Telemetry, limit: int = 20_000, *, step_s: float | None = None,
+                 first: int = 0, period: float = 0.002) -> None:
         self.telemetry = telemetry
+        self.step_s = step_s
+        self.period = period
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(limit,), daemon=True)
+        self._thread = threading.Thread(target=self._run, args=(first, limit), daemon=True)
 
-    def _run(self, limit: int) -> None:
-        for step in range(limit):
+    def sample(self, step: int) -> dict[str, Any]:
+        """The body published at `step`."""
+        body = full_sample(step)
+        return body if self.step_s is None else {**body, "time": step * self.step_s}
+
+    def _run(self, first: int, limit: int) -> None:
+        for step in range(first, first + limit):
             if self._stop.is_set():
                 return
-            self.telemetry.publish_sample(full_sample(step))
-            time.sleep(0.002)
+            self.telemetry.publish_sample(self.sample(step))
+            time.sleep(self.period)
 
     def start(self) -> None:
         self._thread.start()
