@@ -146,11 +146,29 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for note in data.notes:
         _say("plot", note)
     try:
-        plot_run(data.columns, args.out, args.title or data.title)
+        drawn = plot_run(data.columns, args.out, args.title or data.title)
     except NothingToPlot as exc:
         raise CommandError(str(exc)) from exc
     print(f"wrote {args.out} ({len(data.columns['t'])} steps)")
+    print("\n".join(drawn_lines(drawn)))
     return 0
+
+
+def drawn_lines(drawn: tuple[Any, ...]) -> list[str]:
+    """What a figure shows, a line per panel (its lines and their finite points), then the
+    panels left out for want of data and the regime spans shaded."""
+    from smlc_rover.sim.plots import PANELS
+
+    lines = [f"  {d.title}: " + ", ".join(f"{label} {n}" for label, n in d.lines.items())
+             for d in drawn]
+    titles = {d.title for d in drawn}
+    missing = [p.title for p in PANELS if p.title not in titles]
+    if missing:
+        lines.append(f"  left out (no data): {', '.join(missing)}")
+    spans = drawn[0].shaded if drawn else 0
+    if spans:
+        lines.append(f"  shaded: {spans} span(s) with the cruise regime in charge")
+    return lines
 
 
 def cmd_foxglove(args: argparse.Namespace) -> int:
