@@ -67,9 +67,15 @@ class FoxgloveClient:
         """The channels advertised to this client so far, by topic."""
         return advertised(self.frames)
 
-    def received(self, topic: str) -> list[dict]:
-        """The JSON messages delivered on `topic`, in order."""
-        return [json.loads(m[3]) for m in messages(self.frames) if self.topics.get(m[1]) == topic]
+    def received(self, topic: str, after_status: str | None = None) -> list[dict]:
+        """The JSON messages delivered on `topic`, in order (only those after the last status
+        message `after_status`, if given)."""
+        frames = self.frames
+        if after_status is not None:
+            at = [i for i, f in enumerate(frames) if isinstance(f, dict)
+                  and f.get("op") == "status" and f["message"] == after_status]
+            frames = frames[at[-1] + 1:] if at else []
+        return [json.loads(m[3]) for m in messages(frames) if self.topics.get(m[1]) == topic]
 
     def statuses(self) -> list[str]:
         """The status messages received, in order."""

@@ -24,7 +24,7 @@ GRACE_S = 2.0  # the bridge holds a new vehicle's payloads this long: the test s
 
 STATE, EVENTS_TOPIC = topic(VEHICLE, "state"), topic(VEHICLE, EVENTS)
 ALL_TOPICS = {topic(VEHICLE, group) for group in (*SIGNAL_GROUPS, EVENTS)}
-ONLINE = f"{VEHICLE} online"
+ONLINE, OFFLINE = f"{VEHICLE} online", f"{VEHICLE} offline"
 
 
 @pytest.fixture
@@ -99,3 +99,34 @@ def test_the_front_names_the_subprotocol_each_side_expects():
     answer = b"HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\n\r\n"
     assert translate_response(answer) == (b"HTTP/1.1 101 Switching Protocols\r\n"
                                           b"Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n")
+
+
+def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(endpoint, bridge):
+    clients = {proto: FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
+    tel = start_run(endpoint)
+    try:
+        for client in clients.values():
+            client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
+            client.subscribe(STATE, EVENTS_TOPIC)
+        for client in clients.values():
+            client.wait(ready)
+        drive(tel, 0, 30)
+        for client in clients.values():
+            client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [29])
+        tel.close()
+        for client in clients.values():
+            client.wait(lambda c: c.statuses()[-1:] == [OFFLINE])
+        tel = start_run(endpoint)  # the restart: same endpoint, a new run from seq 0
+        drive(tel, 0, 40)  # at once: published before the bridge's feed is back
+        for client in clients.values():
+            client.wait(lambda c: len(c.received(STATE)) == 70 and c.statuses()[-1:] == [ONLINE]
+                        and len(c.received(EVENTS_TOPIC, OFFLINE)) == 3, timeout=20)
+    finally:
+        for client in clients.values():
+            client.close()
+        tel.close()
+    for proto, client in clients.items():
+        assert [s["seq"] for s in client.received(STATE)] == [*range(30), *range(40)], proto
+        new_run = client.received(EVENTS_TOPIC, OFFLINE)
+        assert [(e["seq"], e["kind"], e.get("to_state"), e.get("message")) for e in new_run] == [
+            (i, e["kind"], e.get("to_state"), e.get("message")) for i, e in enumerate(START_UP)]
