@@ -13,11 +13,13 @@ from collections.abc import Iterator
 import pytest
 from consumer_helpers import PREFIX, VEHICLE, wait_for
 from foxglove_client import CLASSIC, CURRENT, FoxgloveClient
+from link_cut import CuttableLink
 from telemetry_helpers import START_UP, drive, start_run
 
 from smlc_rover.consumers.feed import LiveFeed, pump
 from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS, FoxgloveBridge, topic
 from smlc_rover.consumers.subprotocol_front import translate_request, translate_response
+from smlc_rover.telemetry.history import PublisherHistory
 from smlc_rover.telemetry.zconfig import consumer_config
 
 GRACE_S = 2.0  # the bridge holds a new vehicle's payloads this long: the test subscribes within it
@@ -130,3 +132,38 @@ def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(en
         new_run = client.received(EVENTS_TOPIC, OFFLINE)
         assert [(e["seq"], e["kind"], e.get("to_state"), e.get("message")) for e in new_run] == [
             (i, e["kind"], e.get("to_state"), e.get("message")) for i, e in enumerate(START_UP)]
+
+
+def test_a_client_is_told_how_many_samples_the_bridge_s_dropped_link_lost(endpoint):
+    # The service keeps 20 samples; the bridge's Zenoh link is down while it publishes 100.
+    tel = start_run(endpoint, PublisherHistory(sample_cache=20))
+    link = CuttableLink(int(endpoint.rsplit(":", 1)[1]))
+    feed = LiveFeed(consumer_config([link.endpoint]), "*", PREFIX)
+    bridge = FoxgloveBridge("127.0.0.1", 0, grace_s=GRACE_S)
+    stop = threading.Event()
+    worker = threading.Thread(target=pump, args=(feed, bridge.forward, stop), daemon=True)
+    worker.start()
+    client = FoxgloveClient(bridge.url(), CLASSIC)
+    try:
+        client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
+        client.subscribe(STATE, EVENTS_TOPIC)
+        client.wait(ready)
+        drive(tel, 0, 50)
+        client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [49])
+        link.cut()
+        client.wait(lambda c: c.statuses()[-1:] == [OFFLINE])
+        assert wait_for(lambda: not tel.matched, timeout=10)
+        drive(tel, 50, 100)
+        link.mend()
+        client.wait(lambda c: f"{VEHICLE}: 80 samples lost in transit" in c.statuses(), timeout=15)
+        drive(tel, 150, 10)
+        client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [159])
+    finally:
+        client.close()
+        stop.set()
+        worker.join(10)
+        bridge.close()
+        link.close()
+        tel.close()
+    assert [s["seq"] for s in client.received(STATE)] == [*range(50), *range(130, 160)]
+    assert client.statuses().count(f"{VEHICLE}: 80 samples lost in transit") == 1

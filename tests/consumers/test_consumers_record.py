@@ -20,10 +20,13 @@ from consumer_helpers import (
     stamped,
     wait_for,
 )
+from link_cut import CuttableLink
 from mcap.reader import make_reader
+from telemetry_helpers import drive, start_run
 
 from smlc_rover.consumers.feed import Batch, LiveFeed
 from smlc_rover.consumers.record import METADATA_NAME, McapRecorder, record, summary_lines
+from smlc_rover.telemetry.history import PublisherHistory
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS, decode_event, decode_sample, encode
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config
 
@@ -149,4 +152,41 @@ def test_losses_in_transit_are_counted_per_channel_and_kept_in_the_file(tmp_path
     topic = f"{PREFIX}/{VEHICLE}/v1/telemetry"
     assert summary_lines(recorder, 0)[0] == f"  {topic}: 10 written, 80 missed (seq gaps), 80 lost in transit"
     counts = dict(read_mcap(recorder.path)[2])[METADATA_NAME]
+    assert (counts[f"{topic}:missed"], counts[f"{topic}:lost_in_transit"]) == ("80", "80")
+
+
+def test_a_dropped_link_is_filled_from_the_cache_and_the_rest_reported_lost(tmp_path):
+    # The service keeps 20 samples; the recorder's link is down while it publishes 100.
+    endpoint = free_endpoint()
+    tel = start_run(endpoint, PublisherHistory(sample_cache=20))
+    link = CuttableLink(int(endpoint.rsplit(":", 1)[1]))
+    feed = LiveFeed(consumer_config([link.endpoint]), VEHICLE, PREFIX)
+    recorder = McapRecorder(tmp_path / "cut.mcap", PREFIX)
+    stop = threading.Event()
+    worker = threading.Thread(target=record, args=(feed, recorder, stop))
+    worker.start()
+    try:
+        assert wait_for(lambda: tel.matched and recorder.totals("event")[0] == 3, timeout=10)
+        drive(tel, 0, 50)
+        assert wait_for(lambda: recorder.totals() == (50, 0), timeout=10)
+        link.cut()
+        assert wait_for(lambda: not tel.matched, timeout=10)
+        drive(tel, 50, 100)
+        link.mend()
+        assert wait_for(lambda: recorder.totals() == (70, 80), timeout=15), (
+            recorder.totals(), dict(recorder.lost))
+        drive(tel, 150, 10)
+        assert wait_for(lambda: recorder.totals() == (80, 80), timeout=10), recorder.totals()
+    finally:
+        stop.set()
+        worker.join(10)
+        link.close()
+        tel.close()
+    topic = f"{PREFIX}/{VEHICLE}/v1/telemetry"
+    assert summary_lines(recorder, feed.refused)[1] == (
+        f"  {topic}: 80 written, 80 missed (seq gaps), 80 lost in transit")
+    messages, _, metadata = read_mcap(recorder.path)
+    seqs = [decode_sample(m[4])["seq"] for m in messages if m[0] == topic]
+    assert seqs == [*range(50), *range(130, 160)]
+    counts = dict(metadata)[METADATA_NAME]
     assert (counts[f"{topic}:missed"], counts[f"{topic}:lost_in_transit"]) == ("80", "80")

@@ -6,13 +6,25 @@ import io
 import signal
 import threading
 
-from consumer_helpers import PREFIX, VEHICLE, Cli, Publisher, full_sample, stamped, wait_for
-from telemetry_helpers import drive
+from consumer_helpers import (
+    PREFIX,
+    VEHICLE,
+    Cli,
+    Publisher,
+    consumer_config_file,
+    free_endpoint,
+    full_sample,
+    stamped,
+    wait_for,
+)
+from link_cut import CuttableLink
+from telemetry_helpers import drive, start_run
 
 from smlc_rover.consumers.dashboard import Dashboard
 from smlc_rover.consumers.feed import Batch
 from smlc_rover.consumers.sparkline import BARS
 from smlc_rover.consumers.watch import Watch
+from smlc_rover.telemetry.history import PublisherHistory
 
 SECOND = 1_000_000_000
 
@@ -86,6 +98,38 @@ def test_once_joining_late_shows_the_vehicles_rate_not_its_history_burst(telemet
     assert len(shown) == 1, lines
     assert (shown[0]["rate"], shown[0]["missed"]) == ("100.0/s", "0"), lines
     assert float(shown[0]["t"]) >= 5.99  # the current state, from the cache at once
+
+
+def test_watch_says_how_many_samples_a_dropped_link_lost(tmp_path):
+    # The service keeps 20 samples; watch's link is down while it publishes 100 (1 s of its
+    # clock): back online, watch gets the last 20 from the cache and says the 80 are lost.
+    endpoint = free_endpoint()
+    tel = start_run(endpoint, PublisherHistory(sample_cache=20))
+    link = CuttableLink(int(endpoint.rsplit(":", 1)[1]))
+    zconf = consumer_config_file(tmp_path, link.endpoint)
+    try:
+        with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--interval", "0.2") as cli:
+            cli.wait_line(lambda line: line == f"{VEHICLE} online", timeout=30)
+            assert wait_for(lambda: tel.matched, timeout=10)
+            drive(tel, 0, 50)
+            cli.wait_line(lambda line: " t=0.490 " in line, timeout=10)
+            link.cut()
+            cli.wait_line(lambda line: line == f"{VEHICLE} offline", timeout=10)
+            assert wait_for(lambda: not tel.matched, timeout=10)
+            drive(tel, 50, 100)
+            link.mend()
+            cli.wait_line(lambda line: line == f"{VEHICLE} lost 80 samples in transit", timeout=15)
+            drive(tel, 150, 10)
+            line = cli.wait_line(lambda line: " t=1.590 " in line, timeout=10)
+            cli.proc.send_signal(signal.SIGINT)
+            status, lines, stderr = cli.finish(timeout=10)
+    finally:
+        link.close()
+        tel.close()
+    assert status == 0, stderr
+    assert (values(line)["missed"], values(line)["lost"]) == ("80", "80"), line
+    assert line.endswith(" online")
+    assert sum(text.endswith("samples in transit") for text in lines) == 1, lines
 
 
 def batch(at_s: float, samples: list[dict], alive: set[str], events: list[dict] = ()) -> Batch:
