@@ -12,13 +12,14 @@ from consumer_helpers import Cli, free_endpoint, zenoh_config_file
 from test_consumers_record import read_mcap
 
 from smlc_rover.cli import main
+from smlc_rover.sim.plots import PANELS
 from smlc_rover.telemetry.schema import decode_event, decode_sample
 
 NO_SCOUTING = {"scouting": {"multicast": {"enabled": False}}}
 DEMO_VEHICLE = "demo"
 
 
-def test_record_a_demo_run_and_plot_it(tmp_path: Path):
+def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
     # The recorder is the Zenoh router the demo's service and its own subscriber connect to as
     # clients, so both receive every sample and the demo's count checks the recording.
     endpoint = free_endpoint()
@@ -52,5 +53,14 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path):
     assert [round(t * 100) for t in times] == list(range(501))  # every period from t = 0
 
     png = tmp_path / "demo.png"
+    capsys.readouterr()
     assert main(["plot", str(out), "--out", str(png)]) == 0
     assert png.read_bytes()[:4] == b"\x89PNG"
+    report = capsys.readouterr().out.splitlines()
+    assert report[0] == f"wrote {png} ({received} steps)"
+    drawn = dict(line.strip().split(": ", 1) for line in report[1:])
+    assert list(drawn) == [p.title for p in PANELS], report  # every panel: an SMLC run
+    assert drawn["(a) position [m]"] == f"lead {received}, ego {received}"
+    for title, label in (("(f) controller gain k", "k"), ("(g) learning rate α", "α"),
+                         ("(h) parameter q", "q")):
+        assert f"{label} (follow) 501" in drawn[title], report  # the ACTIVE steps, following
