@@ -13,18 +13,20 @@ from collections.abc import Iterator
 import pytest
 from consumer_helpers import PREFIX, VEHICLE, wait_for
 from foxglove_client import CLASSIC, CURRENT, FoxgloveClient
+from link_cut import CuttableLink
 from telemetry_helpers import START_UP, drive, start_run
 
 from smlc_rover.consumers.feed import LiveFeed, pump
 from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS, FoxgloveBridge, topic
 from smlc_rover.consumers.subprotocol_front import translate_request, translate_response
+from smlc_rover.telemetry.history import PublisherHistory
 from smlc_rover.telemetry.zconfig import consumer_config
 
 GRACE_S = 2.0  # the bridge holds a new vehicle's payloads this long: the test subscribes within it
 
 STATE, EVENTS_TOPIC = topic(VEHICLE, "state"), topic(VEHICLE, EVENTS)
 ALL_TOPICS = {topic(VEHICLE, group) for group in (*SIGNAL_GROUPS, EVENTS)}
-ONLINE = f"{VEHICLE} online"
+ONLINE, OFFLINE = f"{VEHICLE} online", f"{VEHICLE} offline"
 
 
 @pytest.fixture
@@ -99,3 +101,69 @@ def test_the_front_names_the_subprotocol_each_side_expects():
     answer = b"HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\n\r\n"
     assert translate_response(answer) == (b"HTTP/1.1 101 Switching Protocols\r\n"
                                           b"Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n")
+
+
+def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(endpoint, bridge):
+    clients = {proto: FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
+    tel = start_run(endpoint)
+    try:
+        for client in clients.values():
+            client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
+            client.subscribe(STATE, EVENTS_TOPIC)
+        for client in clients.values():
+            client.wait(ready)
+        drive(tel, 0, 30)
+        for client in clients.values():
+            client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [29])
+        tel.close()
+        for client in clients.values():
+            client.wait(lambda c: c.statuses()[-1:] == [OFFLINE])
+        tel = start_run(endpoint)  # the restart: same endpoint, a new run from seq 0
+        drive(tel, 0, 40)  # at once: published before the bridge's feed is back
+        for client in clients.values():
+            client.wait(lambda c: len(c.received(STATE)) == 70 and c.statuses()[-1:] == [ONLINE]
+                        and len(c.received(EVENTS_TOPIC, OFFLINE)) == 3, timeout=20)
+    finally:
+        for client in clients.values():
+            client.close()
+        tel.close()
+    for proto, client in clients.items():
+        assert [s["seq"] for s in client.received(STATE)] == [*range(30), *range(40)], proto
+        new_run = client.received(EVENTS_TOPIC, OFFLINE)
+        assert [(e["seq"], e["kind"], e.get("to_state"), e.get("message")) for e in new_run] == [
+            (i, e["kind"], e.get("to_state"), e.get("message")) for i, e in enumerate(START_UP)]
+
+
+def test_a_client_is_told_how_many_samples_the_bridge_s_dropped_link_lost(endpoint):
+    # The service keeps 20 samples; the bridge's Zenoh link is down while it publishes 100.
+    tel = start_run(endpoint, PublisherHistory(sample_cache=20))
+    link = CuttableLink(int(endpoint.rsplit(":", 1)[1]))
+    feed = LiveFeed(consumer_config([link.endpoint]), "*", PREFIX)
+    bridge = FoxgloveBridge("127.0.0.1", 0, grace_s=GRACE_S)
+    stop = threading.Event()
+    worker = threading.Thread(target=pump, args=(feed, bridge.forward, stop), daemon=True)
+    worker.start()
+    client = FoxgloveClient(bridge.url(), CLASSIC)
+    try:
+        client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
+        client.subscribe(STATE, EVENTS_TOPIC)
+        client.wait(ready)
+        drive(tel, 0, 50)
+        client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [49])
+        link.cut()
+        client.wait(lambda c: c.statuses()[-1:] == [OFFLINE])
+        assert wait_for(lambda: not tel.matched, timeout=10)
+        drive(tel, 50, 100)
+        link.mend()
+        client.wait(lambda c: f"{VEHICLE}: 80 samples lost in transit" in c.statuses(), timeout=15)
+        drive(tel, 150, 10)
+        client.wait(lambda c: [s["seq"] for s in c.received(STATE)][-1:] == [159])
+    finally:
+        client.close()
+        stop.set()
+        worker.join(10)
+        bridge.close()
+        link.close()
+        tel.close()
+    assert [s["seq"] for s in client.received(STATE)] == [*range(50), *range(130, 160)]
+    assert client.statuses().count(f"{VEHICLE}: 80 samples lost in transit") == 1
