@@ -178,8 +178,10 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
         release.set()
         asker.join(10.0)
         assert replies and replies[0]["telemetry"]["dropped"] == 42
-        tel.publish_sample(full_sample(50))
-        assert sub.wait_samples(9, timeout=5.0)
+        # The reply goes out before the worker drains the queue: wait for the drain.
+        assert sub.wait_until(lambda: tel.stats()["queued"] == 0, timeout=10.0)
+        assert tel.publish_sample(full_sample(50))
+        assert sub.wait_samples(9, timeout=10.0), [s["seq"] for s in sub.samples()]
         assert [s["seq"] for s in sub.samples()] == [*range(8), 50]
     finally:
         release.set()

@@ -48,6 +48,19 @@ def what(events: list[dict]) -> list[tuple]:
     return [(e["kind"], e.get("to_state"), e.get("message")) for e in events]
 
 
+def run_start(events: list[dict]) -> list[dict]:
+    """A run's events less a first STANDBY "no vehicle state yet": on a loaded runner the
+    service can read the vehicle's first heartbeat a step before its first state."""
+    if events[:1] and what(events[:1]) == [("transition", "STANDBY", None)]:
+        assert events[0]["reason"] == "no vehicle state yet", events[0]
+        return events[1:]
+    return events
+
+
+def seqs_of(items: list[dict]) -> list[int]:
+    return [item["seq"] for item in items]
+
+
 def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     first = Service(endpoint)
@@ -55,9 +68,11 @@ def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
     try:
         assert wait_for(lambda: first.vehicle.states_sent >= LATE_STATES, timeout=30)
         sub = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
-        assert sub.wait_until(lambda: len(sub.events()) >= 2 and len(sub.samples()) >= 500,
+        assert sub.wait_until(lambda: len(run_start(sub.events())) >= 2
+                              and len(sub.samples()) >= 500,
                               timeout=10), (len(sub.events()), len(sub.samples()))
-        assert what(sub.events()) == START_UP and [e["seq"] for e in sub.events()] == [0, 1]
+        events = sub.events()
+        assert what(run_start(events)) == START_UP and seqs_of(events) == list(range(len(events)))
         cached = [s["seq"] for s in sub.samples()]
         assert cached == list(range(cached[0], cached[-1] + 1))  # the cache, then live: no gap
         assert sub.samples()[0]["time"] >= 0 and sub.samples()[-1]["time"] >= 4.9
@@ -72,13 +87,14 @@ def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
         stopping = sub.events()[-1]
         assert (stopping["kind"], stopping["message"]) == ("log", "service stopping")
         assert all(e["from_state"] != e["to_state"] for e in sub.events() if e["kind"] == "transition")
-        before = len(sub.samples())
+        before, first_events = len(sub.samples()), len(sub.events())
 
         second = Service(endpoint)  # a restart: the same endpoint, a new run
         assert wait_for(lambda: second.vehicle.states_sent >= 100, timeout=30)
-        assert sub.wait_until(lambda: len(sub.events()) >= 5, timeout=10), what(sub.events())
-        run = sub.events()[3:]
-        assert what(run) == START_UP and [e["seq"] for e in run] == [0, 1]
+        assert sub.wait_until(lambda: len(run_start(sub.events()[first_events:])) >= 2,
+                              timeout=10), what(sub.events())
+        run = sub.events()[first_events:]
+        assert what(run_start(run)) == START_UP and seqs_of(run) == list(range(len(run)))
         assert sub.wait_until(lambda: len(sub.samples()) - before >= 100, timeout=10)
         seqs = [s["seq"] for s in sub.samples()[before:]]
         assert seqs == list(range(len(seqs)))  # from seq 0, nothing of its start lost
