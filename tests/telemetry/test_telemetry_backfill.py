@@ -57,26 +57,27 @@ class Released:
 
 @pytest.fixture
 def rig():
-    """A publisher that sent 0..9 to nobody, a subscriber session with a plain subscriber
-    receiving from then on, and a backfill on that session."""
+    """A publisher that sent 0..9 to nobody (before the subscriber's session existed: a peer
+    may be sent data before its interests are known), a subscriber session with a plain
+    subscriber receiving from then on, and a backfill on that session."""
     endpoint = free_endpoint()
-    with zenoh.open(peer_config(listen=(endpoint,))) as pub_session, \
-            zenoh.open(consumer_config((endpoint,))) as sub_session:
+    with zenoh.open(peer_config(listen=(endpoint,))) as pub_session:
         publisher = declare_publisher(pub_session, KEY, 50, PublisherHistory(),
                                       zenoh.Priority.DATA)
         for n in range(EARLY):
             publisher.put(str(n))
-        live: queue.SimpleQueue[zenoh.Sample] = queue.SimpleQueue()
-        subscriber = sub_session.declare_subscriber(KEY, live.put)
-        wait_matched(pub_session, KEY)
-        released = Released()
-        backfill = Backfill(sub_session, released.lock, released)
-        try:
-            yield publisher, live, backfill, released
-        finally:
-            backfill.close()
-            subscriber.undeclare()
-            publisher.undeclare()
+        with zenoh.open(consumer_config((endpoint,))) as sub_session:
+            live: queue.SimpleQueue[zenoh.Sample] = queue.SimpleQueue()
+            subscriber = sub_session.declare_subscriber(KEY, live.put)
+            wait_matched(pub_session, KEY)
+            released = Released()
+            backfill = Backfill(sub_session, released.lock, released)
+            try:
+                yield publisher, live, backfill, released
+            finally:
+                backfill.close()
+                subscriber.undeclare()
+                publisher.undeclare()
 
 
 def test_a_publisher_first_seen_past_its_start_is_filled_in_from_its_cache_in_order(rig):
