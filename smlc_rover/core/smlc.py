@@ -192,7 +192,8 @@ class SMLC:
         sgn = smooth_sign(s, cfg.chi)  # eq. 41
         offsets = t2nfc.input_offsets(st.net, e, de)
         w_lower, w_upper = t2nfc.normalised_firing(offsets, st.net.sigmas)  # eqs. 5-9, 11
-        u_n = t2nfc.network_output(st.net, w_lower, w_upper)  # eq. 10
+        blended = t2nfc.blend(st.net, w_lower, w_upper)
+        u_n = t2nfc.network_output(st.net, w_lower, w_upper, blended)  # eq. 10
         u_c = st.k * sgn  # eq. 2
         u = u_c + u_n  # eq. 1
         throttle, saturated = saturate(u, self.u_max)
@@ -204,16 +205,16 @@ class SMLC:
             # Anti-windup: learning would push u further into saturation; hold everything.
             st.frozen_steps += 1
             return out
-        self._learn((e, de), offsets, (de, dde), w_lower, w_upper, s, sgn, dt)
+        self._learn((e, de), offsets, (de, dde), w_lower, w_upper, blended, s, sgn, dt)
         return out
 
     def _learn(self, inputs: tuple[float, float], offsets: list[float],
                input_rates: tuple[float, float], w_lower: list[float], w_upper: list[float],
-               s: float, sgn: float, dt: float) -> None:
+               blended: list[float], s: float, sgn: float, dt: float) -> None:
         """Euler step of the laws (eqs. 13-22), then of k (eq. 3) and alpha (eq. 23)."""
         cfg, st = self.config, self.state
         t2nfc.learn(st.net, inputs, input_rates, offsets, w_lower, w_upper, st.alpha * sgn, dt,
-                    self._guards)
+                    self._guards, blended)
         if abs(s) >= cfg.dead_zone:  # the dead-zone freezes k and alpha
             st.k = min(cfg.k_max, st.k + dt * cfg.gamma_k * abs(s) / 2.0)  # eq. 3
             st.alpha = min(cfg.alpha_max, st.alpha + dt * cfg.gamma_alpha * abs(s))  # eq. 23

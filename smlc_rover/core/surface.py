@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from math import comb
+from operator import mul
 
 
 def surface_coefficients(order: int, lam: float) -> tuple[float, ...]:
@@ -20,7 +21,7 @@ def sliding_surface(derivatives: Sequence[float], coefficients: Sequence[float])
         raise ValueError(
             f"the surface needs {len(coefficients)} error derivatives, got {len(derivatives)}"
         )
-    return sum(c * d for c, d in zip(coefficients, derivatives))
+    return sum(map(mul, coefficients, derivatives))
 
 
 def smooth_sign(s: float, chi: float) -> float:

@@ -11,9 +11,9 @@ Layout: the 12 MFs are stored flat, MF m of input i (0: e, 1: e') and bound b
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from operator import truediv
+from math import exp
+from operator import mul, sub, truediv
 
 M = 3
 LOWER, UPPER = 0, 1
@@ -53,25 +53,40 @@ def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[f
     largest factor is exactly 1 and the sums never underflow to 0/0, however far the
     inputs are from the centres.
     """
-    # N^2 is capped so that a diverged input gives a zero weight, never inf - inf = NaN.
-    n2 = [min(r * r, N2_CAP) for r in map(truediv, offsets, sigmas)]
-    factors = []
-    for g in range(0, MF_COUNT, M):  # M = 3, unrolled: this is the hot path
-        a, b, c = n2[g], n2[g + 1], n2[g + 2]
-        smallest = min(a, b, c)
-        ea, eb, ec = math.exp(smallest - a), math.exp(smallest - b), math.exp(smallest - c)
-        total = ea + eb + ec
-        factors.append((ea / total, eb / total, ec / total))
-    e_low, e_up, de_low, de_up = factors
+    # N^2 is capped so that a diverged input gives a zero weight, never inf - inf = NaN
+    # (min(r * r, N2_CAP) written out: the same value, NaN included, without a call per MF).
+    n2 = [N2_CAP if r * r > N2_CAP else r * r for r in map(truediv, offsets, sigmas)]
+    # The groups' (input, bound) pairs in flat order: n2[g::M] is MF g of every group.
+    e_low, e_up, de_low, de_up = map(_group_factors, n2[0::M], n2[1::M], n2[2::M])
     w_lower = [a * b for a in e_low for b in de_low]
     w_upper = [a * b for a in e_up for b in de_up]
     return w_lower, w_upper
 
 
-def network_output(params: NetworkParams, w_lower: list[float], w_upper: list[float]) -> float:
-    """u_n = q sum f_ij w~_ij(lower) + (1 - q) sum f_ij w~_ij(upper) (eq. 10, BMM type reduction)."""
+def blend(params: NetworkParams, w_lower: list[float], w_upper: list[float]) -> list[float]:
+    """q w~_ij(lower) + (1 - q) w~_ij(upper) of every rule: eq. 10's type-reduced firing."""
     q = params.q
-    return sum(f * (q * a + (1.0 - q) * b) for f, a, b in zip(params.f, w_lower, w_upper))
+    p = 1.0 - q
+    return [q * a + p * b for a, b in zip(w_lower, w_upper)]
+
+
+def _group_factors(a: float, b: float, c: float) -> tuple[float, float, float]:
+    """One group's M = 3 factors exp(-N^2), shifted by the smallest N^2, normalised to sum 1."""
+    smallest = min(a, b, c)
+    ea, eb, ec = exp(smallest - a), exp(smallest - b), exp(smallest - c)
+    total = ea + eb + ec
+    return ea / total, eb / total, ec / total
+
+
+def network_output(params: NetworkParams, w_lower: list[float], w_upper: list[float],
+                   blended: list[float] | None = None) -> float:
+    """u_n = q sum f_ij w~_ij(lower) + (1 - q) sum f_ij w~_ij(upper) (eq. 10, BMM type reduction).
+
+    blended: `blend(params, w_lower, w_upper)` if the caller has it already.
+    """
+    if blended is None:
+        blended = blend(params, w_lower, w_upper)
+    return sum(map(mul, params.f, blended))
 
 
 def floor_magnitude(x: float, floor: float) -> float:
@@ -114,33 +129,36 @@ def learn(
     alpha_sgn: float,
     dt: float,
     guards: Guards,
+    blended: list[float] | None = None,
 ) -> None:
     """One Euler step of the sliding-mode learning laws, all driven by alpha * sgn(s), in place.
 
     inputs = (e, e'), input_rates = (e', e''), offsets = x - c from `input_offsets`,
-    w_lower/w_upper from `normalised_firing` (all at the start of the step).
+    w_lower/w_upper from `normalised_firing` (all at the start of the step); blended:
+    `blend(params, w_lower, w_upper)` if the caller has it already.
     """
     floor = guards.floor
     q = params.q
-    blend = [q * a + (1.0 - q) * b for a, b in zip(w_lower, w_upper)]
+    if blended is None:
+        blended = blend(params, w_lower, w_upper)
     # eq. 22: q' = alpha sgn(s) / (F (W_lower - W_upper)^T), computed with the old F
-    q_dot = alpha_sgn / floor_magnitude(
-        sum(f * (a - b) for f, a, b in zip(params.f, w_lower, w_upper)), floor
-    )
+    q_dot = alpha_sgn / floor_magnitude(sum(map(mul, params.f, map(sub, w_lower, w_upper))), floor)
     centres, sigmas = params.centres, params.sigmas
     reach, lo, hi = guards.reach, guards.sigma_min, guards.sigma_max
     half = MF_COUNT // 2
-    for i in range(MF_COUNT):
-        x, x_dot = (inputs[0], input_rates[0]) if i < half else (inputs[1], input_rates[1])
-        o, sigma = offsets[i], sigmas[i]
-        # eqs. 13-16: c' = x' + (x - c) alpha sgn(s); |x - c| kept within reach
-        new_offset = o - dt * (x_dot + o * alpha_sgn)
-        centres[i] = x - (reach if new_offset > reach else max(-reach, new_offset))
-        # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
-        r = sigma / (o if abs(o) >= floor else (-floor if o < 0 else floor))  # floor_magnitude
-        sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
-        sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
+    for first, x, x_dot in ((0, inputs[0], input_rates[0]), (half, inputs[1], input_rates[1])):
+        for i in range(first, first + half):  # input 0's MFs (x = e), then input 1's (x = e')
+            o, sigma = offsets[i], sigmas[i]
+            # eqs. 13-16: c' = x' + (x - c) alpha sgn(s); |x - c| kept within reach
+            # (the clamp is min(reach, max(-reach, new_offset)) written out)
+            new_offset = o - dt * (x_dot + o * alpha_sgn)
+            centres[i] = x - (reach if new_offset > reach else
+                              (new_offset if new_offset > -reach else -reach))
+            # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
+            r = sigma / (o if o >= floor or o <= -floor else (-floor if o < 0 else floor))
+            sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn  # (the divisor: floor_magnitude)
+            sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
-    scale = guards.f_gain * dt * alpha_sgn / max(sum(b * b for b in blend), floor)
-    params.f = [f + b * scale for f, b in zip(params.f, blend)]
+    scale = guards.f_gain * dt * alpha_sgn / max(sum(map(mul, blended, blended)), floor)
+    params.f = [f + b * scale for f, b in zip(params.f, blended)]
     params.q = min(guards.q_max, max(guards.q_min, q + dt * q_dot))

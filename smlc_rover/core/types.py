@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from smlc_rover.settings import require_in
 
@@ -39,13 +40,13 @@ class Kinematics:
     jerk: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """What a controller computed in one step.
 
     u is the unsaturated command in plant units, throttle the saturated command in
     [-1, 1] (throttle * u_max is what the actuator applies). k, alpha and q are None
-    for controllers that do not have them.
+    for controllers that do not have them. A named tuple (immutable like a frozen
+    dataclass, and built several times faster: it is made up to five times a step).
     """
 
     s: float
