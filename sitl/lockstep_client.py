@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import select
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -51,19 +52,28 @@ class LockstepClient:
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
         self.vehicle, self.lead, self.timeout = vehicle, lead, timeout
         self._latest: dict[tuple[int, str], mavlink.MAVLink_message] = {}
+        self._inbox: deque[mavlink.MAVLink_message] = deque()
+        """Messages parsed from a datagram and not looked at yet."""
         self._answered_ms = -1
 
     def _receive(self, until: Callable[[mavlink.MAVLink_message], bool]) -> mavlink.MAVLink_message:
         """Keep the latest message of each (system, type) until `until` accepts one."""
         deadline = time.monotonic() + self.timeout
         while True:
-            msg = self.conn.recv_msg()
-            if msg is None:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise TimeoutError("no answer from the lockstep endpoint")
-                select.select([self.conn.fd], [], [], left)
+            if not self._inbox:
+                # A datagram at a time, parsed whole (recv_msg reads once per message).
+                data = self.conn.recv()
+                if not data:
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        raise TimeoutError("no answer from the lockstep endpoint")
+                    select.select([self.conn.fd], [], [], left)
+                    continue
+                if self.conn.first_byte:  # answer in the endpoint's MAVLink version
+                    self.conn.auto_mavlink_version(data)
+                self._inbox.extend(self.conn.mav.parse_buffer(data) or ())
                 continue
+            msg = self._inbox.popleft()
             self._latest[(msg.get_srcSystem(), msg.get_type())] = msg
             if until(msg):
                 return msg
@@ -116,14 +126,28 @@ class LockstepClient:
             range=rng.current_distance / 100.0 if rng and rng.time_boot_ms == ms else None,
         )
 
+    def _throttle_message(self, throttle: float) -> mavlink.MAVLink_message:
+        z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
+        return self.conn.mav.manual_control_encode(self.vehicle, 0, 0, z, 0, 0)
+
+    def _acknowledgement(self) -> mavlink.MAVLink_message:
+        return self.conn.mav.system_time_encode(0, self._answered_ms)
+
     def send_throttle(self, throttle: float) -> None:
         """The period's command: MANUAL_CONTROL with z = throttle * 1000."""
-        z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
-        self.conn.mav.manual_control_send(self.vehicle, 0, 0, z, 0, 0)
+        self.conn.mav.send(self._throttle_message(throttle))
 
     def acknowledge(self) -> None:
         """End the period: SYSTEM_TIME with the time_boot_ms of the position just answered."""
-        self.conn.mav.system_time_send(0, self._answered_ms)
+        self.conn.mav.send(self._acknowledgement())
+
+    def answer(self, throttle: float) -> None:
+        """send_throttle then acknowledge, in one datagram: the endpoint wakes once a period."""
+        mav, frames = self.conn.mav, []
+        for msg in (self._throttle_message(throttle), self._acknowledgement()):
+            frames.append(msg.pack(mav))
+            mav.seq = (mav.seq + 1) % 256  # as mav.send does after packing
+        self.conn.write(b"".join(frames))
 
     def run(self, controller: Callable[[PeriodState], float], duration: float) -> list[PeriodState]:
         """Answer every period with controller(state) until `duration` s; return the states."""
@@ -133,8 +157,7 @@ class LockstepClient:
             states.append(state)
             if state.t >= duration - 1e-9:
                 return states
-            self.send_throttle(controller(state))
-            self.acknowledge()
+            self.answer(controller(state))
 
     def close(self) -> None:
         """Close the connection."""

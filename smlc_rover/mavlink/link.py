@@ -24,7 +24,8 @@ import logging
 import math
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -165,6 +166,25 @@ class VehicleLink:
             return False  # no autopilot proven yet: nowhere to send it
         self._sent[msg.get_type()] += 1
         return True
+
+    @contextmanager
+    def one_datagram(self) -> Iterator[None]:
+        """Send what the block sends as one datagram when it ends (a UDP link; on other
+        transports frames go out as they are sent). A lockstep step's throttle and its
+        acknowledgement then wake the SITL once, not twice."""
+        conn = self._conn
+        if not isinstance(conn, PinnedUdp):
+            yield
+            return
+        conn.hold()
+        try:
+            yield
+        finally:
+            try:
+                conn.release()
+            except OSError as exc:
+                self._errors["send"] += 1
+                log.warning("MAVLink send failed: %s", exc)
 
     def send_heartbeat(self, system_status: int = mavlink.MAV_STATE_ACTIVE) -> None:
         """Announce this onboard controller (type 18, autopilot 8); send at 1 Hz."""

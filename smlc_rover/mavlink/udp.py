@@ -54,6 +54,8 @@ class PinnedUdp(mavutil.mavudp):
         self.last_sender: Address | None = None
         self.strangers_dropped = 0
         self.unsent = 0
+        self._held: list[bytes] | None = None
+        """Frames written while output is held (`hold`), sent by `release` as one datagram."""
         device = f"{'udpin' if listen else 'udpout'}:{host}:{port}"
         mavutil.mavfile.__init__(self, self.port.fileno(), device, source_system=source_system,
                                  source_component=source_component, input=listen)
@@ -83,5 +85,19 @@ class PinnedUdp(mavutil.mavudp):
         if self.destination is None:
             self.unsent += 1
             return
+        if self._held is not None:
+            self._held.append(buf)
+            return
         self.port.sendto(buf, self.destination)
+
+    def hold(self) -> None:
+        """Keep what is written from now on until `release` (frames still count as sent)."""
+        if self._held is None:
+            self._held = []
+
+    def release(self) -> None:
+        """Send what was held as one datagram (OSError as `write` raises it); stop holding."""
+        held, self._held = self._held, None
+        if held and self.destination is not None:
+            self.port.sendto(b"".join(held), self.destination)
 

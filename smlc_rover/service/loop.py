@@ -288,11 +288,12 @@ class ControlService:
                 due = self.vehicle.new_ego_position or now >= next_tick
                 if due:
                     next_tick = now + grace
-            if due:
-                on_position = self.vehicle.new_ego_position
+            if due and self.lockstep and self.vehicle.new_ego_position:
+                with link.one_datagram():  # the throttle and the acknowledgement together
+                    self._step(received_perf, now)
+                    link.send_lockstep_ack(round(now * 1000))  # done: the SITL may go on
+            elif due:
                 self._step(received_perf, now)
-                if self.lockstep and on_position:  # the step is done: the SITL may go on
-                    link.send_lockstep_ack(round(now * 1000))
             if now >= next_heartbeat:
                 link.send_heartbeat()
                 next_heartbeat = now + 1.0
