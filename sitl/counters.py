@@ -46,11 +46,16 @@ class InputCounters:
 
     def bad_total(self) -> int:
         """Everything rejected as bad input (refused throttle and injected drops excluded)."""
-        return sum(getattr(self, f.name) for f in fields(self)) - self.refused - self.fault_dropped
+        return sum(getattr(self, name) for name in _BAD_CAUSES)
 
     def summary(self) -> str:
         """The non-zero counters as `name=count` words."""
         return nonzero_summary(self)
+
+
+_BAD_CAUSES = tuple(f.name for f in fields(InputCounters)
+                    if f.name not in ("refused", "fault_dropped"))
+"""The InputCounters that bad_total adds up (asked twice a period: computed once)."""
 
 
 def nonzero_summary(counters: object) -> str:

@@ -20,8 +20,8 @@ class Windows:
         self._windows = list(windows)
 
     def active(self, t: float) -> bool:
-        """Whether t falls in a window."""
-        return any(start <= t < end for start, end in self._windows)
+        """Whether t falls in a window (asked for every frame: no windows is the usual case)."""
+        return bool(self._windows) and any(start <= t < end for start, end in self._windows)
 
     def remaining(self, t: float) -> float:
         """Seconds left in the window containing t (0 outside every window)."""
