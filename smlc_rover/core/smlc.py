@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -161,6 +161,17 @@ def _nest(flat: list[float], shape: tuple[int, ...]) -> list:
     return np.asarray(flat).reshape(shape).tolist()
 
 
+class _Evaluation(NamedTuple):
+    """One evaluation of the law at the current state: its output and what learning needs."""
+
+    out: ControlOutput
+    offsets: list[float]
+    w_lower: list[float]
+    w_upper: list[float]
+    blended: list[float]
+    sgn: float
+
+
 class SMLC:
     """The paper's controller for an n-th order plant, with saturation and anti-windup."""
 
@@ -176,18 +187,54 @@ class SMLC:
             sigma_min=config.sigma_min, sigma_max=config.sigma_max,
             reach=config.centre_offset_max,
         )
+        self._evaluated: tuple[tuple[Any, ...], _Evaluation] | None = None
+        """The last learn=False evaluation and what it depended on (see `step`)."""
 
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
         """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long.
 
         learn=False computes the command from the current state without adapting anything
         (a regime whose command is not applied must not learn from it).
+
+        AdaptiveCruise evaluates a regime with learn=False and then, if it is chosen, steps
+        it with learn=True on the same input: that step reuses the evaluation when the input
+        and everything the evaluation read (the state's values, u_max, the config) are equal
+        to the last learn=False call's, so the result is the one a new evaluation gives.
         """
         cfg, st = self.config, self.state
         values = list(map(float, derivatives))  # plain floats: numpy scalars are slow here
         if len(values) < self._needed or not all(map(math.isfinite, values)):
             raise ValueError(f"SMLC needs {self._needed} finite error derivatives, got {values}")
+        last, self._evaluated = self._evaluated, None
+        inputs = self._evaluation_inputs(values) if not learn or last is not None else None
+        if learn and last is not None and last[0] == inputs:
+            evaluation = last[1]
+        else:
+            evaluation = self._evaluate(values)
+        if not learn:
+            self._evaluated = (inputs, evaluation)
+            return evaluation.out
+        out, sgn = evaluation.out, evaluation.sgn
+        st.steps += 1
+        if cfg.freeze_when_saturated and out.saturated and out.u * sgn > 0:
+            # Anti-windup: learning would push u further into saturation; hold everything.
+            st.frozen_steps += 1
+            return out
         e, de, dde = values[0], values[1], values[2]
+        self._learn((e, de), evaluation.offsets, (de, dde), evaluation.w_lower, evaluation.w_upper,
+                    evaluation.blended, out.s, sgn, dt)
+        return out
+
+    def _evaluation_inputs(self, values: list[float]) -> tuple[Any, ...]:
+        """Everything `_evaluate` reads, by value (the lists copied: learning changes them)."""
+        st, net = self.state, self.state.net
+        return (values, st.k, st.alpha, net.q, tuple(net.centres), tuple(net.sigmas),
+                tuple(net.f), self.u_max, self.config)
+
+    def _evaluate(self, values: list[float]) -> _Evaluation:
+        """The command at the current state for error derivatives `values` (nothing learned)."""
+        cfg, st = self.config, self.state
+        e, de = values[0], values[1]
         s = sliding_surface(values, self._coefficients)  # eq. 12
         sgn = smooth_sign(s, cfg.chi)  # eq. 41
         offsets = t2nfc.input_offsets(st.net, e, de)
@@ -198,15 +245,7 @@ class SMLC:
         u = u_c + u_n  # eq. 1
         throttle, saturated = saturate(u, self.u_max)
         out = ControlOutput(s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
-        if not learn:
-            return out
-        st.steps += 1
-        if cfg.freeze_when_saturated and saturated and u * sgn > 0:
-            # Anti-windup: learning would push u further into saturation; hold everything.
-            st.frozen_steps += 1
-            return out
-        self._learn((e, de), offsets, (de, dde), w_lower, w_upper, blended, s, sgn, dt)
-        return out
+        return _Evaluation(out, offsets, w_lower, w_upper, blended, sgn)
 
     def _learn(self, inputs: tuple[float, float], offsets: list[float],
                input_rates: tuple[float, float], w_lower: list[float], w_upper: list[float],
