@@ -21,17 +21,19 @@ class ActuatorConfig:
         require_in(self.u_max, "u_max", 1e-3, 1e6, "N")
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
-    """One sensor sample of a vehicle along its track; NaN marks a quantity not measured."""
+class Measurement(NamedTuple):
+    """One sensor sample of a vehicle along its track; NaN marks a quantity not measured.
+
+    Measurement, Kinematics and ControlOutput are named tuples: immutable like a frozen
+    dataclass, and built several times faster (a control step makes several of each).
+    """
 
     position: float = NAN
     speed: float = NAN
     accel: float = NAN
 
 
-@dataclass(frozen=True, slots=True)
-class Kinematics:
+class Kinematics(NamedTuple):
     """Estimated longitudinal state of a vehicle: position [m], speed [m/s], accel, jerk."""
 
     position: float
@@ -45,8 +47,7 @@ class ControlOutput(NamedTuple):
 
     u is the unsaturated command in plant units, throttle the saturated command in
     [-1, 1] (throttle * u_max is what the actuator applies). k, alpha and q are None
-    for controllers that do not have them. A named tuple (immutable like a frozen
-    dataclass, and built several times faster: it is made up to five times a step).
+    for controllers that do not have them.
     """
 
     s: float
