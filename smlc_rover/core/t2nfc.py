@@ -155,8 +155,9 @@ def learn(
             centres[i] = x - (reach if new_offset > reach else
                               (new_offset if new_offset > -reach else -reach))
             # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
+            # (the divisor is floor_magnitude(o, floor) written out)
             r = sigma / (o if o >= floor or o <= -floor else (-floor if o < 0 else floor))
-            sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn  # (the divisor: floor_magnitude)
+            sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
             sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
     scale = guards.f_gain * dt * alpha_sgn / max(sum(map(mul, blended, blended)), floor)
