@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from smlc_rover.settings import require_in
 
@@ -20,17 +21,19 @@ class ActuatorConfig:
         require_in(self.u_max, "u_max", 1e-3, 1e6, "N")
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
-    """One sensor sample of a vehicle along its track; NaN marks a quantity not measured."""
+class Measurement(NamedTuple):
+    """One sensor sample of a vehicle along its track; NaN marks a quantity not measured.
+
+    Measurement, Kinematics and ControlOutput are named tuples: immutable like a frozen
+    dataclass, and built several times faster (a control step makes several of each).
+    """
 
     position: float = NAN
     speed: float = NAN
     accel: float = NAN
 
 
-@dataclass(frozen=True, slots=True)
-class Kinematics:
+class Kinematics(NamedTuple):
     """Estimated longitudinal state of a vehicle: position [m], speed [m/s], accel, jerk."""
 
     position: float
@@ -39,8 +42,7 @@ class Kinematics:
     jerk: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """What a controller computed in one step.
 
     u is the unsaturated command in plant units, throttle the saturated command in
