@@ -7,6 +7,7 @@ so x_lead - x_ego is the bumper-to-bumper gap.
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 from collections.abc import Callable
@@ -132,6 +133,58 @@ class CutInLead:
         return (x_cut + slower * (t - self.at), slower, 0.0)
 
 
+class PeriodicLead:
+    """A lead that repeats one drive cycle for ever, in closed form (no table, no drift).
+
+    The cycle is a list of (length [s], speed change [m/s]) segments: 0 holds the speed,
+    anything else is a raised-cosine acceleration pulse (`cosine_pulse`) of that length.
+    The cycle must end at the speed it started with, so that the n-th repetition is the
+    first one shifted by n times the cycle's distance: state(t) is exact at any t.
+    """
+
+    def __init__(self, segments: tuple[tuple[float, float], ...], x0: float = 0.0,
+                 v0: float = 0.0) -> None:
+        if not segments or any(length <= 0 for length, _ in segments):
+            raise ValueError("a periodic lead needs segments of positive length")
+        if abs(sum(dv for _, dv in segments)) > 1e-12:
+            raise ValueError("a periodic lead's cycle must end at the speed it started with")
+        self.segments, self.x0, self.v0 = segments, x0, v0
+        starts, x, v, t = [], 0.0, v0, 0.0
+        for length, dv in segments:
+            starts.append((t, x, v))
+            t, x, v = t + length, x + v * length + dv * length / 2.0, v + dv
+            if v < -1e-12:
+                raise ValueError("a periodic lead never reverses")
+        self._starts = starts
+        self._times = [start for start, _, _ in starts]
+        self.period, self.distance = t, x
+
+    def state(self, t: float) -> LeadState:
+        cycles, phase = divmod(max(t, 0.0), self.period)
+        i = min(bisect.bisect_right(self._times, phase), len(self.segments)) - 1
+        (start, x, v), (length, dv) = self._starts[i], self.segments[i]
+        tau = phase - start
+        w = 2.0 * math.pi / length
+        peak = 2.0 * dv / length  # cosine_pulse's peak for a speed change of dv
+        # a = peak/2 (1 - cos w tau), integrated twice from (x, v) at the segment's start
+        a = peak * 0.5 * (1.0 - math.cos(w * tau))
+        speed = v + peak * 0.5 * (tau - math.sin(w * tau) / w)
+        position = x + v * tau + peak * 0.5 * (tau * tau / 2.0 + (math.cos(w * tau) - 1.0) / (w * w))
+        return (self.x0 + cycles * self.distance + position, speed, a)
+
+
+SOAK_CYCLE: tuple[tuple[float, float], ...] = (
+    (6.0, 1.2),    # accelerate 0 -> 1.2 m/s (peak 0.4 m/s^2)
+    (30.0, 0.0),   # cruise at 1.2 m/s
+    (4.0, 0.6),    # accelerate 1.2 -> 1.8 m/s (peak 0.3 m/s^2)
+    (20.0, 0.0),   # cruise at 1.8 m/s
+    (4.0, -1.8),   # brake 1.8 -> 0 m/s (peak -0.9 m/s^2)
+    (26.0, 0.0),   # wait at a standstill
+)
+"""The soak's 90 s drive cycle: 85.2 m, a mean of 0.95 m/s (81.8 km in 24 h). Its top speed
+stays below the service's cruise.set_speed (2 m/s), which caps a follower."""
+
+
 def load_lead_csv(path: str | Path) -> TableLead:
     """A lead from a CSV file with columns t,x and optionally v,a (derived when absent)."""
     path = Path(path)
@@ -210,6 +263,13 @@ SCENARIOS: dict[str, Scenario] = {
             "A slower car cuts in at 20 s and the gap halves at once",
             "vehicle", 60.0, (0.0, 2.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL,
             lambda: CutInLead(_EQUILIBRIUM_GAP),
+        ),
+        Scenario(
+            "soak",
+            "Lead repeats a 90 s cycle for ever: 0 -> 1.2 m/s, cruise, 1.8 m/s, cruise, brake "
+            "to a stop, wait; for runs of any length (smlc-rover soak)",
+            "vehicle", 3600.0, (0.0, 0.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL,
+            lambda: PeriodicLead(SOAK_CYCLE, REALISTIC_STANDSTILL),
         ),
     )
 }

@@ -209,6 +209,50 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     return 0 if summary["ok"] else 1
 
 
+def cmd_soak(args: argparse.Namespace) -> int:
+    """The rig in lockstep for hours, streaming; exit 1 naming the bound a check broke."""
+    import logging
+
+    from smlc_rover.service.demo import RigError
+    from smlc_rover.service.soak import (
+        SoakLimits,
+        format_header,
+        format_report,
+        format_row,
+        run_soak,
+        soak_service_config,
+    )
+
+    hours = args.hours if args.minutes is None else args.minutes / 60.0
+    interval = args.interval if args.interval is not None else min(3600.0, hours * 3600.0)
+    for name, value in (("--hours/--minutes", hours), ("--interval", interval),
+                        ("--memory-max", args.memory_max)):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigError(f"soak {name}: must be a positive number, got {value:g}")
+    if not (math.isfinite(args.memory_growth) and args.memory_growth >= 0):
+        raise ConfigError(f"soak --memory-growth: must be >= 0 MB, got {args.memory_growth:g}")
+    soak_service_config(args.set)  # a bad --set is a message before anything starts
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s %(name)s: %(message)s")
+    limits = SoakLimits(args.memory_growth, args.memory_max)
+    print(format_header(), file=sys.stderr, flush=True)  # a row per interval as it ends
+
+    def progress(row: dict[str, Any]) -> None:
+        print(format_row(row), file=sys.stderr, flush=True)
+
+    try:
+        report = run_soak(hours, interval, args.set, limits, on_row=progress)
+    except RigError as exc:
+        print(f"smlc-rover soak: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print_json(report)
+    else:
+        print(format_report(report))
+    for failure in report["failures"]:
+        print(f"smlc-rover soak: FAILED: {failure}", file=sys.stderr)
+    return 0 if report["ok"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from smlc_rover.consumers.commands import register_consumer_commands
@@ -276,6 +320,23 @@ def build_parser() -> argparse.ArgumentParser:
     fuzz.add_argument("--seed", type=int, default=0)
     fuzz.add_argument("--json", action="store_true", help="print the summary as JSON")
     fuzz.set_defaults(func=cmd_fuzz)
+
+    soak = sub.add_parser("soak", help="the SITL and the service in lockstep for hours "
+                          "(scenario soak), streaming; k, alpha, gap, memory per hour; exit 1 "
+                          "when k or alpha reach their caps, memory grows or a collision happens")
+    length = soak.add_mutually_exclusive_group()
+    length.add_argument("--hours", type=float, default=24.0, help="simulated hours (24)")
+    length.add_argument("--minutes", type=float, help="simulated minutes instead")
+    soak.add_argument("--interval", type=float, metavar="S",
+                      help="simulated seconds a row of the report (3600, or the run if shorter)")
+    soak.add_argument("--memory-growth", type=float, default=8.0, metavar="MB",
+                      help="bound on either process's RSS growth, first window to last (8)")
+    soak.add_argument("--memory-max", type=float, default=400.0, metavar="MB",
+                      help="bound on either process's RSS (400)")
+    soak.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="override a service config key, e.g. controller.smlc.k_max=10")
+    soak.add_argument("--json", action="store_true", help="print the report as JSON")
+    soak.set_defaults(func=cmd_soak)
 
     tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")
     tune.add_argument("--json", action="store_true")

@@ -14,14 +14,19 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.ports import free_port
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.settings import from_mapping, to_mapping
+
+if TYPE_CHECKING:
+    from smlc_rover.service.loop import ControlService
+    from smlc_rover.telemetry.subscriber import TelemetrySubscriber
 
 log = logging.getLogger("smlc_rover.demo")
 
@@ -126,15 +131,16 @@ def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
         time.sleep(0.005)
 
 
-def _start_sitl(scenario: str, duration: float, sitl_clock: list[str],
-                service_port: int) -> tuple[subprocess.Popen[str], str]:
+def _start_sitl(scenario: str, duration: float, sitl_clock: list[str], service_port: int,
+                sitl_set: Sequence[str] = ()) -> tuple[subprocess.Popen[str], str]:
     """`smlc-sitl` sending to the service's port; its READY line names its GCS port."""
     sitl = subprocess.Popen(
         [sys.executable, "-m", "sitl", "--scenario", scenario, *sitl_clock,
          "--duration", str(duration), "--quiet", "--ready",
          "--mavlink", "udpin:127.0.0.1:0",  # the pilot's
          "--mavlink", f"udpout:127.0.0.1:{service_port}",
-         "--set", "clock.lockstep_link=1"],  # only the service acknowledges periods
+         "--set", "clock.lockstep_link=1",  # only the service acknowledges periods
+         *(arg for item in sitl_set for arg in ("--set", item))],
         env={**os.environ, "MAVLINK20": "1"}, stdout=subprocess.PIPE, text=True)
     assert sitl.stdout is not None
     words = sitl.stdout.readline().split()
@@ -145,16 +151,60 @@ def _start_sitl(scenario: str, duration: float, sitl_clock: list[str],
     return sitl, words[1]
 
 
-def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
-            zenoh_config: str | None = None, arm: bool = True) -> RigRun:
-    """The service (in a thread) against `smlc-sitl` (a process) with a subscriber, on loopback.
+class Rig:
+    """The rig's pieces, running: the service (a thread), its subscriber, the SITL (a process).
 
-    `sitl_clock` is the SITL's clock options (["--lockstep"], or [] for real time); without
-    `arm` the pilot only says hello and the rover stays disarmed (the service in STANDBY). Every
-    step waits on an event, never on a fixed sleep: the service's link is bound (port 0)
-    and a subscriber matches its keys before the SITL starts; the pilot arms before the
-    SITL's first period; the run ends when the SITL has run `duration` and everything the
-    service published has arrived. In lockstep the telemetry is the same on every run.
+    Made by `open_rig`; a caller either waits for the SITL to finish (`run_rig`) or polls
+    it while draining the subscriber in batches (`smlc_rover.sim.soak`).
+    """
+
+    def __init__(self, service: ControlService, thread: threading.Thread,
+                 subscriber: TelemetrySubscriber, endpoint: str) -> None:
+        self.service, self.thread, self.subscriber, self.endpoint = service, thread, subscriber, endpoint
+        self.sitl: subprocess.Popen[str] | None = None
+        self.start = time.monotonic()
+        """When the SITL's run began (the pilot had armed), on the monotonic clock."""
+
+    def wait_sitl(self, timeout: float) -> int | None:
+        """The SITL's exit status, or None if it is still running after `timeout` s."""
+        assert self.sitl is not None
+        try:
+            return self.sitl.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self) -> None:
+        """Kill a SITL still running, then stop the service (idempotent)."""
+        if self.sitl is not None and self.sitl.poll() is None:
+            self.sitl.kill()
+            self.sitl.wait()
+        self.service.stop()
+        self.thread.join(timeout=10)
+
+    def published(self) -> int:
+        """Samples and events the service has published so far."""
+        telemetry = self.service.telemetry
+        return telemetry.stats().get("published", 0) if telemetry is not None else 0
+
+    def wait_received(self, received: Callable[[], int], timeout: float = 10.0) -> None:
+        """Wait (after `stop`) until `received()` counts everything the service published."""
+        published = self.published()
+        _wait(lambda: received() >= published, timeout,
+              "the subscriber did not receive everything the service published")
+
+
+@contextmanager
+def open_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
+             zenoh_config: str | None = None, arm: bool = True,
+             sitl_set: Sequence[str] = ()) -> Iterator[Rig]:
+    """Start the service (in a thread), a subscriber and `smlc-sitl`, on loopback; yield the rig.
+
+    `sitl_clock` is the SITL's clock options (["--lockstep"], or [] for real time);
+    `sitl_set` more `--set KEY=VALUE` for it. Without `arm` the pilot only says hello and
+    the rover stays disarmed (the service in STANDBY). Every step waits on an event, never
+    on a fixed sleep: the service's link is bound (port 0) and a subscriber matches its
+    keys before the SITL starts; the pilot arms before the SITL's first period. On leaving,
+    a SITL still running is killed, the service stopped and the subscriber closed.
     """
     from smlc_rover.service.loop import ControlService
     from smlc_rover.telemetry.subscriber import TelemetrySubscriber
@@ -168,7 +218,7 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
     subscriber = TelemetrySubscriber(consumer_config((endpoint,)) if zenoh_config is None
                                      else zenoh_config, vehicle=config.telemetry.vehicle_id,
                                      prefix=config.telemetry.prefix)
-    sitl: subprocess.Popen[str] | None = None
+    rig = Rig(service, service_thread, subscriber, endpoint)
     try:
         _wait(lambda: service.started.is_set() or not service_thread.is_alive(), 10.0,
               "the service did not start")
@@ -178,32 +228,41 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
         if config.telemetry.enabled:
             _wait(lambda: telemetry is not None and telemetry.subscribed(), 10.0,
                   "no telemetry subscriber matched the service's keys")
-        sitl, gcs_url = _start_sitl(scenario, duration, sitl_clock, link.local_address[1])
+        rig.sitl, gcs_url = _start_sitl(scenario, duration, sitl_clock, link.local_address[1],
+                                        sitl_set)
         arm_as_pilot(gcs_url, arm=arm)
-        start = time.monotonic()
+        rig.start = time.monotonic()
+        yield rig
+    finally:
         try:
-            code = sitl.wait(timeout=max(60.0, duration * 4))
-        except subprocess.TimeoutExpired as exc:
-            raise RigError(f"smlc-sitl did not finish {duration:g} s of {scenario}") from exc
-        wall = time.monotonic() - start
+            rig.stop()
+        finally:
+            subscriber.close()
+
+
+def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
+            zenoh_config: str | None = None, arm: bool = True) -> RigRun:
+    """The service against `smlc-sitl` with a subscriber (`open_rig`), keeping everything.
+
+    The run ends when the SITL has run `duration` and everything the service published
+    has arrived. In lockstep the telemetry is the same on every run.
+    """
+    with open_rig(config, scenario, duration, sitl_clock, zenoh_config, arm) as rig:
+        code = rig.wait_sitl(max(60.0, duration * 4))
+        wall = time.monotonic() - rig.start
+        if code is None:
+            raise RigError(f"smlc-sitl did not finish {duration:g} s of {scenario}")
         if code != 0:
             raise RigError(f"smlc-sitl exited with {code}")
-    finally:
-        if sitl is not None and sitl.poll() is None:
-            sitl.kill()
-            sitl.wait()
-        service.stop()
-        service_thread.join(timeout=10)
-    stats = service.telemetry.stats() if service.telemetry is not None else {}
-    try:
-        received = lambda: len(subscriber.samples()) + len(subscriber.events())  # noqa: E731
-        _wait(lambda: received() >= stats.get("published", 0), 10.0,
-              "the subscriber did not receive everything the service published")
+        rig.stop()
+        subscriber = rig.subscriber
+        rig.wait_received(lambda: len(subscriber.samples()) + len(subscriber.events()))
         samples, events = subscriber.samples(), subscriber.events()
-    finally:
-        subscriber.close()
-    link_sent = service.link.counters.sent if service.link is not None else {}
-    return RigRun(samples, events, wall, endpoint, dict(service.counters), stats, link_sent)
+        service = rig.service
+        stats = service.telemetry.stats() if service.telemetry is not None else {}
+        link_sent = service.link.counters.sent if service.link is not None else {}
+        return RigRun(samples, events, wall, rig.endpoint, dict(service.counters), stats,
+                      link_sent)
 
 
 def run_demo(scenario: str, duration: float | None = None,
