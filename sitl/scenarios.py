@@ -170,7 +170,8 @@ class PeriodicLead:
         a = peak * 0.5 * (1.0 - math.cos(w * tau))
         speed = v + peak * 0.5 * (tau - math.sin(w * tau) / w)
         position = x + v * tau + peak * 0.5 * (tau * tau / 2.0 + (math.cos(w * tau) - 1.0) / (w * w))
-        return (self.x0 + cycles * self.distance + position, speed, a)
+        # Speed is monotone within a segment and >= 0 at its ends: only round-off is below 0.
+        return (self.x0 + cycles * self.distance + position, max(0.0, speed), a)
 
 
 SOAK_CYCLE: tuple[tuple[float, float], ...] = (

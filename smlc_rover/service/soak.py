@@ -23,7 +23,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from smlc_rover.service.config import ServiceConfig
@@ -110,36 +110,29 @@ class Rms:
         return math.sqrt(self.sum_sq / self.n) if self.n else None
 
 
-@dataclass
-class Interval:
-    """The running statistics of one interval of simulated time; `row` reduces it."""
+EXTREMES = ("k", "alpha", "q", "gap", "true_gap", "rss_rig", "rss_sitl")
+"""The figures of an interval kept as min and max (gap: the service's estimate; true_gap: the
+SITL's truth; rss_*: resident memory [MB] of the rig's process and of the SITL's)."""
+COUNTS = ("samples", "active", "with_throttle", "saturated", "truth_records", "collisions",
+          "failsafe_entries", "missing_periods")
 
-    index: int
-    start: float
-    end: float
-    samples: int = 0
-    active: int = 0
-    with_throttle: int = 0
-    saturated: int = 0
-    k: Extremes = field(default_factory=Extremes)
-    alpha: Extremes = field(default_factory=Extremes)
-    q: Extremes = field(default_factory=Extremes)
-    error: Rms = field(default_factory=Rms)
-    """The service's spacing error e (what it believed), ACTIVE and following."""
-    true_error: Rms = field(default_factory=Rms)
-    """e = gap - d0 - h v from the SITL's truth."""
-    gap: Extremes = field(default_factory=Extremes)
-    true_gap: Extremes = field(default_factory=Extremes)
-    truth_records: int = 0
-    collisions: int = 0
-    failsafe_entries: int = 0
-    missing_periods: int = 0
-    rss_rig: Extremes = field(default_factory=Extremes)
-    rss_sitl: Extremes = field(default_factory=Extremes)
-    wall_start: float | None = None
-    wall_end: float | None = None
-    counters_start: dict[str, int] = field(default_factory=dict)
-    counters_end: dict[str, int] = field(default_factory=dict)
+
+class Interval:
+    """The running statistics of one interval of simulated time; `row` reduces it.
+
+    `error` is the service's spacing error e (what it believed, ACTIVE and following);
+    `true_error` e = gap - d0 - h v from the SITL's truth.
+    """
+
+    def __init__(self, index: int, start: float, end: float) -> None:
+        self.index, self.start, self.end = index, start, end
+        self.count = dict.fromkeys(COUNTS, 0)
+        self.extremes = {name: Extremes() for name in EXTREMES}
+        self.error, self.true_error = Rms(), Rms()
+        self.wall_start: float | None = None
+        self.wall_end: float | None = None
+        self.counters_start: dict[str, int] = {}
+        self.counters_end: dict[str, int] = {}
 
     def row(self) -> dict[str, Any]:
         """One row of the report (plain numbers; None where nothing arrived)."""
@@ -147,22 +140,24 @@ class Interval:
                 and self.wall_end is not None else None)
         missed = self.counters_end.get("missed_periods", 0) - self.counters_start.get(
             "missed_periods", 0)
+        count, x = self.count, self.extremes
         return {
-            "from_s": self.start, "to_s": self.end, "samples": self.samples,
-            "active_share": self.active / self.samples if self.samples else None,
-            "k_min": self.k.low, "k_max": self.k.high,
-            "alpha_min": self.alpha.low, "alpha_max": self.alpha.high,
-            "q_min": self.q.low, "q_max": self.q.high,
+            "from_s": self.start, "to_s": self.end, "samples": count["samples"],
+            "active_share": count["active"] / count["samples"] if count["samples"] else None,
+            "k_min": x["k"].low, "k_max": x["k"].high,
+            "alpha_min": x["alpha"].low, "alpha_max": x["alpha"].high,
+            "q_min": x["q"].low, "q_max": x["q"].high,
             "e_rms": self.error.rms(), "e_max": self.error.peak if self.error.n else None,
             "e_true_rms": self.true_error.rms(),
             "e_true_max": self.true_error.peak if self.true_error.n else None,
-            "truth_records": self.truth_records,
-            "min_gap": self.gap.low, "min_true_gap": self.true_gap.low,
-            "collisions": self.collisions,
-            "saturated_share": self.saturated / self.with_throttle if self.with_throttle else None,
-            "failsafe_entries": self.failsafe_entries,
-            "missed_periods": missed, "periods_without_sample": self.missing_periods,
-            "rss_rig_mb": self.rss_rig.high, "rss_sitl_mb": self.rss_sitl.high,
+            "truth_records": count["truth_records"],
+            "min_gap": x["gap"].low, "min_true_gap": x["true_gap"].low,
+            "collisions": count["collisions"],
+            "saturated_share": (count["saturated"] / count["with_throttle"]
+                                if count["with_throttle"] else None),
+            "failsafe_entries": count["failsafe_entries"],
+            "missed_periods": missed, "periods_without_sample": count["missing_periods"],
+            "rss_rig_mb": x["rss_rig"].high, "rss_sitl_mb": x["rss_sitl"].high,
             "wall_s": wall, "realtime_factor": (self.end - self.start) / wall if wall else None,
         }
 
@@ -201,48 +196,48 @@ class SoakStats:
     def add_sample(self, sample: dict[str, Any]) -> None:
         t = sample["time"]
         row = self.at(t)
-        row.samples += 1
+        row.count["samples"] += 1
         self.samples += 1
         if t > self.latest_time:
             if math.isfinite(self.latest_time):
-                row.missing_periods += max(0, round((t - self.latest_time) / self.dt) - 1)
+                row.count["missing_periods"] += max(0, round((t - self.latest_time) / self.dt) - 1)
             self.latest_time = t
         k, alpha = sample.get("k"), sample.get("alpha")
-        row.k.add(k)
-        row.alpha.add(alpha)
-        row.q.add(sample.get("q"))
+        row.extremes["k"].add(k)
+        row.extremes["alpha"].add(alpha)
+        row.extremes["q"].add(sample.get("q"))
         if k is not None:
             self.first_k = k if self.first_k is None else self.first_k
             self.last_k = k
         if alpha is not None:
             self.first_alpha = alpha if self.first_alpha is None else self.first_alpha
             self.last_alpha = alpha
-        row.gap.add(sample.get("gap"))
+        row.extremes["gap"].add(sample.get("gap"))
         if sample["state"] == "ACTIVE":
-            row.active += 1
+            row.count["active"] += 1
             if sample.get("regime") == "follow":
                 row.error.add(sample.get("e"))
         if sample.get("throttle") is not None:
-            row.with_throttle += 1
-            row.saturated += bool(sample.get("saturated"))
+            row.count["with_throttle"] += 1
+            row.count["saturated"] += bool(sample.get("saturated"))
 
     def add_event(self, event: dict[str, Any]) -> None:
         if event.get("kind") == "transition" and event.get("to_state") == "FAILSAFE":
-            self.at(event.get("time") or 0.0).failsafe_entries += 1
+            self.at(event.get("time") or 0.0).count["failsafe_entries"] += 1
 
     def add_truth(self, t: float, gap: float, ego_speed: float) -> None:
         row = self.at(t)
-        row.truth_records += 1
-        row.true_gap.add(gap)
+        row.count["truth_records"] += 1
+        row.extremes["true_gap"].add(gap)
         row.true_error.add(gap - self.standstill - self.headway * ego_speed)
         if gap <= 0.0 and (self._last_gap is None or self._last_gap > 0.0):
-            row.collisions += 1
+            row.count["collisions"] += 1
         self._last_gap = gap
 
     def add_memory(self, rig_mb: float | None, sitl_mb: float | None) -> None:
         row = self.at(max(self.latest_time, 0.0))
-        row.rss_rig.add(rig_mb)
-        row.rss_sitl.add(sitl_mb)
+        row.extremes["rss_rig"].add(rig_mb)
+        row.extremes["rss_sitl"].add(sitl_mb)
 
     def mark(self, wall: float, counters: dict[str, int]) -> None:
         """Stamp the wall clock and the service's counters on the interval of the latest sample."""
@@ -263,8 +258,8 @@ class SoakStats:
         for name in ("rss_rig", "rss_sitl"):
             first, last = Extremes(), Extremes()
             if len(rows) >= 2:
-                first.merge(getattr(rows[0], name))
-                last.merge(getattr(rows[-1], name))
+                first.merge(rows[0].extremes[name])
+                last.merge(rows[-1].extremes[name])
             out[name] = {"first_mb": first.high, "last_mb": last.high,
                          "growth_mb": (last.high - first.high if first.high is not None
                                        and last.high is not None else None)}
