@@ -32,13 +32,10 @@ from smlc_rover.settings import from_mapping, merge_overrides, to_mapping
 
 SOAK_SCENARIO = "soak"
 DRAIN_S = 0.25
-"""Wall seconds between two drains of the subscriber (the wait is on the SITL's exit)."""
-MEMORY_EVERY_S = 2.0
-"""Wall seconds between two samples of the processes' resident memory."""
+"""Wall seconds between two drains of the subscriber and samples of both processes' resident
+memory (the wait is on the SITL's exit)."""
 TRUTH_PERIOD = 0.1
 """Simulated seconds between two truth records of the SITL (10 Hz)."""
-MAX_POSITION = 1.0e6
-"""mavlink.max_position [m] of the soak: the lead drives 128 km in 24 h (default 1e5)."""
 DEFAULT_MEMORY_GROWTH_MB = 8.0
 DEFAULT_MEMORY_MAX_MB = 400.0
 
@@ -52,9 +49,11 @@ class SoakLimits:
 
 
 def soak_service_config(overrides: Sequence[str] = ()) -> ServiceConfig:
-    """The demo's settings for the soak scenario, positions up to MAX_POSITION, then `overrides`."""
+    """The demo's settings for the soak scenario (vehicle id `soak`), then `overrides`.
+
+    The lead drives 81.8 km in 24 h: within the default mavlink.max_position (1e5 m).
+    """
     data = to_mapping(demo_service_config(SOAK_SCENARIO))
-    data["mavlink"]["max_position"] = MAX_POSITION
     data["telemetry"]["vehicle_id"] = "soak"
     return from_mapping(ServiceConfig, merge_overrides(data, list(overrides)))
 
@@ -181,6 +180,10 @@ class SoakStats:
         self.last_k: float | None = None
         self.last_alpha: float | None = None
         self.samples = 0
+        self.memory_window = min(interval, duration / 2.0)
+        """Simulated seconds of a memory window: an interval, or half a run shorter than two."""
+        self.memory: dict[int, dict[str, Extremes]] = {}
+        """RSS extremes per memory window (O(windows), like the rows)."""
 
     def at(self, t: float) -> Interval:
         """The interval holding simulated time t (the last one holds the run's end)."""
@@ -235,9 +238,14 @@ class SoakStats:
         self._last_gap = gap
 
     def add_memory(self, rig_mb: float | None, sitl_mb: float | None) -> None:
-        row = self.at(max(self.latest_time, 0.0))
-        row.extremes["rss_rig"].add(rig_mb)
-        row.extremes["rss_sitl"].add(sitl_mb)
+        t = max(self.latest_time, 0.0)
+        row = self.at(t)
+        last = max(1, math.ceil(self.duration / self.memory_window - 1e-9)) - 1
+        window = self.memory.setdefault(min(last, int(t // self.memory_window)),
+                                        {"rss_rig": Extremes(), "rss_sitl": Extremes()})
+        for name, value in (("rss_rig", rig_mb), ("rss_sitl", sitl_mb)):
+            row.extremes[name].add(value)
+            window[name].add(value)
 
     def mark(self, wall: float, counters: dict[str, int]) -> None:
         """Stamp the wall clock and the service's counters on the interval of the latest sample."""
@@ -252,14 +260,15 @@ class SoakStats:
         return [self.intervals[i].row() for i in sorted(self.intervals)]
 
     def memory_windows(self) -> dict[str, dict[str, float | None]]:
-        """Largest RSS of the first and the last window, per process (see the module's text)."""
-        rows = [self.intervals[i] for i in sorted(self.intervals)]
+        """Largest RSS of the first and the last memory window, per process (None with fewer
+        than two windows sampled)."""
+        windows = [self.memory[i] for i in sorted(self.memory)]
         out: dict[str, dict[str, float | None]] = {}
         for name in ("rss_rig", "rss_sitl"):
             first, last = Extremes(), Extremes()
-            if len(rows) >= 2:
-                first.merge(rows[0].extremes[name])
-                last.merge(rows[-1].extremes[name])
+            if len(windows) >= 2:
+                first.merge(windows[0][name])
+                last.merge(windows[-1][name])
             out[name] = {"first_mb": first.high, "last_mb": last.high,
                          "growth_mb": (last.high - first.high if first.high is not None
                                        and last.high is not None else None)}
@@ -391,12 +400,10 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
                 f"truth.connect={json.dumps([tap.endpoint])}"]  # straight to the tap
     try:
         with open_rig(config, SOAK_SCENARIO, duration, ["--lockstep"], sitl_set=sitl_set) as rig:
-            next_memory = 0.0
             while True:
                 code = rig.wait_sitl(DRAIN_S)
-                if time.monotonic() >= next_memory and code is None:
+                if code is None:  # the resident memory of both, at every drain
                     sample_memory(rig)
-                    next_memory = time.monotonic() + MEMORY_EVERY_S
                 drain(rig, tap)
                 if code is not None:
                     break
@@ -475,7 +482,8 @@ def _report(hours: float, interval: float, config: ServiceConfig, scenario: Any,
         "limits": {"k_cap": smlc.k_max, "alpha_cap": smlc.alpha_max,
                    "memory_growth_mb": limits.memory_growth_mb,
                    "memory_max_mb": limits.memory_max_mb},
-        "machine": machine(), "rows": rows, "totals": totals, "memory": memory,
+        "machine": machine(), "rows": rows, "totals": totals,
+        "memory": {**memory, "window_s": stats.memory_window},
         "service_counters": counters, "failures": failures, "ok": not failures,
     }
 
@@ -506,6 +514,10 @@ def format_header() -> str:
     return " ".join(title.rjust(max(len(title), 7)) for _, title, _ in ROW_COLUMNS)
 
 
+def _mb(value: float | None) -> str:
+    return "not measured" if value is None else f"{value:.1f} MB"
+
+
 def format_report(report: dict[str, Any]) -> str:
     """The human table and totals."""
     t, m, lim = report["totals"], report["memory"], report["limits"]
@@ -530,10 +542,10 @@ def format_report(report: dict[str, Any]) -> str:
     ]
     for name, what in (("rss_rig", "rig (service)"), ("rss_sitl", "SITL")):
         w = m[name]
-        lines.append(f"memory {what}: first window max {w['first_mb']} MB, last window max "
-                     f"{w['last_mb']} MB, growth {w['growth_mb']} MB (bound "
-                     f"{lim['memory_growth_mb']:g} MB), peak {t[name + '_peak_mb']} MB "
-                     f"(bound {lim['memory_max_mb']:g} MB)")
+        lines.append(f"memory {what}: max of the first {m['window_s']:g} s {_mb(w['first_mb'])}, "
+                     f"of the last {_mb(w['last_mb'])}, growth {_mb(w['growth_mb'])} (bound "
+                     f"{lim['memory_growth_mb']:g} MB), peak {_mb(t[name + '_peak_mb'])} (bound "
+                     f"{lim['memory_max_mb']:g} MB)")
     lines.append("OK: every bound held" if report["ok"] else "FAILED: " + "; ".join(
         report["failures"]))
     return "\n".join(lines)
