@@ -357,7 +357,9 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
     `on_row(row)` is called with each interval's row as soon as the run has left it.
     """
     from sitl.scenarios import get_scenario
+    from smlc_rover.sim.bench import machine
 
+    host = machine()  # with the load as the run starts
     duration = hours * 3600.0
     config = soak_service_config(overrides)
     dt = config.control.period
@@ -400,6 +402,7 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
                 f"truth.connect={json.dumps([tap.endpoint])}"]  # straight to the tap
     try:
         with open_rig(config, SOAK_SCENARIO, duration, ["--lockstep"], sitl_set=sitl_set) as rig:
+            stats.mark(rig.start, _counters(rig))  # the first interval's wall time starts here
             while True:
                 code = rig.wait_sitl(DRAIN_S)
                 if code is None:  # the resident memory of both, at every drain
@@ -424,17 +427,17 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
     if on_row is not None:
         for row in rows[reported + 1:]:
             on_row(row)
-    return _report(hours, interval, config, scenario, stats, rows, peaks, limits, wall,
+    host["load_1min_end"] = os.getloadavg()[0]
+    return _report(host, hours, interval, config, scenario, stats, rows, peaks, limits, wall,
                    time.monotonic() - wall_start, counters, telemetry, misses, tap.overflow)
 
 
-def _report(hours: float, interval: float, config: ServiceConfig, scenario: Any, stats: SoakStats,
+def _report(host: dict[str, Any], hours: float, interval: float, config: ServiceConfig,
+            scenario: Any, stats: SoakStats,
             rows: list[dict[str, Any]], peaks: dict[str, float | None], limits: SoakLimits,
             wall: float, wall_total: float, counters: dict[str, int], telemetry: dict[str, int],
             misses: int, truth_lost: int) -> dict[str, Any]:
     """The soak's report: totals over the rows, the checks and the failures naming their bound."""
-    from smlc_rover.sim.bench import machine
-
     smlc = config.controller.smlc
 
     def over(key: str, pick: Any) -> Any:
@@ -482,7 +485,7 @@ def _report(hours: float, interval: float, config: ServiceConfig, scenario: Any,
         "limits": {"k_cap": smlc.k_max, "alpha_cap": smlc.alpha_max,
                    "memory_growth_mb": limits.memory_growth_mb,
                    "memory_max_mb": limits.memory_max_mb},
-        "machine": machine(), "rows": rows, "totals": totals,
+        "machine": host, "rows": rows, "totals": totals,
         "memory": {**memory, "window_s": stats.memory_window},
         "service_counters": counters, "failures": failures, "ok": not failures,
     }
