@@ -180,6 +180,8 @@ class SoakStats:
         self.last_k: float | None = None
         self.last_alpha: float | None = None
         self.samples = 0
+        self.by_regime: dict[str, dict[str, Extremes]] = {}
+        """k and alpha of each regime's controller (follow and cruise learn apart)."""
         self.memory_window = min(interval, duration / 2.0)
         """Simulated seconds of a memory window: an interval, or half a run shorter than two."""
         self.memory: dict[int, dict[str, Extremes]] = {}
@@ -208,6 +210,10 @@ class SoakStats:
         k, alpha = sample.get("k"), sample.get("alpha")
         row.extremes["k"].add(k)
         row.extremes["alpha"].add(alpha)
+        regime = self.by_regime.setdefault(sample.get("regime") or "none",
+                                           {"k": Extremes(), "alpha": Extremes()})
+        regime["k"].add(k)
+        regime["alpha"].add(alpha)
         row.extremes["q"].add(sample.get("q"))
         if k is not None:
             self.first_k = k if self.first_k is None else self.first_k
@@ -439,6 +445,8 @@ def _report(host: dict[str, Any], hours: float, interval: float, config: Service
             misses: int, truth_lost: int) -> dict[str, Any]:
     """The soak's report: totals over the rows, the checks and the failures naming their bound."""
     smlc = config.controller.smlc
+    caps = {"follow": ("controller.smlc", smlc), "cruise": ("cruise.controller.smlc",
+                                                          config.cruise.controller.smlc)}
 
     def over(key: str, pick: Any) -> Any:
         values = [row[key] for row in rows if row[key] is not None]
@@ -468,11 +476,16 @@ def _report(host: dict[str, Any], hours: float, interval: float, config: Service
     }
     memory = stats.memory_windows()
     failures = []
-    for name, cap in (("k", smlc.k_max), ("alpha", smlc.alpha_max)):
-        reached = totals[f"{name}_max"]
-        if reached is not None and reached >= cap:
-            failures.append(f"{name} reached {reached:g}: the bound is its cap "
-                            f"controller.smlc.{name}_max = {cap:g}")
+    by_regime = {regime: {f"{name}_{end}": getattr(x, attr) for name, x in figures.items()
+                          for end, attr in (("min", "low"), ("max", "high"))}
+                 for regime, figures in sorted(stats.by_regime.items())}
+    totals["by_regime"] = by_regime
+    for regime, (section, law) in caps.items():
+        for name in ("k", "alpha"):
+            reached, cap = by_regime.get(regime, {}).get(f"{name}_max"), getattr(law, f"{name}_max")
+            if reached is not None and reached >= cap:
+                failures.append(f"{name} of the {regime} regime reached {reached:g}: the bound is "
+                                f"its cap {section}.{name}_max = {cap:g}")
     if totals["collisions"]:
         failures.append(f"{totals['collisions']} collision(s): the true gap reached 0 m "
                         f"(min {totals['min_true_gap']:.3f} m); the bound is no collision")
@@ -483,6 +496,8 @@ def _report(host: dict[str, Any], hours: float, interval: float, config: Service
         "command": "smlc-rover soak", "scenario": scenario.name,
         "scenario_description": scenario.description, "hours": hours, "interval_s": interval,
         "limits": {"k_cap": smlc.k_max, "alpha_cap": smlc.alpha_max,
+                   "cruise_k_cap": config.cruise.controller.smlc.k_max,
+                   "cruise_alpha_cap": config.cruise.controller.smlc.alpha_max,
                    "memory_growth_mb": limits.memory_growth_mb,
                    "memory_max_mb": limits.memory_max_mb},
         "machine": host, "rows": rows, "totals": totals,
@@ -531,7 +546,7 @@ def format_report(report: dict[str, Any]) -> str:
     lines += [format_row(row) for row in report["rows"]]
     lines += [
         f"k      {t['k_first']} -> {t['k_last']} (range {t['k_min']}..{t['k_max']}, cap "
-        f"{lim['k_cap']:g})",
+        f"{lim['k_cap']:g}); by regime {t['by_regime']}",
         f"alpha  {t['alpha_first']} -> {t['alpha_last']} (range {t['alpha_min']}..{t['alpha_max']},"
         f" cap {lim['alpha_cap']:g})",
         f"q      {t['q_min']}..{t['q_max']}",

@@ -39,6 +39,8 @@ def test_a_one_minute_soak_reports_every_interval_and_holds_its_bounds():
     assert t["k_first"] == 5.0 and t["alpha_first"] == 10.0  # the headway preset's k0, alpha0
     assert 5.0 <= t["k_max"] < t["k_cap"] == 20.0 and 10.0 <= t["alpha_max"] < t["alpha_cap"]
     assert 0.0 <= t["q_min"] <= t["q_max"] <= 1.0
+    follow = t["by_regime"]["follow"]  # the regime in charge behind a lead within range
+    assert follow["k_min"] == 5.0 and follow["k_max"] < report["limits"]["k_cap"]
     assert t["collisions"] == 0 and 0.5 < t["min_true_gap"] < 1.5  # the 1 m standstill gap
     assert t["e_true_max"] < 0.1 and t["failsafe_entries"] == 0
     for name in ("rss_rig", "rss_sitl"):
@@ -54,8 +56,9 @@ def test_a_cap_reached_and_a_memory_bound_broken_fail_the_soak_naming_the_bounds
     proc = _soak("--minutes", "0.2", "--set", "controller.smlc.k_max=5", "--memory-max", "1")
     assert proc.returncode == 1, proc.stderr
     assert "FAILED" in proc.stdout
-    assert "the bound is its cap controller.smlc.k_max = 5" in proc.stderr
-    assert "controller.smlc.alpha_max" not in proc.stderr  # alpha stayed below its cap
+    assert "k of the follow regime reached 5: the bound is its cap controller.smlc.k_max = 5" \
+        in proc.stderr
+    assert "alpha_max" not in proc.stderr  # alpha stayed below its caps, as did cruise's k
     assert proc.stderr.count("memory_max_mb = 1 MB") == 2  # the rig's and the SITL's
 
 
