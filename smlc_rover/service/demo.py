@@ -187,7 +187,7 @@ class Rig:
         return telemetry.stats().get("published", 0) if telemetry is not None else 0
 
     def wait_received(self, received: Callable[[], int], timeout: float = 10.0) -> None:
-        """Wait (after `stop`) until `received()` counts everything the service published."""
+        """Wait until `received()` counts everything the service has published so far."""
         published = self.published()
         _wait(lambda: received() >= published, timeout,
               "the subscriber did not receive everything the service published")
@@ -254,9 +254,11 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
             raise RigError(f"smlc-sitl did not finish {duration:g} s of {scenario}")
         if code != 0:
             raise RigError(f"smlc-sitl exited with {code}")
-        rig.stop()
         subscriber = rig.subscriber
-        rig.wait_received(lambda: len(subscriber.samples()) + len(subscriber.events()))
+        received = lambda: len(subscriber.samples()) + len(subscriber.events())  # noqa: E731
+        rig.wait_received(received)  # the service alive: a sample lost in transit is recovered
+        rig.stop()
+        rig.wait_received(received)  # and what it sent on stopping
         samples, events = subscriber.samples(), subscriber.events()
         service = rig.service
         stats = service.telemetry.stats() if service.telemetry is not None else {}

@@ -32,8 +32,12 @@ def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
         "--set", "spacing.headway=1.0", "--set", "spacing.standstill=1.0",
         "--set", "failsafe.min_gap=0.0", "--set", "cruise.cap_follow=true",
         "--set", "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
-        "--set", "controller.smlc.order=2", "--set", "controller.smlc.k0=5.0",
-        "--set", "controller.smlc.alpha0=10.0"))
+        "--set", "controller.smlc.order=2", "--set", "controller.smlc.alpha0=10.0",
+        # Against ArduPilot's noise (docs/ardupilot.md, "stop-and-go"): the switching gain at
+        # the paper's k(0) = 1, not the ideal demo's 5 (k sgn(s) turned its noise into
+        # chatter), and a lead position trusted to 5 cm (ArduPilot forwards the lead's
+        # messages with jitter: it moved 0 or 4-8 cm in some 10 ms steps instead of 2).
+        "--set", "controller.smlc.k0=1.0", "--set", "estimator.lead.position_std=0.05"))
     run_to_the_end(rig, DURATION, timeout=200)
     figs = figures(rig.rec, headway=1.0, standstill=1.0, since=SINCE)
     print(f"stop-and-go under ardurover + MAVProxy: {figs.line()}")
@@ -51,17 +55,18 @@ def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
 
 
 def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
-    """A regression bound from the runs measured for issue 10 (true rms 0.057-0.53 m with a
-    set speed above the lead's, 0.96-2.06 m with set_speed = the lead's 2 m/s): not the goal."""
+    """No collision, and the service's belief near the truth (measured 0.026 m rms: its lead
+    estimate trails the jittery lead a little); a loose bound on the error besides."""
     _, figs = run
     assert figs.min_gap > 0.0, figs.line()
-    assert figs.true_rms <= 1.5, figs.line()
-    assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.043
+    assert figs.true_rms <= 0.15, figs.line()  # measured 0.027-0.034 (0.057-0.53 at k0 5)
+    assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.026
 
 
-@pytest.mark.xfail(reason="issue 10 not reached under ardurover: true rms 0.057-0.53 m (goal "
-                   "0.05), mean |dthrottle| 0.024-0.026 (goal 0.005); see docs/ardupilot.md")
+@pytest.mark.xfail(reason="issue 10 reached in two runs of three: true rms 0.027-0.034 m (goal "
+                   "0.05), mean |dthrottle| 0.0027, 0.0032, 0.0085 (goal 0.005); docs/ardupilot.md")
 def test_stop_and_go_meets_issue_10(run) -> None:
+    """The goal: true rms <= 0.05 m and no chatter."""
     _, figs = run
     assert figs.true_rms <= 0.05, figs.line()
     assert figs.mean_abs_dthrottle <= 0.005, figs.line()
