@@ -1,5 +1,5 @@
 """`python -m sitl`: the same as `smlc-sitl`."""
 
-from sitl.cli import main
+from sitl.cli import entry
 
-raise SystemExit(main())
+entry()

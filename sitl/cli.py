@@ -215,3 +215,11 @@ def main(argv: list[str] | None = None) -> int:
 
         return bench_main(argv[1:])
     return run(argv)
+
+
+def entry() -> None:
+    """The `smlc-sitl` console script: `main`, then an exit that cannot abort at finalization
+    (smlc_rover/exiting.py: Zenoh's native threads, here the truth channel's)."""
+    from smlc_rover.exiting import run_and_exit
+
+    run_and_exit(main)

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from smlc_rover.exiting import run_and_exit
 from smlc_rover.logs import add_repeat_option, configure_logging
 from smlc_rover.outputs import require_writable
 from smlc_rover.settings import ConfigError, to_mapping
@@ -369,5 +370,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
+def entry() -> None:
+    """The `smlc-rover` console script: `main`, then an exit that cannot abort (exiting.py)."""
+    run_and_exit(main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
