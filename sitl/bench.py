@@ -13,7 +13,7 @@ import sys
 import time
 
 from sitl.lockstep_client import LockstepClient, PeriodState
-from sitl.scenarios import get_scenario
+from smlc_rover.world.scenarios import get_scenario
 
 KP, KD, U_MAX = 10.0, 10.0, 18.0
 """A PD law on the gap [N/m, N s/m] that is stable on the paper's vehicle; u_max [N]."""

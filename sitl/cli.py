@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING, Any
 from sitl.clock import LockstepStalled
 from sitl.config import SitlConfig, load_config
 from sitl.faults import NAN_SENSORS
-from sitl.scenarios import SCENARIOS
 from smlc_rover.logs import add_repeat_option, configure_logging
 from smlc_rover.settings import ConfigError, to_mapping
+from smlc_rover.world.scenarios import SCENARIOS
 
 if TYPE_CHECKING:
     from sitl.endpoint import Endpoint

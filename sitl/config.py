@@ -10,8 +10,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
-from sitl.disturbance import Disturbance
-from sitl.plant import VehicleParams
 from smlc_rover.settings import (
     from_mapping,
     load_toml_text,
@@ -20,16 +18,11 @@ from smlc_rover.settings import (
     require,
     require_in,
 )
+from smlc_rover.world.disturbance import Disturbance
+from smlc_rover.world.plant import VehicleParams, require_plant
 
 Window = tuple[float, float]
 NanSensor = Literal["none", "position", "speed", "accel", "range"]
-
-
-def require_plant(plant: VehicleParams, prefix: str = "") -> None:
-    """The plant's physical ranges (the SITL's vehicle and `simulate`'s alike)."""
-    require_in(plant.mass, f"{prefix}mass", 0.1, 10_000.0, "kg")
-    require_in(plant.drag, f"{prefix}drag", 0.0, 100.0, "kg/m")
-    require_in(plant.tau, f"{prefix}tau", 0.001, 10.0, "s")
 
 
 @dataclass(frozen=True)

@@ -38,15 +38,15 @@ from sitl.mavlink_out import (
     View,
     mavlink,
 )
-from sitl.noise import SnrNoise
 from sitl.param_bindings import lead_params, vehicle_params
 from sitl.profile import AutopilotProfile
-from sitl.scenarios import LeadTrajectory, get_scenario, load_lead_csv
 from sitl.streams import StreamSet
 from sitl.system import EmulatedSystem
 from sitl.truth import TruthPublisher
 from sitl.world import World
 from smlc_rover.settings import ConfigError
+from smlc_rover.world.noise import SnrNoise
+from smlc_rover.world.scenarios import LeadTrajectory, get_scenario, load_lead_csv
 
 log = logging.getLogger("sitl")
 

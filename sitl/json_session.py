@@ -30,8 +30,8 @@ from sitl.ardupilot_json import PacketError, ServoFrame, decode_servo, state_lin
 from sitl.config import SitlConfig
 from sitl.counters import nonzero_summary
 from sitl.endpoint import make_lead, make_world
-from sitl.scenarios import LeadState, LeadTrajectory
 from sitl.world import Sample, World
+from smlc_rover.world.scenarios import LeadState, LeadTrajectory
 
 log = logging.getLogger("sitl")
 

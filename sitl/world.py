@@ -12,11 +12,11 @@ import math
 from dataclasses import dataclass
 
 from sitl.config import VehicleConfig
-from sitl.disturbance import Disturbance
 from sitl.faults import SensorFaults
-from sitl.noise import SnrNoise
-from sitl.plant import LongitudinalVehicle
-from sitl.scenarios import LeadState, LeadTrajectory
+from smlc_rover.world.disturbance import Disturbance
+from smlc_rover.world.noise import SnrNoise
+from smlc_rover.world.plant import LongitudinalVehicle
+from smlc_rover.world.scenarios import LeadState, LeadTrajectory
 
 STOP_SPEED = 0.1
 """Below this speed [m/s] a braking vehicle is held at a standstill, as a friction brake does

@@ -34,10 +34,10 @@ def print_json(value: Any) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Offline closed loop: plant, lead and controller in-process."""
-    from sitl.scenarios import csv_scenario, get_scenario
     from smlc_rover.sim.closed_loop import simulate
     from smlc_rover.sim.config import build_run_config
     from smlc_rover.sim.metrics import compute_metrics
+    from smlc_rover.world.scenarios import csv_scenario, get_scenario
 
     require_writable(args.csv, "--csv")
     require_writable(args.plot, "--plot")
@@ -60,7 +60,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
         write_csv(record.columns, args.csv)
     if args.plot:
-        from smlc_rover.sim.plots import plot_run
+        from smlc_rover.consumers.plots import plot_run
 
         plot_run(record.columns, args.plot, f"{scenario.name}: {config.controller.kind}")
     if args.json:
@@ -75,7 +75,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed and memory figures, with the machine they were measured on."""
-    from smlc_rover.sim.bench import run_benchmarks
+    from smlc_rover.rig.bench import run_benchmarks
 
     results = run_benchmarks(args.service_seconds)
     if args.json:
@@ -144,7 +144,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """SITL in lockstep + the service + a telemetry subscriber: the README's main job."""
     import logging
 
-    from smlc_rover.service.demo import RigError, run_demo
+    from smlc_rover.rig.demo import RigError, run_demo
 
     require_writable(args.plot, "--plot")
     if args.zenoh_config is not None:
@@ -165,7 +165,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return 1
     if args.plot and result.samples:
         from smlc_rover.consumers.columns import samples_to_columns
-        from smlc_rover.sim.plots import plot_run
+        from smlc_rover.consumers.plots import plot_run
 
         plot_run(samples_to_columns(result.samples), args.plot,
                  f"demo {args.scenario}: SITL + service, from telemetry")
@@ -188,7 +188,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     """Random, mutated and replayed frames at the service and the SITL; exit 1 on a failure."""
     import logging
 
-    from smlc_rover.fuzz import run_fuzz
+    from smlc_rover.rig.fuzz import run_fuzz
 
     configure_logging(logging.ERROR, "%(levelname)s %(name)s: %(message)s")
     if args.frames < 100:
@@ -214,8 +214,8 @@ def cmd_soak(args: argparse.Namespace) -> int:
     """The rig in lockstep for hours, streaming; exit 1 naming the bound a check broke."""
     import logging
 
-    from smlc_rover.service.demo import RigError
-    from smlc_rover.service.soak import (
+    from smlc_rover.rig.demo import RigError
+    from smlc_rover.rig.soak import (
         SoakLimits,
         format_header,
         format_report,

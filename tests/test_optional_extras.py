@@ -19,7 +19,7 @@ def run_hidden(code: str) -> subprocess.CompletedProcess:
 
 
 def test_the_service_and_the_sitl_need_no_extra():
-    proc = run_hidden("import smlc_rover.service.loop, smlc_rover.service.demo, sitl.endpoint; "
+    proc = run_hidden("import smlc_rover.service.loop, smlc_rover.rig.demo, sitl.endpoint; "
                       "from smlc_rover.cli import main; sys.exit(main(['run', '--print-config']))")
     assert proc.returncode == 0, proc.stderr
     proc = run_hidden("from sitl.cli import main; sys.exit(main(['--print-config']))")

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from smlc_rover.sim.plots import REGIME_COLUMN
+from smlc_rover.consumers.plots import REGIME_COLUMN
 
 # telemetry field -> simulate column (smlc_rover.sim.closed_loop.COLUMNS)
 TELEMETRY_TO_COLUMN: dict[str, str] = {

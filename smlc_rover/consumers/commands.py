@@ -136,7 +136,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     """The paper's panels from a recording or a `simulate --csv` file."""
     from smlc_rover.consumers.plot_source import PlotSourceError, load_plot_data
-    from smlc_rover.sim.plots import NothingToPlot, plot_run
+    from smlc_rover.consumers.plots import NothingToPlot, plot_run
 
     try:
         require_writable(args.out, "--out")
@@ -157,7 +157,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def drawn_lines(drawn: tuple[Any, ...]) -> list[str]:
     """What a figure shows, a line per panel (its lines and their finite points), then the
     panels left out for want of data and the regime spans shaded."""
-    from smlc_rover.sim.plots import PANELS
+    from smlc_rover.consumers.plots import PANELS
 
     lines = [f"  {d.title}: " + ", ".join(f"{label} {n}" for label, n in d.lines.items())
              for d in drawn]

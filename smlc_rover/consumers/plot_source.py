@@ -13,11 +13,11 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 
-from sitl.scenarios import load_lead_csv
 from smlc_rover.consumers.columns import last_run, samples_to_columns
 from smlc_rover.consumers.schemas import SAMPLE_SCHEMA_NAME
 from smlc_rover.settings import ConfigError
 from smlc_rover.telemetry.schema import SchemaError, decode_sample
+from smlc_rover.world.scenarios import load_lead_csv
 
 LEAD_CSV_COLUMNS = {"t", "x"}  # a lead trajectory (`--lead-csv`) rather than a `simulate --csv` run
 

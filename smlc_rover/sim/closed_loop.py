@@ -10,13 +10,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.noise import SnrNoise
-from sitl.plant import LongitudinalVehicle, Plant, Scenario2Plant
-from sitl.scenarios import Scenario, get_scenario
 from smlc_rover.core.controller import Controller, make_controller
 from smlc_rover.core.estimator import KinematicFilter
 from smlc_rover.core.types import Measurement
 from smlc_rover.sim.config import RunConfig
+from smlc_rover.world.noise import SnrNoise
+from smlc_rover.world.plant import LongitudinalVehicle, Plant, Scenario2Plant
+from smlc_rover.world.scenarios import Scenario, get_scenario
 
 COLUMNS = (
     "t", "lead_x", "lead_v", "lead_a", "ego_x", "ego_v", "ego_a", "gap",

@@ -6,10 +6,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from sitl.config import require_plant
-from sitl.disturbance import Disturbance
-from sitl.plant import VehicleParams
-from sitl.scenarios import Scenario, get_scenario
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.core.estimator import EstimatorConfig
 from smlc_rover.core.presets import HEADWAY_SMC, HEADWAY_SMLC
@@ -23,6 +19,9 @@ from smlc_rover.settings import (
     require_in,
     to_mapping,
 )
+from smlc_rover.world.disturbance import Disturbance
+from smlc_rover.world.plant import VehicleParams, require_plant
+from smlc_rover.world.scenarios import Scenario, get_scenario
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from consumer_helpers import Cli, free_endpoint, zenoh_config_file
 from test_consumers_record import read_mcap
 
 from smlc_rover.cli import main
-from smlc_rover.sim.plots import PANELS
+from smlc_rover.consumers.plots import PANELS
 from smlc_rover.telemetry.schema import decode_event, decode_sample
 
 NO_SCOUTING = {"scouting": {"multicast": {"enabled": False}}}

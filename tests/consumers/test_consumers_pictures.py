@@ -18,8 +18,8 @@ from smlc_rover.cli import main
 from smlc_rover.consumers.columns import samples_to_columns
 from smlc_rover.consumers.feed import LiveFeed
 from smlc_rover.consumers.plot_source import load_plot_data
+from smlc_rover.consumers.plots import PANEL_HEIGHT_IN, PANELS, Drawn, cruise_spans, held, plot_run
 from smlc_rover.consumers.record import McapRecorder, record
-from smlc_rover.sim.plots import PANEL_HEIGHT_IN, PANELS, Drawn, cruise_spans, held, plot_run
 from smlc_rover.telemetry.zconfig import consumer_config
 
 DPI = 90

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from smlc_rover import cli
-from smlc_rover.fuzz import throttle_ok
+from smlc_rover.rig.fuzz import throttle_ok
 
 
 def test_fuzz_summary_has_no_crash_and_no_throttle_outside_the_limits(capsys):

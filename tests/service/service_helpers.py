@@ -15,13 +15,13 @@ import smlc_rover  # noqa: F401  (first: MAVLINK20=1 before pymavlink.mavutil is
 # isort: split
 from pymavlink import mavutil
 
-from sitl.disturbance import Disturbance
-from sitl.plant import LongitudinalVehicle, VehicleParams
 from smlc_rover.ports import free_port
 from smlc_rover.service.config import ServiceConfig, load_service_config
 from smlc_rover.service.loop import ControlService
 from smlc_rover.telemetry import TelemetrySubscriber
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config
+from smlc_rover.world.disturbance import Disturbance
+from smlc_rover.world.plant import LongitudinalVehicle, VehicleParams
 
 mavlink = mavutil.mavlink
 VEHICLE_ID = "testrover"

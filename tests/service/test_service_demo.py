@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from smlc_rover.service.demo import demo_service_config, run_demo, run_rig
+from smlc_rover.rig.demo import demo_service_config, run_demo, run_rig
 from smlc_rover.sim.closed_loop import simulate
 from smlc_rover.sim.config import build_run_config
 from smlc_rover.sim.metrics import compute_metrics

@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 
-from sitl.scenarios import SCENARIOS, integrate_acceleration
-from smlc_rover.service.soak import SoakLimits, SoakStats, memory_verdict
+from smlc_rover.rig.soak import SoakLimits, SoakStats, memory_verdict
+from smlc_rover.world.scenarios import SCENARIOS, integrate_acceleration
 
 ROW_KEYS = {"from_s", "to_s", "samples", "k_min", "k_max", "alpha_min", "alpha_max", "q_min",
             "q_max", "e_true_rms", "e_true_max", "min_true_gap", "min_gap", "collisions",

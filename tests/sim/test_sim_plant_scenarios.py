@@ -5,11 +5,11 @@ import statistics
 
 import pytest
 
-from sitl.disturbance import Disturbance
-from sitl.noise import SnrNoise
-from sitl.plant import LongitudinalVehicle, Scenario2Plant, VehicleParams
-from sitl.scenarios import SCENARIOS, CutInLead, PaperLead, TableLead
 from smlc_rover.settings import ConfigError, from_mapping, merge_overrides, parse_override
+from smlc_rover.world.disturbance import Disturbance
+from smlc_rover.world.noise import SnrNoise
+from smlc_rover.world.plant import LongitudinalVehicle, Scenario2Plant, VehicleParams
+from smlc_rover.world.scenarios import SCENARIOS, CutInLead, PaperLead, TableLead
 
 NO_DISTURBANCE = Disturbance(offset=0.0, amplitude=0.0)
 

@@ -13,8 +13,8 @@ import sitl  # noqa: F401  (selects MAVLink 2: must come before pymavlink)
 # isort: split
 from sitl.config import SitlConfig, load_config
 from sitl.json_backend import home_argument
+from smlc_rover.rig.demo import demo_service_config
 from smlc_rover.service.config import load_service_config
-from smlc_rover.service.demo import demo_service_config
 from smlc_rover.settings import to_mapping
 
 ROOT = Path(__file__).resolve().parents[2]

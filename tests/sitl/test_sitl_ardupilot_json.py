@@ -21,8 +21,8 @@ from sitl import cli
 from sitl.ardupilot_json import MAGIC_16, MAGIC_32, PacketError, decode_servo
 from sitl.config import SitlConfig, load_config
 from sitl.mavlink_out import GRAVITY
-from sitl.plant import LongitudinalVehicle
-from sitl.scenarios import get_scenario
+from smlc_rover.world.plant import LongitudinalVehicle
+from smlc_rover.world.scenarios import get_scenario
 
 mavlink = mavutil.mavlink
 RATE = 400
@@ -31,7 +31,7 @@ FULL, NEUTRAL = {3: 2000}, {3: 1500}
 
 
 def reference(throttles: list[float], config: SitlConfig | None = None) -> list[tuple]:
-    """The plant's states after each frame, stepped directly with sitl.plant."""
+    """The plant's states after each frame, stepped directly with smlc_rover.world.plant."""
     config = config or SitlConfig()
     vehicle = config.vehicle
     plant = LongitudinalVehicle(vehicle.params(), (0.0, 0.0, 0.0))

@@ -13,16 +13,16 @@ import pytest
 
 from sitl.autopilot import HOLD, MANUAL, Autopilot, manual_z_to_throttle, pwm_to_throttle
 from sitl.config import FaultConfig, LeadRates, SitlConfig, VehicleConfig, VehicleRates, load_config
-from sitl.disturbance import Disturbance
 from sitl.faults import SensorFaults, Windows
 from sitl.handlers import rc_throttle
 from sitl.mavlink_out import LEAD_STREAMS, VEHICLE_STREAMS, mavlink
-from sitl.noise import SnrNoise
 from sitl.params import Param, ParamTable
-from sitl.scenarios import PaperLead
 from sitl.streams import StreamSet
 from sitl.world import World
 from smlc_rover.settings import ConfigError, to_mapping
+from smlc_rover.world.disturbance import Disturbance
+from smlc_rover.world.noise import SnrNoise
+from smlc_rover.world.scenarios import PaperLead
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -26,8 +26,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from smlc_rover.rig.demo import Rig, RigError, demo_service_config, open_rig
 from smlc_rover.service.config import ServiceConfig
-from smlc_rover.service.demo import Rig, RigError, demo_service_config, open_rig
 from smlc_rover.settings import from_mapping, merge_overrides, to_mapping
 
 SOAK_SCENARIO = "soak"
@@ -362,8 +362,8 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
 
     `on_row(row)` is called with each interval's row as soon as the run has left it.
     """
-    from sitl.scenarios import get_scenario
-    from smlc_rover.sim.bench import machine
+    from smlc_rover.rig.bench import machine
+    from smlc_rover.world.scenarios import get_scenario
 
     host = machine()  # with the load as the run starts
     duration = hours * 3600.0

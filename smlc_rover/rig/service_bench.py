@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from smlc_rover.ports import free_port
-from smlc_rover.service.demo import RigError, arm_as_pilot
+from smlc_rover.rig.demo import RigError, arm_as_pilot
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config_dict
 
 VEHICLE = "bench"

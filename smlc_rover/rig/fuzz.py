@@ -23,7 +23,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from smlc_rover.fuzz_frames import FrameMaker, gcs_corpus, vehicle_corpus
+from smlc_rover.rig.fuzz_frames import FrameMaker, gcs_corpus, vehicle_corpus
 
 mavlink = mavutil.mavlink
 INT16_MAX = 2**15 - 1

@@ -11,7 +11,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from smlc_rover.settings import require
+from smlc_rover.settings import require, require_in
 
 State = tuple[float, ...]
 Derivative = Callable[[Sequence[float], float, float], State]
@@ -109,3 +109,10 @@ class Scenario2Plant(Plant):
         x1, x2 = x
         # exp is capped so that a diverging baseline controller cannot overflow the plant.
         return (x2, -2.0 * x1 - x2 + math.exp(min(x1, 50.0)) + u + d)
+
+
+def require_plant(plant: VehicleParams, prefix: str = "") -> None:
+    """The plant's physical ranges (the SITL's vehicle and `simulate`'s alike)."""
+    require_in(plant.mass, f"{prefix}mass", 0.1, 10_000.0, "kg")
+    require_in(plant.drag, f"{prefix}drag", 0.0, 100.0, "kg/m")
+    require_in(plant.tau, f"{prefix}tau", 0.001, 10.0, "s")

@@ -57,7 +57,7 @@ def machine() -> dict[str, Any]:
 
 def demo_speed(duration: float = 60.0) -> dict[str, float]:
     """`smlc-rover demo` on paper-acc: wall time from the first step to the last."""
-    from smlc_rover.service.demo import run_demo
+    from smlc_rover.rig.demo import run_demo
 
     result = run_demo("paper-acc", duration)
     return {"wall_s": result.wall_s, "realtime_factor": duration / result.wall_s,
@@ -68,7 +68,7 @@ def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:
     """Every figure of `smlc-rover bench`, from one run on one machine, with the ratios that
     compare them; service_seconds 0 skips the real-time service runs."""
     from sitl.bench import bench_lockstep
-    from smlc_rover.service.bench import service_run
+    from smlc_rover.rig.service_bench import service_run
 
     results: dict[str, dict[str, Any]] = {"machine": machine()}
     results.update({f"step_{kind}": controller_step_times(kind) for kind in ("smlc", "pid", "smc")})

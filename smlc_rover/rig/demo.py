@@ -50,8 +50,8 @@ class DemoResult:
 
 def demo_service_config(scenario_name: str) -> ServiceConfig:
     """The service's defaults with the scenario's spacing, controller and estimator settings."""
-    from sitl.scenarios import get_scenario
     from smlc_rover.sim.config import scenario_defaults
+    from smlc_rover.world.scenarios import get_scenario
 
     scenario = get_scenario(scenario_name)
     preset = scenario_defaults(scenario)
@@ -270,9 +270,9 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
 def run_demo(scenario: str, duration: float | None = None,
              zenoh_config: str | None = None) -> DemoResult:
     """Run the scenario in lockstep end to end; metrics from what the subscriber saw."""
-    from sitl.scenarios import get_scenario
     from smlc_rover.consumers.columns import samples_to_columns
     from smlc_rover.sim.metrics import compute_metrics
+    from smlc_rover.world.scenarios import get_scenario
 
     duration = duration if duration is not None else get_scenario(scenario).duration
     config = demo_service_config(scenario)
