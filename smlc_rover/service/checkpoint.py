@@ -1,12 +1,20 @@
-"""Learned controller state on disk: written atomically, refused if from another config."""
+"""Learned controller state on disk: written atomically, refused if from another config;
+`Checkpointer` is the service's warm start and saves."""
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
+from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+from smlc_rover.core.controller import Controller
+
+log = logging.getLogger("smlc_rover.service")
 
 FORMAT = 1
 
@@ -51,3 +59,51 @@ def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
     if not isinstance(states, dict):
         raise CheckpointError(f"checkpoint {path}: no controller states")
     return states
+
+
+class Checkpointer:
+    """The regimes' learned state and its file: warm start from it, save to it; what happens
+    is counted in `counters` (warm_starts, checkpoint_refused, checkpoints, checkpoint_errors)."""
+
+    def __init__(self, path: str | Path | None, fingerprint: str,
+                 controllers: Mapping[str, Controller], counters: Counter[str]) -> None:
+        self.path = path
+        self.fingerprint = fingerprint
+        self.controllers = controllers
+        self.counters = counters
+
+    def states(self) -> dict[str, Any]:
+        """Every regime's learned state as plain data."""
+        return {regime: c.state_dict() for regime, c in self.controllers.items()}
+
+    def warm_start(self) -> None:
+        """Resume the controllers from the file if there is one (refusing a foreign one)."""
+        if self.path is None:
+            return
+        if not Path(self.path).exists():
+            log.info("no checkpoint at %s yet: starting from the configured state", self.path)
+            return
+        backup = self.states()
+        try:
+            states = load_checkpoint(self.path, self.fingerprint)
+            for regime, controller in self.controllers.items():
+                controller.load_state_dict(states[regime])
+        except (CheckpointError, KeyError, ValueError) as exc:
+            for regime, controller in self.controllers.items():
+                controller.load_state_dict(backup[regime])
+            log.error("warm start refused: %s", exc)
+            self.counters["checkpoint_refused"] += 1
+            return
+        log.info("warm start from %s", self.path)
+        self.counters["warm_starts"] += 1
+
+    def save(self) -> None:
+        """Write the learned state (if a path is configured); failures are logged, not raised."""
+        if self.path is None:
+            return
+        try:
+            save_checkpoint(self.path, self.fingerprint, self.states())
+            self.counters["checkpoints"] += 1
+        except OSError as exc:
+            log.error("checkpoint to %s failed: %s", self.path, exc)
+            self.counters["checkpoint_errors"] += 1

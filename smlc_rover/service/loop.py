@@ -1,9 +1,11 @@
 """The long-running service: MAVLink state in, SMLC throttle out, Zenoh telemetry, systemd notify.
 
 The loop is single-threaded: it waits on the link, drains and decodes what arrived,
-and on each control step estimates, decides the state, computes and sends the
-throttle, then publishes a telemetry sample (handed to the telemetry thread, never
-waiting for the network). The control law itself is the pure core's AdaptiveCruise.
+and on each control step (schedule.StepSchedule) estimates, decides the state (the pure
+states.decide, then policy's recovery hold and delivery watch), computes and sends the
+throttle (the pure core's AdaptiveCruise, on the lead policy.LeadLoss lets through), then
+publishes a telemetry sample (handed to the telemetry thread, never waiting for the
+network). checkpoint.Checkpointer keeps the learned state on disk.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import math
 import threading
 import time
 from collections import Counter
-from pathlib import Path
 from typing import Any
 
 from pymavlink import mavutil
@@ -24,7 +25,7 @@ from smlc_rover.core.acc import AccStep, AdaptiveCruise
 from smlc_rover.core.types import Kinematics
 from smlc_rover.mavlink import EgoSample, IntervalResult, LinkError, VehicleLink
 from smlc_rover.service.autopilot_health import RateWatch
-from smlc_rover.service.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from smlc_rover.service.checkpoint import Checkpointer
 from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.service.instance import (
@@ -35,8 +36,10 @@ from smlc_rover.service.instance import (
     port_holder,
 )
 from smlc_rover.service.latency import LatencyHistogram
+from smlc_rover.service.policy import DeliveryWatch, LeadLoss, RecoveryHold
+from smlc_rover.service.schedule import Periodic, StepSchedule
 from smlc_rover.service.sdnotify import SdNotifier
-from smlc_rover.service.states import Decision, State, decide, throttle_late
+from smlc_rover.service.states import Decision, State, decide
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
 from smlc_rover.telemetry import Telemetry
 from smlc_rover.telemetry.history import PublisherHistory
@@ -79,9 +82,9 @@ class ControlService:
         self.notifier = notifier or SdNotifier()
         self.stop_event = threading.Event()
         self.started = threading.Event()
+        """Set once the link is open and telemetry has started (or failed to): the loop runs."""
         self.latency = LatencyHistogram()
         """Poll-to-throttle latency of the steps that sent a throttle."""
-        """Set once the link is open and telemetry has started (or failed to): the loop runs."""
         self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
                                   config.actuator.u_max, config.control.slew_rate)
         self.vehicle = VehicleState(
@@ -91,62 +94,32 @@ class ControlService:
             (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill,
             autopilot=config.autopilot, alignment=config.alignment)
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
-        self._late_at = -math.inf  # when a step last found the throttle overdue
         self._instance: InstanceLock | None = None
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
-        self.speed_limit = math.inf
-        self._lead_present = False
-        self._lead_lost_at: float | None = None  # vehicle time the lead was lost
-        self._last_control_time: float | None = None
+        self.lead_loss = LeadLoss(config.failsafe)
+        self.recovery = RecoveryHold(config.failsafe.recovery_steps)
+        self.delivery = DeliveryWatch(config.failsafe.delivery_timeout)
+        self.schedule = StepSchedule(config.control.period, config.control.trigger, self.lockstep)
         self._ready_sent = False
-        self._good_steps = 0
         self._link: VehicleLink | None = None
         self._telemetry: Telemetry | None = None
         self._fingerprint = config.learning_fingerprint()
         self._status: dict[str, Any] = {"state": self.state.value}
         self._params: dict[str, Any] = {}
-        self._warm_start()
+        self.checkpoints = Checkpointer(config.checkpoint.path, self._fingerprint,
+                                        self.acc.controllers, self.counters)
+        if config.checkpoint.warm_start:
+            self.checkpoints.warm_start()
 
-    # ---- learned state ---------------------------------------------------------------
-
-    def _warm_start(self) -> None:
-        """Resume the controllers from the checkpoint when configured (refusing a foreign one)."""
-        cfg = self.config.checkpoint
-        if cfg.path is None or not cfg.warm_start:
-            return
-        if not Path(cfg.path).exists():
-            log.info("no checkpoint at %s yet: starting from the configured state", cfg.path)
-            return
-        backup = self.learned_states()
-        try:
-            states = load_checkpoint(cfg.path, self._fingerprint)
-            for regime, controller in self.acc.controllers.items():
-                controller.load_state_dict(states[regime])
-        except (CheckpointError, KeyError, ValueError) as exc:
-            for regime, controller in self.acc.controllers.items():
-                controller.load_state_dict(backup[regime])
-            log.error("warm start refused: %s", exc)
-            self.counters["checkpoint_refused"] += 1
-            return
-        log.info("warm start from %s", cfg.path)
-        self.counters["warm_starts"] += 1
+    @property
+    def speed_limit(self) -> float:
+        """The cruise regime's speed limit [m/s] the lead-loss policy sets (inf: none)."""
+        return self.lead_loss.speed_limit
 
     def learned_states(self) -> dict[str, Any]:
         """Both regimes' learned state as plain data."""
-        return {regime: c.state_dict() for regime, c in self.acc.controllers.items()}
-
-    def save_checkpoint(self) -> None:
-        """Write the learned state (if a path is configured); failures are logged, not raised."""
-        path = self.config.checkpoint.path
-        if path is None:
-            return
-        try:
-            save_checkpoint(path, self._fingerprint, self.learned_states())
-            self.counters["checkpoints"] += 1
-        except OSError as exc:
-            log.error("checkpoint to %s failed: %s", path, exc)
-            self.counters["checkpoint_errors"] += 1
+        return self.checkpoints.states()
 
     # ---- lifecycle -------------------------------------------------------------------
 
@@ -230,7 +203,7 @@ class ControlService:
         if link is not None and self.state in SENDING_STATES:
             link.send_throttle(0.0)
             link.release_throttle()
-        self.save_checkpoint()
+        self.checkpoints.save()
         if self._telemetry is not None:
             self._event("info", "service stopping")  # a log event: the state does not change
             self._telemetry.close()
@@ -247,62 +220,60 @@ class ControlService:
     # ---- the loop --------------------------------------------------------------------
 
     def _loop(self) -> None:
+        """Until stopped: wait for input or the next deadline, take in what arrived, then do
+        whatever is due: the control step, our heartbeat, a checkpoint, the watchdog."""
         cfg, link = self.config, self._link
         assert link is not None
-        period = cfg.control.period
-        timer = cfg.control.trigger == "timer"
-        # Without a new position a step is due after one period; in lockstep after two,
-        # so that a batch read in two parts never makes a step of its own.
-        grace = 2 * period if self.lockstep else period
-        next_tick = next_heartbeat = self.clock()
-        next_checkpoint = self.clock() + cfg.checkpoint.period_s
+        schedule = self.schedule
+        schedule.start(self.clock())
+        heartbeat = Periodic(self.clock(), 1.0)
+        checkpoint = Periodic(self.clock() + cfg.checkpoint.period_s, cfg.checkpoint.period_s)
         while not self.stop_event.is_set():
-            link.wait_readable(max(0.0, min(period, next_tick - self.clock())))
+            link.wait_readable(schedule.wait(self.clock()))
             events = link.poll()
             received_perf = time.perf_counter()
-            for event in events:
-                if isinstance(event, EgoSample):
-                    self.clock.observe(event.time)
-            received_at = self.clock()
-            for event in events:
-                if isinstance(event, IntervalResult):
-                    self._interval_result(event)
-                else:
-                    self.vehicle.ingest(event, received_at)
-            now = self.clock()
-            if self.vehicle.new_ego_position:
-                self._rate_watch.position(now)
-            elif not self.lockstep and self._rate_watch.due(now):
-                self.counters["rates_rerequested"] += 1  # in the status, not an event:
-                log.info("vehicle position stream went quiet (another ground station may "
-                         "have changed its rates): requesting them again")  # jitter repeats it
-                self._request_rates(now)
-            if timer:
-                due = now >= next_tick
-                if due:
-                    late = now - next_tick
-                    if late > period:
-                        self.counters["missed_periods"] += int(late / period)
-                    next_tick = next_tick + period if late <= period else now + period
-            else:
-                due = self.vehicle.new_ego_position or now >= next_tick
-                if due:
-                    next_tick = now + grace
-            if due and self.lockstep and self.vehicle.new_ego_position:
+            now = self._take_in(events)
+            self._watch_rates(now)
+            missed = schedule.due(now, self.vehicle.new_ego_position)
+            if missed:
+                self.counters["missed_periods"] += missed
+            if missed is not None and self.lockstep and self.vehicle.new_ego_position:
                 with link.one_datagram():  # the throttle and the acknowledgement together
                     self._step(received_perf, now)
                     link.send_lockstep_ack(round(now * 1000))  # done: the SITL may go on
-            elif due:
+            elif missed is not None:
                 self._step(received_perf, now)
-            if now >= next_heartbeat:
+            if heartbeat.due(now):
                 link.send_heartbeat()
-                next_heartbeat = now + 1.0
-            if now >= next_checkpoint:
-                self.save_checkpoint()
-                next_checkpoint = now + cfg.checkpoint.period_s
+            if checkpoint.due(now):
+                self.checkpoints.save()
             # A throttle late within the last watchdog interval starves the watchdog.
-            if now - self._late_at >= (self.notifier.interval or 0.0):
+            if self.delivery.feeds_watchdog(now, self.notifier.interval or 0.0):
                 self.notifier.watchdog_if_due(now)
+
+    def _take_in(self, events: list[Any]) -> float:
+        """Feed what the link decoded to the vehicle state (ego samples first set the clock);
+        the time it was taken in."""
+        for event in events:
+            if isinstance(event, EgoSample):
+                self.clock.observe(event.time)
+        received_at = self.clock()
+        for event in events:
+            if isinstance(event, IntervalResult):
+                self._interval_result(event)
+            else:
+                self.vehicle.ingest(event, received_at)
+        return self.clock()
+
+    def _watch_rates(self, now: float) -> None:
+        """Ask for the message rates again when the position stream went quiet."""
+        if self.vehicle.new_ego_position:
+            self._rate_watch.position(now)
+        elif not self.lockstep and self._rate_watch.due(now):
+            self.counters["rates_rerequested"] += 1  # in the status, not an event:
+            log.info("vehicle position stream went quiet (another ground station may "
+                     "have changed its rates): requesting them again")  # jitter repeats it
+            self._request_rates(now)
 
     def _request_rates(self, now: float) -> None:
         """Ask the vehicle for every rate the service needs (autopilot_health.RateWatch)."""
@@ -332,7 +303,7 @@ class ControlService:
             self.counters["estimator_errors"] += 1
             log.error("estimator error: %s", exc)
             snap = self.vehicle.snapshot(now)
-        decision = self._throttle_delivery(self._hold_failsafe(decide(
+        decision = self._throttle_delivery(self.recovery.hold(self.state, decide(
             snap, self.config.failsafe, self.config.control.enabled, self.config.mavlink)), now)
         if decision.reason.startswith("implausible") or (
                 decision.state is State.FAILSAFE and self.state is not State.FAILSAFE):
@@ -346,8 +317,8 @@ class ControlService:
         if self.state is State.ACTIVE:
             if previous is not State.ACTIVE:
                 self.acc.reset_command(0.0)
-                self._last_control_time = None
-            dt = self._control_dt(snap, new_position)
+                self.schedule.restart()
+            dt = self.schedule.dt(snap.time, new_position)
             if dt is not None:
                 try:
                     acc_step = self.acc.step(snap.ego, self._lead(snap), dt, self.speed_limit)
@@ -373,62 +344,23 @@ class ControlService:
             self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
 
     def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
-        """FAILSAFE while the throttle has not gone out for delivery_timeout (and no watchdog
-        for a watchdog interval after)."""
-        link, timeout = self._link, self.config.failsafe.delivery_timeout
+        """FAILSAFE while the throttle has not gone out for failsafe.delivery_timeout."""
+        link = self._link
         sending = self.state in SENDING_STATES and decision.state in SENDING_STATES
-        late = throttle_late(sending, link.throttle_sent_at if link else None, now, timeout)
-        if late is None:
+        overdue = self.delivery.overdue(sending, link.throttle_sent_at if link else None, now)
+        if overdue is None:
             return decision
-        self._late_at = now
         self.counters["throttle_late"] += 1
-        return Decision(State.FAILSAFE, f"throttle not delivered for {late:.2f} s "
-                        f"(failsafe.delivery_timeout {timeout:g} s)")
-
-    def _hold_failsafe(self, decision: Decision) -> Decision:
-        """Leave FAILSAFE for ACTIVE only after failsafe.recovery_steps good steps in a row."""
-        if self.state is State.FAILSAFE and decision.state is State.ACTIVE:
-            self._good_steps += 1
-            if self._good_steps < self.config.failsafe.recovery_steps:
-                return Decision(State.FAILSAFE, "recovering")
-        else:
-            self._good_steps = 0
-        return decision
-
-    def _control_dt(self, snap: Snapshot, new_position: bool) -> float | None:
-        """The controller's dt: the period (timer) or the vehicle-time step (ego_position);
-        None when there is nothing new to act on."""
-        if self.config.control.trigger == "timer":
-            return self.config.control.period
-        if not new_position or snap.time is None:
-            return None
-        last, self._last_control_time = self._last_control_time, snap.time
-        if last is None:
-            return self.config.control.period
-        dt = snap.time - last
-        return dt if 0 < dt <= 1.0 else None
+        return overdue
 
     def _lead(self, snap: Snapshot) -> Kinematics | None:
-        """The lead if fresh; on losing it, hold the current speed as the cruise limit, and
-        after failsafe.blind_cruise s without it stop (limit 0) until one is seen again."""
-        failsafe = self.config.failsafe
-        fresh = snap.lead is not None and snap.lead_age <= failsafe.lead_timeout
-        if fresh and not self._lead_present:
-            self.speed_limit = math.inf
-            self._lead_lost_at = None
-            self._event("info", "lead acquired")
-        elif not fresh and self._lead_present:
-            self.speed_limit = max(0.0, snap.ego.speed) if snap.ego is not None else 0.0
-            self._lead_lost_at = snap.time
+        """The lead the lead-loss policy lets through; its estimate is forgotten on losing it."""
+        update = self.lead_loss.update(snap)
+        if update.lost:
             self.vehicle.forget_lead()
-            self._event("warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most")
-        elif (not fresh and self._lead_lost_at is not None and snap.time is not None
-              and failsafe.blind_cruise > 0 and self.speed_limit > 0
-              and snap.time - self._lead_lost_at > failsafe.blind_cruise):
-            self.speed_limit = 0.0
-            self._event("warning", f"lead lost for {failsafe.blind_cruise:g} s: stopping")
-        self._lead_present = fresh
-        return snap.lead if fresh else None
+        if update.event is not None:
+            self._event(*update.event)
+        return update.lead
 
     # ---- telemetry -------------------------------------------------------------------
 

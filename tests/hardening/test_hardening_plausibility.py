@@ -31,7 +31,7 @@ def test_a_lead_spoofed_inside_the_standstill_distance_fails_safe():
     with running_service() as rig:
         assert wait_for(lambda: state(rig) == "ACTIVE", 5.0)
         rig.vehicle.faults.no_lead = True  # the lead is lost ...
-        assert wait_for(lambda: rig.service._lead_present is False, 3.0)
+        assert wait_for(lambda: rig.service.lead_loss.present is False, 3.0)
         start = time.monotonic()
         rig.vehicle.faults.lead_offset = 0.2 - 2.5  # the scripted lead rides 2.5 m ahead
         rig.vehicle.faults.no_lead = False  # ... and reappears 0.2 m ahead of the ego
