@@ -183,9 +183,9 @@ class SMLC:
         self._coefficients = surface_coefficients(config.order, config.lam)
         self._needed = max(config.order, 3)
         self._guards = t2nfc.Guards(
-            floor=config.denominator_floor, f_gain=config.consequent_gain,
+            denominator_floor=config.denominator_floor, consequent_gain=config.consequent_gain,
             sigma_min=config.sigma_min, sigma_max=config.sigma_max,
-            reach=config.centre_offset_max,
+            centre_offset_max=config.centre_offset_max,
         )
         self._evaluated: tuple[tuple[Any, ...], _Evaluation] | None = None
         """The last learn=False evaluation and what it depended on (see `step`)."""

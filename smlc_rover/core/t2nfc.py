@@ -102,19 +102,19 @@ def floor_magnitude(x: float, floor: float) -> float:
 @dataclass(frozen=True)
 class Guards:
     """Numerical guards of the learning step (docs/controller.md); none of them is in the paper
-    except `floor`, the paper's 0.001 on denominators, and f_gain = 1.
+    except `denominator_floor`, the paper's 0.001 on denominators, and consequent_gain = 1.
 
     sigma_min/sigma_max bound the widths (one Euler step of eqs. 17-20 can flip a width
-    negative near x = c); reach bounds |x - c| (eqs. 13-16 grow it exponentially while
+    negative near x = c); centre_offset_max bounds |x - c| (eqs. 13-16 grow it exponentially while
     sgn(s) < 0); q is kept in [q_min, q_max] = [0, 1] so eq. 10 stays a convex blend.
-    f_gain scales eq. 21 (the paper's is 1): see SMLCConfig.consequent_gain.
+    consequent_gain scales eq. 21 (the paper's is 1): see SMLCConfig.consequent_gain.
     """
 
-    floor: float = 0.001
-    f_gain: float = 1.0
+    denominator_floor: float = 0.001
+    consequent_gain: float = 1.0
     sigma_min: float = 1e-6
     sigma_max: float = 20.0
-    reach: float = 20.0
+    centre_offset_max: float = 20.0
     q_min: float = 0.0
     q_max: float = 1.0
 
@@ -137,14 +137,14 @@ def learn(
     w_lower/w_upper from `normalised_firing` (all at the start of the step); blended:
     `blend(params, w_lower, w_upper)` if the caller has it already.
     """
-    floor = guards.floor
+    floor = guards.denominator_floor
     q = params.q
     if blended is None:
         blended = blend(params, w_lower, w_upper)
     # eq. 22: q' = alpha sgn(s) / (F (W_lower - W_upper)^T), computed with the old F
     q_dot = alpha_sgn / floor_magnitude(sum(map(mul, params.f, map(sub, w_lower, w_upper))), floor)
     centres, sigmas = params.centres, params.sigmas
-    reach, lo, hi = guards.reach, guards.sigma_min, guards.sigma_max
+    reach, lo, hi = guards.centre_offset_max, guards.sigma_min, guards.sigma_max
     half = MF_COUNT // 2
     for first, x, x_dot in ((0, inputs[0], input_rates[0]), (half, inputs[1], input_rates[1])):
         for i in range(first, first + half):  # input 0's MFs (x = e), then input 1's (x = e')
@@ -160,6 +160,6 @@ def learn(
             sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
             sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
-    scale = guards.f_gain * dt * alpha_sgn / max(sum(map(mul, blended, blended)), floor)
+    scale = guards.consequent_gain * dt * alpha_sgn / max(sum(map(mul, blended, blended)), floor)
     params.f = [f + b * scale for f, b in zip(params.f, blended)]
     params.q = min(guards.q_max, max(guards.q_min, q + dt * q_dot))

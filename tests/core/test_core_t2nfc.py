@@ -7,8 +7,8 @@ import pytest
 
 from smlc_rover.core import t2nfc
 
-UNCLAMPED = t2nfc.Guards(floor=1e-300, sigma_min=0.0, sigma_max=math.inf, reach=math.inf,
-                         q_min=-math.inf, q_max=math.inf)
+UNCLAMPED = t2nfc.Guards(denominator_floor=1e-300, sigma_min=0.0, sigma_max=math.inf,
+                         centre_offset_max=math.inf, q_min=-math.inf, q_max=math.inf)
 
 
 def random_network(rng: random.Random) -> t2nfc.NetworkParams:
