@@ -6,7 +6,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from smlc_rover.core.acc import CruiseConfig
 from smlc_rover.core.controller import ControllerConfig
@@ -64,6 +64,13 @@ class LeadConfig:
     source: Literal["mavlink", "range"] = "mavlink"
 
 
+class JumpGate(NamedTuple):
+    """How far a sample may lie from the estimate's prediction before it is rejected."""
+
+    position: float  # [m]
+    speed: float  # [m/s]
+
+
 @dataclass(frozen=True)
 class FailsafeConfig:
     """Timeouts [s]: ego state older than state_timeout -> FAILSAFE (throttle 0); a lead older
@@ -104,6 +111,16 @@ class FailsafeConfig:
             require_in(getattr(self, key), key, 0.01, 100.0, "m/s")
         require_in(self.delivery_timeout, "delivery_timeout", 0.002, 10.0, "s")
         require_in(self.min_gap, "min_gap", -10.0, 100.0, "m")
+
+    @property
+    def ego_gate(self) -> JumpGate:
+        """The ego's gate: position_jump, speed_jump."""
+        return JumpGate(self.position_jump, self.speed_jump)
+
+    @property
+    def lead_gate(self) -> JumpGate:
+        """The lead's gate: lead_jump, lead_speed_jump."""
+        return JumpGate(self.lead_jump, self.lead_speed_jump)
 
 
 @dataclass(frozen=True)

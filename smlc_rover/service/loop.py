@@ -90,8 +90,7 @@ class ControlService:
         self.vehicle = VehicleState(
             config.estimator, (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
             config.lead.source == "range", config.failsafe.state_timeout,
-            (config.failsafe.position_jump, config.failsafe.speed_jump),
-            (config.failsafe.lead_jump, config.failsafe.lead_speed_jump), config.spacing.standstill,
+            config.failsafe.ego_gate, config.failsafe.lead_gate, config.spacing.standstill,
             autopilot=config.autopilot, alignment=config.alignment)
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
         self._instance: InstanceLock | None = None

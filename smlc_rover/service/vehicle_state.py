@@ -24,6 +24,7 @@ from smlc_rover.mavlink import (
 )
 from smlc_rover.service.alignment import AlignmentConfig, ClockOffset, aligned
 from smlc_rover.service.autopilot_health import AutopilotConfig, estimate_problem
+from smlc_rover.service.config import JumpGate
 
 _NAN_MEASUREMENT = (math.nan, math.nan, math.nan)
 # Each sample rejected by the gate adds 1 to a track's suspicion and each accepted one
@@ -52,8 +53,8 @@ class _Track:
     """
 
     def __init__(self, filter_config: FilterConfig, required: tuple[int, ...],
-                 gate: tuple[float, float] | None = None, offset_window: float = 2.0) -> None:
-        """gate = (position, speed) jumps beyond the prediction that reject a sample;
+                 gate: JumpGate | None = None, offset_window: float = 2.0) -> None:
+        """gate = the position and speed jumps beyond the prediction that reject a sample;
         offset_window = how long the sender's clock offset is judged over (alignment)."""
         self.filter = KinematicFilter(filter_config)
         self.clock = ClockOffset(offset_window)
@@ -93,7 +94,7 @@ class _Track:
         est, dt = self.estimate, time - self.last_time
         position_jump = abs(m.position - (est.position + est.speed * dt))
         speed_jump = abs(m.speed - (est.speed + est.accel * dt))
-        return position_jump > self.gate[0] or speed_jump > self.gate[1]  # NaN compares False
+        return position_jump > self.gate.position or speed_jump > self.gate.speed  # NaN: False
 
     def update(self) -> bool:
         """Feed the merged sample to the filter; True if there was a new one."""
@@ -155,12 +156,12 @@ class VehicleState:
     """
 
     def __init__(self, estimator: EstimatorConfig, vehicle: tuple[int, int], lead_from_range: bool,
-                 fault_hold: float, ego_gate: tuple[float, float],
-                 lead_gate: tuple[float, float] | None = None, standstill: float = 0.0,
+                 fault_hold: float, ego_gate: JumpGate,
+                 lead_gate: JumpGate | None = None, standstill: float = 0.0,
                  autopilot: AutopilotConfig | None = None,
                  alignment: AlignmentConfig | None = None) -> None:
         """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
-        ego_gate (lead_gate) = the (position, speed) jumps that make an ego (lead) sample
+        ego_gate (lead_gate) = the position and speed jumps that make an ego (lead) sample
         inconsistent; a lead whose first estimate lies within `standstill` m of the ego
         makes the state invalid until it is seen beyond it; `autopilot` gates on the
         autopilot's estimate health; `alignment` predicts both estimates to the instant of

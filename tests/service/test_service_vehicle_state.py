@@ -7,7 +7,7 @@ import pytest
 from smlc_rover.core.estimator import EstimatorConfig
 from smlc_rover.core.types import Kinematics, Measurement
 from smlc_rover.mavlink import EgoSample, Invalid, MavlinkSettings, VehicleStatus
-from smlc_rover.service.config import FailsafeConfig
+from smlc_rover.service.config import FailsafeConfig, JumpGate
 from smlc_rover.service.states import State, decide
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
 
@@ -17,7 +17,7 @@ MANUAL_ARMED = VehicleStatus(1, 1, True, 0, 4, 10, 3)
 
 def state() -> VehicleState:
     vs = VehicleState(EstimatorConfig(), vehicle=(1, 1), lead_from_range=False, fault_hold=HOLD,
-                      ego_gate=(2.0, 5.0))
+                      ego_gate=JumpGate(2.0, 5.0))
     vs.ingest(MANUAL_ARMED, 0.0)
     return vs
 
