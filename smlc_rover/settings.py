@@ -11,7 +11,7 @@ import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -174,6 +174,13 @@ def merge_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             node = child
         node[path[-1]] = value
     return merged
+
+
+def updated(obj: T, top: Mapping[str, Any] | None = None, overrides: Sequence[str] = ()) -> T:
+    """A (nested) config dataclass with the mapping `top` merged in, then `key=value`
+    overrides, built and validated anew as `from_mapping` does."""
+    data = deep_merge(to_mapping(obj), top or {})
+    return from_mapping(type(obj), merge_overrides(data, list(overrides)))
 
 
 def _deep_copy(data: Mapping[str, Any]) -> dict[str, Any]:

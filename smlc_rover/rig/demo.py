@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.ports import free_port
 from smlc_rover.service.config import ServiceConfig
-from smlc_rover.settings import from_mapping, to_mapping
+from smlc_rover.settings import updated
 
 if TYPE_CHECKING:
     from smlc_rover.service.loop import ControlService
@@ -55,25 +55,22 @@ def demo_service_config(scenario_name: str) -> ServiceConfig:
 
     scenario = get_scenario(scenario_name)
     preset = scenario_defaults(scenario)
-    data = to_mapping(ServiceConfig())
+    base = ServiceConfig()
     if scenario.paper:  # the paper's controller, not the service's headway settings
-        data["controller"] = to_mapping(ControllerConfig())
-    for key in ("spacing", "controller", "estimator"):
-        for sub, value in preset.get(key, {}).items():
-            if isinstance(value, dict):
-                data[key][sub].update(value)
-            else:
-                data[key][sub] = value
-    # The SITL's track runs north from home; knowing it, the lead's first position (sent
-    # before the rover's ATTITUDE in each period) needs no heading yet.
-    data["mavlink"]["track_heading_deg"] = 0.0
-    data["control"]["trigger"] = "lockstep"
-    data["control"]["slew_rate"] = 0.0  # the paper's plant has no slew limit
-    data["cruise"]["cap_follow"] = not scenario.paper
-    if scenario.paper:  # the lead is the paper's reference point (h = d0 = 0): it may be passed
-        data["failsafe"]["min_gap"] = PAPER_MIN_GAP
-    data["telemetry"]["vehicle_id"] = "demo"
-    return from_mapping(ServiceConfig, data)
+        base = replace(base, controller=ControllerConfig())
+    config = updated(base, {key: preset[key] for key in ("spacing", "controller", "estimator")
+                            if key in preset})
+    return replace(
+        config,
+        # The SITL's track runs north from home; knowing it, the lead's first position (sent
+        # before the rover's ATTITUDE in each period) needs no heading yet.
+        mavlink=replace(config.mavlink, track_heading_deg=0.0),
+        control=replace(config.control, trigger="lockstep", slew_rate=0.0),  # no slew in the paper
+        cruise=replace(config.cruise, cap_follow=not scenario.paper),
+        # The lead is the paper's reference point (h = d0 = 0): it may be passed.
+        failsafe=replace(config.failsafe, min_gap=PAPER_MIN_GAP) if scenario.paper else config.failsafe,
+        telemetry=replace(config.telemetry, vehicle_id="demo"),
+    )
 
 
 class RigError(RuntimeError):

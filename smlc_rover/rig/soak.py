@@ -23,12 +23,12 @@ import threading
 import time
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from smlc_rover.rig.demo import Rig, RigError, demo_service_config, open_rig
 from smlc_rover.service.config import ServiceConfig
-from smlc_rover.settings import from_mapping, merge_overrides, to_mapping
+from smlc_rover.settings import updated
 
 SOAK_SCENARIO = "soak"
 DRAIN_S = 0.25
@@ -53,9 +53,9 @@ def soak_service_config(overrides: Sequence[str] = ()) -> ServiceConfig:
 
     The lead drives 81.8 km in 24 h: within the default mavlink.max_position (1e5 m).
     """
-    data = to_mapping(demo_service_config(SOAK_SCENARIO))
-    data["telemetry"]["vehicle_id"] = "soak"
-    return from_mapping(ServiceConfig, merge_overrides(data, list(overrides)))
+    demo = demo_service_config(SOAK_SCENARIO)
+    return updated(replace(demo, telemetry=replace(demo.telemetry, vehicle_id="soak")),
+                   overrides=overrides)
 
 
 def rss_mb(pid: int) -> float | None:

@@ -11,14 +11,7 @@ from smlc_rover.core.estimator import EstimatorConfig
 from smlc_rover.core.presets import HEADWAY_SMC, HEADWAY_SMLC
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig
-from smlc_rover.settings import (
-    deep_merge,
-    from_mapping,
-    merge_overrides,
-    require,
-    require_in,
-    to_mapping,
-)
+from smlc_rover.settings import require, require_in, updated
 from smlc_rover.world.disturbance import Disturbance
 from smlc_rover.world.plant import VehicleParams, require_plant
 from smlc_rover.world.scenarios import Scenario, get_scenario
@@ -89,5 +82,4 @@ def build_run_config(scenario: Scenario | str, overrides: list[str]) -> RunConfi
     """Embedded defaults, then the scenario's settings, then `key=value` overrides."""
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
-    data = deep_merge(to_mapping(RunConfig()), scenario_defaults(scenario))
-    return from_mapping(RunConfig, merge_overrides(data, overrides))
+    return updated(RunConfig(), scenario_defaults(scenario), overrides)
