@@ -254,6 +254,20 @@ def cmd_soak(args: argparse.Namespace) -> int:
     return 0 if report["ok"] else 1
 
 
+def cmd_config_write(args: argparse.Namespace) -> int:
+    from smlc_rover.shipped import write_configs
+
+    try:
+        written = write_configs(Path(args.directory), force=args.force)
+    except FileExistsError as exc:
+        print(f"smlc-rover config write: {exc}; nothing written (--force overwrites)",
+              file=sys.stderr)
+        return 1
+    for path in written:
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from smlc_rover.consumers.commands import register_consumer_commands
@@ -338,6 +352,15 @@ def build_parser() -> argparse.ArgumentParser:
                       help="override a service config key, e.g. controller.smlc.k_max=10")
     soak.add_argument("--json", action="store_true", help="print the report as JSON")
     soak.set_defaults(func=cmd_soak)
+
+    config = sub.add_parser("config", help="the shipped configuration files")
+    config_sub = config.add_subparsers(dest="config_command", required=True)
+    write = config_sub.add_parser(
+        "write", help="write rover.toml, sitl.toml, the Zenoh configs, the systemd unit and the "
+                      "ArduPilot files into DIR, to start a deployment from")
+    write.add_argument("directory", metavar="DIR")
+    write.add_argument("--force", action="store_true", help="overwrite files that exist")
+    write.set_defaults(func=cmd_config_write)
 
     tune = sub.add_parser("tune-pid", help="reproduce the PID baseline's committed gains")
     tune.add_argument("--json", action="store_true")
