@@ -7,8 +7,12 @@ reported in a STATUSTEXT at most once per simulated second while they grow.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 from pymavlink import mavutil
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 TRUNCATED = "Truncated frame"
 """The BAD_DATA reason of a partial frame at the end of a UDP datagram (see sitl.links)."""
@@ -58,7 +62,7 @@ _BAD_CAUSES = tuple(f.name for f in fields(InputCounters)
 """The InputCounters that bad_total adds up (asked twice a period: computed once)."""
 
 
-def nonzero_summary(counters: object) -> str:
+def nonzero_summary(counters: DataclassInstance) -> str:
     """The non-zero int fields of a counters dataclass as `name=count` words."""
     counts = ((f.name, getattr(counters, f.name)) for f in fields(counters))
     return " ".join(f"{name}={count}" for name, count in counts if count)

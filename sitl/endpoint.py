@@ -20,9 +20,10 @@ import threading
 import time
 from collections import deque
 from dataclasses import fields
+from typing import TYPE_CHECKING
 
 from sitl.autopilot import Autopilot
-from sitl.clock import make_clock
+from sitl.clock import LockstepClock, make_clock
 from sitl.commands import COMMON_COMMANDS, VEHICLE_COMMANDS
 from sitl.config import SitlConfig
 from sitl.counters import InputCounters
@@ -48,6 +49,9 @@ from smlc_rover.settings import ConfigError
 from smlc_rover.world.noise import SnrNoise
 from smlc_rover.world.scenarios import LeadTrajectory, get_scenario, load_lead_csv
 
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
 log = logging.getLogger("sitl")
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
@@ -56,7 +60,7 @@ POLL_MAX = 0.1
 """The longest the loop blocks [s], so that `stop` is noticed promptly."""
 
 
-def _rates(rates: object) -> dict[str, float]:
+def _rates(rates: DataclassInstance) -> dict[str, float]:
     """Rates by message name from a rates dataclass (field order is emission order)."""
     return {f.name.upper(): getattr(rates, f.name) for f in fields(rates)}
 
@@ -252,7 +256,7 @@ class Endpoint:
         link.mavlink), or else the link of the first acknowledgement. A ground station's
         SYSTEM_TIME on another link is no acknowledgement.
         """
-        if not self.clock.lockstep:
+        if not isinstance(self.clock, LockstepClock):
             return
         if self.controller_link is None:
             index = self.config.clock.lockstep_link
@@ -272,7 +276,7 @@ class Endpoint:
         for the next period, so each period sees exactly the input sent before its end.
         """
         if not self._inbox:
-            by_fd = {link.fileno(): link for link in self.links if link.fileno() is not None}
+            by_fd = {fd: link for link in self.links if (fd := link.fileno()) is not None}
             ready, _, _ = select.select(list(by_fd), [], [], max(0.0, timeout))
             for fd in ready:
                 link = by_fd[fd]

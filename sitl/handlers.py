@@ -150,6 +150,7 @@ class Handlers:
             if index is not None:
                 self._reply(link, system, self._param_value(system, index))
             return
+        assert index is not None  # set() refuses a name it does not know
         self.ep.send(system, self._param_value(system, index))
 
     def _command(self, link: Link, system: EmulatedSystem, msg: Message, params: tuple) -> None:

@@ -67,7 +67,8 @@ class JsonBackend:
         """Answer frames and serve the lead until `stop` or the scenario's duration."""
         while not self._stop.is_set() and not self.session.finished:
             links = [fd for fd in (link.fileno() for link in self.endpoint.links) if fd is not None]
-            ready, _, _ = select.select([self.sock, *links], [], [], POLL_MAX)
+            watched: list[socket.socket | int] = [self.sock, *links]
+            ready, _, _ = select.select(watched, [], [], POLL_MAX)
             if self.sock in ready:
                 self._serve()
             if any(fd in links for fd in ready):

@@ -18,6 +18,7 @@ from smlc_rover.mavlink.config import parse_endpoint
 from smlc_rover.mavlink.connection import SigningKeyError, read_signing_key
 from smlc_rover.mavlink.pinning import PeerPins
 from smlc_rover.mavlink.udp import PinnedUdp
+from smlc_rover.mavlink.untyped import Message
 from smlc_rover.settings import ConfigError
 
 mavlink = mavutil.mavlink
@@ -98,7 +99,7 @@ class Link:
         """The descriptor to wait on for input."""
         return self.conn.fd
 
-    def read(self) -> list[mavlink.MAVLink_message]:
+    def read(self) -> list[Message]:
         """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
 
         A silent pinned peer is released first: strangers' datagrams are dropped unread,
@@ -106,7 +107,7 @@ class Link:
         """
         if self.pins is not None:
             self.pins.expire(time.monotonic())
-        out: list[mavlink.MAVLink_message] = []
+        out: list[Message] = []
         for _ in range(256):
             accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None
             try:
@@ -127,7 +128,7 @@ class Link:
         self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
         return out
 
-    def admit(self, msg: mavlink.MAVLink_message, proves: bool) -> bool:
+    def admit(self, msg: Message, proves: bool) -> bool:
         """Whether `msg` comes from this link's peer; `proves` pins an unpinned peer to its
         sender (the caller's proof: a valid message from the GCS id). Never False on TCP or
         serial links, which have one peer by construction."""
@@ -150,7 +151,7 @@ class Link:
         """Strangers' messages seen and their datagrams dropped unread."""
         return self.strangers + getattr(self.conn, "strangers_dropped", 0)
 
-    def _discard_partial(self) -> mavlink.MAVLink_message:
+    def _discard_partial(self) -> Message:
         """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""
         mav = self.conn.mav
         rest = bytes(mav.buf[mav.buf_index:])
@@ -167,7 +168,7 @@ class Link:
             self.conn.fd = listen.fileno()
 
     def queue(
-        self, sysid: int, msg: mavlink.MAVLink_message, release: float, marker: int | None = None
+        self, sysid: int, msg: Message, release: float, marker: int | None = None
     ) -> None:
         """Encode `msg` as system `sysid` now; write it at simulation time `release`.
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 
 from sitl.autopilot import MANUAL
+from smlc_rover.mavlink.untyped import Message
 
 mavlink = mavutil.mavlink
 
@@ -36,7 +37,7 @@ class PeriodState:
     range: float | None
 
 
-def _along(msg: mavlink.MAVLink_message, heading: float) -> tuple[float, float]:
+def _along(msg: Message, heading: float) -> tuple[float, float]:
     """Position and speed of a LOCAL_POSITION_NED projected on the track heading [rad]."""
     c, s = math.cos(heading), math.sin(heading)
     return msg.x * c + msg.y * s, msg.vx * c + msg.vy * s
@@ -51,12 +52,12 @@ class LockstepClient:
     ) -> None:
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
         self.vehicle, self.lead, self.timeout = vehicle, lead, timeout
-        self._latest: dict[tuple[int, str], mavlink.MAVLink_message] = {}
-        self._inbox: deque[mavlink.MAVLink_message] = deque()
+        self._latest: dict[tuple[int, str], Message] = {}
+        self._inbox: deque[Message] = deque()
         """Messages parsed from a datagram and not looked at yet."""
         self._answered_ms = -1
 
-    def _receive(self, until: Callable[[mavlink.MAVLink_message], bool]) -> mavlink.MAVLink_message:
+    def _receive(self, until: Callable[[Message], bool]) -> Message:
         """Keep the latest message of each (system, type) until `until` accepts one."""
         deadline = time.monotonic() + self.timeout
         while True:
@@ -102,7 +103,7 @@ class LockstepClient:
 
     def next_period(self) -> PeriodState:
         """Wait for the next period's batch (a newer vehicle LOCAL_POSITION_NED) and read it."""
-        def ends_batch(m: mavlink.MAVLink_message) -> bool:
+        def ends_batch(m: Message) -> bool:
             return (
                 m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() == self.vehicle
                 and m.time_boot_ms > self._answered_ms
@@ -126,11 +127,11 @@ class LockstepClient:
             range=rng.current_distance / 100.0 if rng and rng.time_boot_ms == ms else None,
         )
 
-    def _throttle_message(self, throttle: float) -> mavlink.MAVLink_message:
+    def _throttle_message(self, throttle: float) -> Message:
         z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
         return self.conn.mav.manual_control_encode(self.vehicle, 0, 0, z, 0, 0)
 
-    def _acknowledgement(self) -> mavlink.MAVLink_message:
+    def _acknowledgement(self) -> Message:
         return self.conn.mav.system_time_encode(0, self._answered_ms)
 
     def send_throttle(self, throttle: float) -> None:

@@ -18,9 +18,9 @@ from pymavlink import mavutil
 
 from sitl.config import HomeConfig, SensorConfig
 from sitl.world import Sample
+from smlc_rover.mavlink.untyped import Message
 
 mavlink = mavutil.mavlink
-Message = mavlink.MAVLink_message
 
 EARTH_RADIUS = 6378137.0
 GRAVITY = 9.80665

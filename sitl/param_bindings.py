@@ -136,10 +136,11 @@ def _link_params(ep: Endpoint) -> list[Param]:
 
 def _counter_params(ep: Endpoint) -> list[Param]:
     counters = ep.counters
-    return [
-        Param(name, lambda key=key: float(getattr(counters, key)), integer=True)
-        for key, name in PARAM_NAMES.items()
-    ]
+
+    def reader(key: str) -> Callable[[], float]:
+        return lambda: float(getattr(counters, key))
+
+    return [Param(name, reader(key), integer=True) for key, name in PARAM_NAMES.items()]
 
 
 def vehicle_params(ep: Endpoint) -> ParamTable:

@@ -65,8 +65,9 @@ class AutopilotProfile:
             0.0, cfg.position_noise)
         measured = (x + self._wander, cfg.speed_scale * v + rng.gauss(0.0, cfg.speed_noise),
                     sample.ego[2] + rng.gauss(0.0, cfg.accel_noise))
-        measured = tuple(m if math.isfinite(o) else o  # a NaN fault stays a NaN
+        x_m, v_m, a_m = (m if math.isfinite(o) else o  # a NaN fault stays a NaN
                          for m, o in zip(measured, sample.ego_measured, strict=True))
+        measured = (x_m, v_m, a_m)
         reported = replace(sample, ego_measured=measured)
         self._cached = (sample.t, reported)
         return reported

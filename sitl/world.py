@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sitl.config import VehicleConfig
+from sitl.config import NanSensor, VehicleConfig
 from sitl.faults import SensorFaults
 from smlc_rover.world.disturbance import Disturbance
 from smlc_rover.world.noise import SnrNoise
@@ -23,7 +23,7 @@ STOP_SPEED = 0.1
 (the brake force alone, -brake_gain v, would leave a creep against the disturbance)."""
 
 Triple = tuple[float, float, float]
-_EGO_CHANNELS = ("position", "speed", "accel")
+_EGO_CHANNELS: tuple[NanSensor, NanSensor, NanSensor] = ("position", "speed", "accel")
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,14 +108,16 @@ class World:
 
     def _measure(self, t: float, throttle: float, braking: bool) -> Sample:
         """Sample the sensors once at time t, in a fixed channel order."""
-        ego = tuple(self.plant.state)
+        x, v, a = self.plant.state
+        ego = (x, v, a)
         lead = self.lead.state(t)
         noise, faults = self.noise, self.faults
         noisy = [noise.apply(name, value) for name, value in zip(_EGO_CHANNELS, ego, strict=True)]
-        measured = tuple(
+        x_m, v_m, a_m = (
             math.nan if faults.is_nan(name, t) else value
             for name, value in zip(_EGO_CHANNELS, noisy, strict=True)
         )
+        measured = (x_m, v_m, a_m)
         rng = noise.apply("range", lead[0] - ego[0])
         lead_measured = (noise.apply("lead_position", lead[0]), noise.apply("lead_speed", lead[1]))
         return Sample(

@@ -148,10 +148,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     require_writable(args.plot, "--plot")
     if args.zenoh_config is not None:
+        import zenoh
+
         from smlc_rover.telemetry.zconfig import ZenohConfigError, load_config
 
         try:
-            load_config(args.zenoh_config, None)
+            load_config(args.zenoh_config, zenoh.Config())  # read it now: fail before the rig
         except ZenohConfigError as exc:
             raise ConfigError(f"demo --zenoh-config: {exc}") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):

@@ -41,7 +41,7 @@ class RepeatFilter(logging.Filter):
         if last is not None and now - last < self.interval:
             self._kinds[key] = (last, dropped + 1)
             return False
-        if dropped:
+        if dropped and last is not None:
             record.msg = f"{record.msg} [{dropped} more like this in {now - last:.0f} s]"
         if key not in self._kinds and len(self._kinds) >= MAX_KEYS:
             self._kinds.pop(next(iter(self._kinds)))

@@ -13,9 +13,12 @@ import types
 import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 GAIN_MAX = 1.0e6
 """The largest gain, learning rate or cap any controller accepts (a guard, not a tuning)."""
 
@@ -57,7 +60,7 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
         if len(value) != len(args):
             raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
         return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
         if not isinstance(value, Mapping):
@@ -99,7 +102,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
                       f"{prefix}.{name}" if prefix else name)
         for name, value in data.items()
     }
-    allowed = getattr(cls, "INFINITE_ALLOWED", frozenset())
+    allowed: frozenset[str] = getattr(cls, "INFINITE_ALLOWED", frozenset())
     for name, value in kwargs.items():
         if isinstance(value, float) and math.isinf(value) and name not in allowed:
             raise ConfigError(f"{prefix + '.' if prefix else ''}{name}: must be finite, got "

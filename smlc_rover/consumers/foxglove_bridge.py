@@ -126,8 +126,8 @@ class FoxgloveBridge(ServerListener):
         channels and every event, and announce liveliness changes and losses."""
         now = batch.received_ns
         self._welcome()
-        for vehicle in sorted(batch.alive - self._alive):
-            self._vehicle(vehicle, now)
+        for name in sorted(batch.alive - self._alive):
+            self._vehicle(name, now)
         for kind, items in ((_SAMPLE, batch.samples), (EVENTS, batch.events)):
             for item in items:
                 self._vehicle(item["vehicle"], now).held.append((kind, item, now))

@@ -31,6 +31,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -86,10 +87,12 @@ class VehicleStatus:
     @property
     def mode_name(self) -> str:
         """ArduPilot Rover name of the mode, or UNKNOWN(n)."""
-        try:
-            return RoverMode(self.mode).name
-        except ValueError:
-            return f"UNKNOWN({self.mode})"
+        if self.mode is not None:
+            try:
+                return RoverMode(self.mode).name
+            except ValueError:
+                pass
+        return f"UNKNOWN({self.mode})"
 
     @property
     def is_manual(self) -> bool:
@@ -201,7 +204,7 @@ class Decoder:
                             round(settings.origin_lon_deg * 1e7))
         self._configured_origin = self._origin is not None
         self.ignored: Counter[str] = Counter()
-        self._ego = {
+        self._ego: dict[str, Callable[[Any], Sample | None]] = {
             "HEARTBEAT": self._heartbeat,
             "ATTITUDE": self._attitude,
             "LOCAL_POSITION_NED": self._ego_local_position,
@@ -212,7 +215,7 @@ class Decoder:
             "GPS_GLOBAL_ORIGIN": self._global_origin,
             "EKF_STATUS_REPORT": self._ekf_status,
         }
-        self._lead = {
+        self._lead: dict[str, Callable[[Any], Sample | None]] = {
             "HEARTBEAT": self._heartbeat,
             "LOCAL_POSITION_NED": self._lead_local_position,
             "GLOBAL_POSITION_INT": self._lead_global_position,
@@ -370,13 +373,14 @@ class Decoder:
         caps = msg.est_capabilities
         if not caps & (_FOLLOW_POS | _FOLLOW_VEL):
             return self._invalid(msg, "est_capabilities has neither position nor velocity")
-        north_east: tuple[float, float] | Invalid = (0.0, 0.0)
+        north, east = 0.0, 0.0
         if caps & _FOLLOW_POS:
             north_east = self._north_east(msg, msg.lat, msg.lon)
             if isinstance(north_east, Invalid):
                 return north_east
+            north, east = north_east
         v_north, v_east = (msg.vel[0], msg.vel[1]) if caps & _FOLLOW_VEL else (0.0, 0.0)
-        measurement = self._along(msg, *north_east, v_north, v_east, self._vehicle_time)
+        measurement = self._along(msg, north, east, v_north, v_east, self._vehicle_time)
         if isinstance(measurement, Invalid):
             return measurement
         measurement = Measurement(

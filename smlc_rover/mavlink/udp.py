@@ -28,7 +28,7 @@ class PinnedUdp(mavutil.mavudp):
         self.port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             fixed = None if listen else (socket.gethostbyname(host), port)
-            if listen:
+            if fixed is None:
                 self.port.bind((host, port))
             else:  # a loopback peer is answered from loopback only
                 self.port.bind(("127.0.0.1" if fixed[0].startswith("127.") else "0.0.0.0", 0))

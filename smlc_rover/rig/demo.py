@@ -277,7 +277,8 @@ def run_demo(scenario: str, duration: float | None = None,
     active = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
     cols = samples_to_columns(active)
     # The spacing error whatever the regime: e = gap - d0 - h v from the sampled gap and speed.
-    cols["e_true"] = config.spacing.error(cols["gap"], cols["ego_v"])
+    error: Callable[..., Any] = config.spacing.error  # typed for floats, broadcast over columns
+    cols["e_true"] = error(cols["gap"], cols["ego_v"])
     duration_seen = float(cols["t"][-1]) if active else 0.0
     metrics = compute_metrics(cols, duration_seen, run.wall_s) if active else {}
     metrics["samples_received"] = len(run.samples)

@@ -23,6 +23,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from smlc_rover.mavlink.untyped import Codec
 from smlc_rover.rig.fuzz_frames import FrameMaker, gcs_corpus, vehicle_corpus
 
 mavlink = mavutil.mavlink
@@ -56,7 +57,7 @@ def _udp() -> socket.socket:
     return sock
 
 
-def _drain(sock: socket.socket, parser: mavlink.MAVLink, timeout: float) -> list[Any]:
+def _drain(sock: socket.socket, parser: Codec, timeout: float) -> list[Any]:
     """Messages that arrived on `sock` within `timeout` s."""
     out: list[Any] = []
     ready, _, _ = select.select([sock], [], [], timeout)
@@ -88,7 +89,7 @@ def fuzz_service(frames: int, seed: int) -> PartResult:
     service = ControlService(config)
     thread = threading.Thread(target=service.run, name="fuzzed-service", daemon=True)
     thread.start()
-    if not service.started.wait(10) or service.link is None:
+    if not service.started.wait(10) or service.link is None or service.link.local_address is None:
         result.crashes, result.notes = 1, ["the service did not start"]
         return result
     target = ("127.0.0.1", service.link.local_address[1])

@@ -13,10 +13,12 @@ from collections.abc import Callable
 
 from pymavlink import mavutil
 
+from smlc_rover.mavlink.untyped import Codec, Message
+
 mavlink = mavutil.mavlink
 HEADER_V2 = 10
 REPLAY_MEMORY = 512
-Encoder = Callable[[mavlink.MAVLink], mavlink.MAVLink_message]
+Encoder = Callable[[Codec], Message]
 
 
 def _with_crc(frame: bytearray) -> bytes:

@@ -39,7 +39,7 @@ class AutopilotConfig:
     rerequest_hold: float = 1.0
 
     def __post_init__(self) -> None:
-        require(all(0 <= s <= 8 for s in self.healthy_states) and self.healthy_states,
+        require(all(0 <= s <= 8 for s in self.healthy_states) and bool(self.healthy_states),
                 "healthy_states", "must list MAV_STATE values in 0..8")
         require(0 <= self.ekf_flags < 2**16, "ekf_flags", "must be an EKF_STATUS_FLAGS mask")
         require_in(self.ekf_timeout, "ekf_timeout", 0.05, 60.0, "s")

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from smlc_rover.core.acc import Regime
 from smlc_rover.core.controller import Controller
 
 log = logging.getLogger("smlc_rover.service")
@@ -66,7 +67,7 @@ class Checkpointer:
     is counted in `counters` (warm_starts, checkpoint_refused, checkpoints, checkpoint_errors)."""
 
     def __init__(self, path: str | Path | None, fingerprint: str,
-                 controllers: Mapping[str, Controller], counters: Counter[str]) -> None:
+                 controllers: Mapping[Regime, Controller], counters: Counter[str]) -> None:
         self.path = path
         self.fingerprint = fingerprint
         self.controllers = controllers

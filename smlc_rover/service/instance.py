@@ -27,9 +27,12 @@ def lock_directory(lock_dir: str | None, checkpoint_path: str | None) -> Path | 
     """Where the lock lives: lock_dir, else the checkpoint's directory (the state directory);
     None without either, or if it does not exist (a warning: then only the exclusive bind
     keeps a second service out; a missing state directory must not stop the controller)."""
-    if lock_dir is None and checkpoint_path is None:
+    if lock_dir is not None:
+        path = Path(lock_dir)
+    elif checkpoint_path is not None:
+        path = Path(checkpoint_path).parent
+    else:
         return None
-    path = Path(lock_dir) if lock_dir is not None else Path(checkpoint_path).parent
     if not path.is_dir():
         log.warning("lock directory %s does not exist: no lock file, only the exclusive bind "
                     "keeps a second service out", path)

@@ -319,6 +319,7 @@ class ControlService:
                 self.schedule.restart()
             dt = self.schedule.dt(snap.time, new_position)
             if dt is not None:
+                assert snap.ego is not None  # ACTIVE: decide() saw a fresh ego estimate
                 try:
                     acc_step = self.acc.step(snap.ego, self._lead(snap), dt, self.speed_limit)
                 except (ValueError, ArithmeticError) as exc:  # e.g. non-finite errors

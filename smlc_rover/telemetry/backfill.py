@@ -96,7 +96,7 @@ class Backfill:
             for reply in replies:
                 sample = reply.ok
                 info = None if sample is None else sample.source_info
-                if (info is None or str(info.source_id) != job.source
+                if (sample is None or info is None or str(info.source_id) != job.source
                         or not 0 <= info.source_sn < job.first):
                     continue
                 item = job.decode(sample)

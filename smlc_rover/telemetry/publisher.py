@@ -120,7 +120,7 @@ class Telemetry:
             keep(self._probes[kind])
         samples = self._probes[_SAMPLE]
         keep(samples.declare_matching_listener(self._on_matching))
-        self.matched = self.matched or samples.matching_status.matching
+        self.matched = self.matched or samples.matching_status.matching  # type: ignore[attr-defined]
         keep(session.liveliness().declare_token(self.keys.alive))
         for kind, key in ((_STATUS, self.keys.status), (_PARAMS, self.keys.params)):
             keep(session.declare_queryable(key, self._enqueuer(kind), complete=True))
@@ -128,7 +128,9 @@ class Telemetry:
     def subscribed(self) -> bool:
         """Whether subscribers match both the sample and the event key now (a rig waits on it)."""
         probes = dict(self._probes)
-        return bool(probes) and all(p.matching_status.matching for p in probes.values())
+        # zenoh's stub types matching_status as bool; it is a MatchingStatus.
+        return bool(probes) and all(p.matching_status.matching  # type: ignore[attr-defined]
+                                    for p in probes.values())
 
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
         """Track whether any subscriber matches the sample key (`matched`; the loop may read it)."""

@@ -227,7 +227,8 @@ class TelemetrySubscriber:
         problems: list[str] = []
         for reply in self._session.get(key, timeout=timeout):
             if reply.ok is None:
-                problems.append(reply.err.payload.to_string())
+                err = reply.err
+                problems.append(err.payload.to_string() if err is not None else "empty reply")
                 continue
             try:
                 return decode_reply(reply.ok.payload.to_bytes())

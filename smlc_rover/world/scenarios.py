@@ -78,7 +78,8 @@ class TableLead:
             return (float(self._x[0]), float(self._v[0]), float(self._a[0]))
         i = int(np.searchsorted(ts, t, side="right")) - 1
         w = (t - ts[i]) / (ts[i + 1] - ts[i])
-        return tuple(float(c[i] + w * (c[i + 1] - c[i])) for c in (self._x, self._v, self._a))
+        x, v, a = (float(c[i] + w * (c[i + 1] - c[i])) for c in (self._x, self._v, self._a))
+        return x, v, a
 
 
 def integrate_acceleration(
