@@ -80,7 +80,5 @@ class Autopilot:
             return 0.0, True
         if self._override is not None and now - self._override_time > self.override_timeout:
             self._override = None
-            self.events.append(
-                f"Throttle override timed out after {self.override_timeout:g} s: throttle 0"
-            )
+            self.events.append(f"Throttle override timed out after {self.override_timeout:g} s: throttle 0")
         return (self._override or 0.0), False

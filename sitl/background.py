@@ -7,8 +7,9 @@ import threading
 from sitl.endpoint import Endpoint
 
 
-def run_in_thread(endpoint: Endpoint, name: str = "sitl-endpoint"
-                  ) -> tuple[threading.Thread, list[BaseException]]:
+def run_in_thread(
+    endpoint: Endpoint, name: str = "sitl-endpoint"
+) -> tuple[threading.Thread, list[BaseException]]:
     """Start `endpoint.run()` in a daemon thread; the list fills with what it raised, if it did."""
     errors: list[BaseException] = []
 

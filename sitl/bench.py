@@ -31,8 +31,18 @@ def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -
     """Run `scenario` in lockstep for its duration; return the wall time and the speed-up."""
     duration = duration or get_scenario(scenario).duration
     cmd = [
-        sys.executable, "-m", "sitl", "--lockstep", "--quiet", "--ready", "--scenario", scenario,
-        "--duration", str(duration), "--mavlink", "udpin:127.0.0.1:0",
+        sys.executable,
+        "-m",
+        "sitl",
+        "--lockstep",
+        "--quiet",
+        "--ready",
+        "--scenario",
+        scenario,
+        "--duration",
+        str(duration),
+        "--mavlink",
+        "udpin:127.0.0.1:0",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None

@@ -74,48 +74,88 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", type=Path, help="TOML file (defaults: config/sitl.toml's values)")
-    p.add_argument("--ardupilot-json", action="store_true",
-                   help="be ArduPilot SITL's JSON physics backend (ardupilot.enabled)")
-    p.add_argument("--port", type=int,
-                   help="with --ardupilot-json: UDP port of ArduPilot's frames (9002)")
-    p.add_argument("--mavlink", action="append", metavar="URL",
-                   help="pymavlink connection string, repeatable (udpin:HOST:PORT, "
-                   "udpout:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT, a serial device); "
-                   "replaces link.mavlink (default udpin:127.0.0.1:14550 and "
-                   "udpout:127.0.0.1:14551), or with --ardupilot-json the lead's "
-                   "ardupilot.lead_links (default udpin:127.0.0.1:14560)")
-    p.add_argument("--scenario", choices=[n for n, s in SCENARIOS.items() if s.plant == "vehicle"],
-                   help="lead trajectory and ego start (default paper-acc)")
+    p.add_argument(
+        "--ardupilot-json",
+        action="store_true",
+        help="be ArduPilot SITL's JSON physics backend (ardupilot.enabled)",
+    )
+    p.add_argument("--port", type=int, help="with --ardupilot-json: UDP port of ArduPilot's frames (9002)")
+    p.add_argument(
+        "--mavlink",
+        action="append",
+        metavar="URL",
+        help="pymavlink connection string, repeatable (udpin:HOST:PORT, "
+        "udpout:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT, a serial device); "
+        "replaces link.mavlink (default udpin:127.0.0.1:14550 and "
+        "udpout:127.0.0.1:14551), or with --ardupilot-json the lead's "
+        "ardupilot.lead_links (default udpin:127.0.0.1:14560)",
+    )
+    p.add_argument(
+        "--scenario",
+        choices=[n for n, s in SCENARIOS.items() if s.plant == "vehicle"],
+        help="lead trajectory and ego start (default paper-acc)",
+    )
     p.add_argument("--lead-csv", metavar="PATH", help="lead trajectory from a CSV (t,x[,v,a])")
     p.add_argument("--seed", type=int, help="seed of the sensor noise and link faults")
     p.add_argument("--speedup", type=float, help="run real time times X")
-    p.add_argument("--lockstep", action="store_true",
-                   help="step when the controller acknowledges each period (SYSTEM_TIME)")
-    p.add_argument("--lockstep-timeout", type=float, metavar="S",
-                   help="fail after S wall seconds without an acknowledgement (0: never; 10)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="stop after S simulated seconds (default: run until stopped)")
-    p.add_argument("--signing-key", metavar="PATH",
-                   help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="step when the controller acknowledges each period (SYSTEM_TIME)",
+    )
+    p.add_argument(
+        "--lockstep-timeout",
+        type=float,
+        metavar="S",
+        help="fail after S wall seconds without an acknowledgement (0: never; 10)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="stop after S simulated seconds (default: run until stopped)",
+    )
+    p.add_argument(
+        "--signing-key", metavar="PATH", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)"
+    )
     p.add_argument("--gcs-sysid", type=int, help="system id allowed to command (255)")
     p.add_argument("--snr-db", type=float, help="sensor noise SNR in dB (default: none)")
     p.add_argument("--drop", type=float, metavar="P", help="frame drop probability, both ways")
     p.add_argument("--latency", type=float, metavar="S", help="added latency of sent frames")
-    p.add_argument("--outage", type=_window, action="append", metavar="START:END",
-                   help="link outage window, repeatable")
-    p.add_argument("--lead-dropout", type=_window, action="append", metavar="START:END",
-                   help="lead-sensor dropout window, repeatable")
+    p.add_argument(
+        "--outage", type=_window, action="append", metavar="START:END", help="link outage window, repeatable"
+    )
+    p.add_argument(
+        "--lead-dropout",
+        type=_window,
+        action="append",
+        metavar="START:END",
+        help="lead-sensor dropout window, repeatable",
+    )
     p.add_argument("--nan-sensor", choices=NAN_SENSORS, help="sensor that reads NaN in windows")
-    p.add_argument("--nan-window", type=_window, action="append", metavar="START:END",
-                   help="window when --nan-sensor reads NaN, repeatable")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any config key, e.g. --set vehicle.mass=12")
+    p.add_argument(
+        "--nan-window",
+        type=_window,
+        action="append",
+        metavar="START:END",
+        help="window when --nan-sensor reads NaN, repeatable",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any config key, e.g. --set vehicle.mass=12",
+    )
     p.add_argument("--print-config", action="store_true", help="print the config and exit")
     p.add_argument("--quiet", action="store_true", help="log warnings only")
     add_repeat_option(p)
-    p.add_argument("--ready", action="store_true",
-                   help="print 'READY URL...' on stdout once the links are open, with the "
-                   "ports the OS chose for port 0 (for programs that start the SITL)")
+    p.add_argument(
+        "--ready",
+        action="store_true",
+        help="print 'READY URL...' on stdout once the links are open, with the "
+        "ports the OS chose for port 0 (for programs that start the SITL)",
+    )
     return p
 
 
@@ -158,16 +198,27 @@ def _server(config: SitlConfig) -> Endpoint | JsonBackend:
 
     if config.ardupilot.enabled:
         backend = JsonBackend(config)
-        logging.info("ArduPilot JSON backend on udp %s:%d; lead %d on %s; scenario %s. Start "
-                     "ardurover with --model JSON:%s --home %s", config.ardupilot.address,
-                     backend.local_port, config.lead.sysid,
-                     ", ".join(link.url for link in backend.endpoint.links) or "no link",
-                     config.scenario, config.ardupilot.address, home_argument(config.home))
+        logging.info(
+            "ArduPilot JSON backend on udp %s:%d; lead %d on %s; scenario %s. Start "
+            "ardurover with --model JSON:%s --home %s",
+            config.ardupilot.address,
+            backend.local_port,
+            config.lead.sysid,
+            ", ".join(link.url for link in backend.endpoint.links) or "no link",
+            config.scenario,
+            config.ardupilot.address,
+            home_argument(config.home),
+        )
         return backend
     endpoint = Endpoint(config)
     clock = "lockstep" if config.clock.lockstep else f"real time x{config.clock.speedup:g}"
-    logging.info("vehicle 1 and lead %d on %s; scenario %s; %s", config.lead.sysid,
-                 ", ".join(link.url for link in endpoint.links), config.scenario, clock)
+    logging.info(
+        "vehicle 1 and lead %d on %s; scenario %s; %s",
+        config.lead.sysid,
+        ", ".join(link.url for link in endpoint.links),
+        config.scenario,
+        clock,
+    )
     return endpoint
 
 
@@ -183,8 +234,9 @@ def print_or_closed_pipe(text: str) -> int:
 def run(argv: list[str]) -> int:
     """Parse the options, build the endpoint (or JSON backend) and run it until stopped or done."""
     args = build_parser().parse_args(argv)
-    configure_logging(logging.WARNING if args.quiet else logging.INFO, "smlc-sitl: %(message)s",
-                      args.log_repeat_interval)
+    configure_logging(
+        logging.WARNING if args.quiet else logging.INFO, "smlc-sitl: %(message)s", args.log_repeat_interval
+    )
     try:
         config = load_config(args.config, overrides_of(args))
         if args.print_config:

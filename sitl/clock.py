@@ -102,7 +102,8 @@ class LockstepClock:
             raise LockstepStalled(
                 f"lockstep: {self.peer} has not acknowledged t={awaited / 1000:.3f} s for "
                 f"{waited:.1f} s (its last acknowledgement: t={self.acknowledged_ms / 1000:.3f} s)"
-                ": it is gone")
+                ": it is gone"
+            )
         return False
 
     def remaining(self) -> float:

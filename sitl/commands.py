@@ -37,9 +37,7 @@ def _stream_name(system: EmulatedSystem, msg_id: float) -> str | None:
     return name if name is not None and name in system.streams else None
 
 
-def set_message_interval(
-    ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]
-) -> CommandResult:
+def set_message_interval(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval us (-1 off, 0 default)."""
     name = _stream_name(system, p[0])
     if name is None:
@@ -48,9 +46,7 @@ def set_message_interval(
     return ACCEPTED, []
 
 
-def get_message_interval(
-    ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]
-) -> CommandResult:
+def get_message_interval(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_GET_MESSAGE_INTERVAL: answered with MESSAGE_INTERVAL."""
     name = _stream_name(system, p[0])
     if name is None:
@@ -68,9 +64,7 @@ def request_message(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) 
     return ACCEPTED, [builder(ep.view())]
 
 
-def autopilot_capabilities(
-    ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]
-) -> CommandResult:
+def autopilot_capabilities(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (deprecated, still sent by ground stations)."""
     return ACCEPTED, [autopilot_version(ep.view())]
 

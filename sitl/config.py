@@ -57,8 +57,11 @@ class SensorConfig:
     range_max: float = 40.0
 
     def __post_init__(self) -> None:
-        require(0.0 <= self.range_min < self.range_max <= 655.0, "range_max",
-                "need 0 <= range_min < range_max <= 655 m (DISTANCE_SENSOR is uint16 cm)")
+        require(
+            0.0 <= self.range_min < self.range_max <= 655.0,
+            "range_max",
+            "need 0 <= range_min < range_max <= 655 m (DISTANCE_SENSOR is uint16 cm)",
+        )
 
 
 @dataclass(frozen=True)
@@ -150,8 +153,11 @@ class LinkConfig:
         require(1 <= self.gcs_sysid <= 255, "gcs_sysid", "must be in 1..255")
         require(1 <= self.throttle_channel <= 18, "throttle_channel", "must be in 1..18")
         require_in(self.override_timeout, "override_timeout", 0.1, 120.0, "s")
-        require(self.peer_release_timeout == 0 or 1.0 <= self.peer_release_timeout <= 3600.0,
-                "peer_release_timeout", "must be 0 (never) or in 1..3600 s")
+        require(
+            self.peer_release_timeout == 0 or 1.0 <= self.peer_release_timeout <= 3600.0,
+            "peer_release_timeout",
+            "must be 0 (never) or in 1..3600 s",
+        )
 
 
 @dataclass(frozen=True)
@@ -171,11 +177,13 @@ class ClockConfig:
     def __post_init__(self) -> None:
         require(0 < self.dt <= 1.0, "dt", "must be in (0, 1] s")
         require(self.speedup > 0 and math.isfinite(self.speedup), "speedup", "must be > 0")
-        require(0 <= self.lockstep_timeout < math.inf, "lockstep_timeout",
-                "must be >= 0 s (0: wait forever)")
+        require(0 <= self.lockstep_timeout < math.inf, "lockstep_timeout", "must be >= 0 s (0: wait forever)")
         require(0 < self.lockstep_resend < math.inf, "lockstep_resend", "must be > 0 s")
-        require(-1 <= self.lockstep_link < 64, "lockstep_link",
-                "must be the index of a link.mavlink entry, or -1 (the first to acknowledge)")
+        require(
+            -1 <= self.lockstep_link < 64,
+            "lockstep_link",
+            "must be the index of a link.mavlink entry, or -1 (the first to acknowledge)",
+        )
         require(self.duration >= 0, "duration", "must be >= 0 s (0: run until stopped)")
 
 
@@ -226,10 +234,12 @@ class ArdupilotConfig:
 
     def __post_init__(self) -> None:
         require(0 <= self.port <= 65535, "port", "must be in 0..65535 (0: any free port)")
-        require(1 <= self.throttle_channel <= 32, "throttle_channel",
-                "must be a servo output in 1..32")
-        require(math.isfinite(self.start_timeout) and self.start_timeout >= 0, "start_timeout",
-                "must be >= 0 s (0: wait for the throttle)")
+        require(1 <= self.throttle_channel <= 32, "throttle_channel", "must be a servo output in 1..32")
+        require(
+            math.isfinite(self.start_timeout) and self.start_timeout >= 0,
+            "start_timeout",
+            "must be >= 0 s (0: wait for the throttle)",
+        )
 
 
 ProfileKind = Literal["ideal", "autopilot"]
@@ -254,8 +264,9 @@ class ProfileConfig:
         require(0.0 <= self.estimate_lag <= 1.0, "estimate_lag", "must be in 0..1 s")
         require(0.5 <= self.speed_scale <= 1.5, "speed_scale", "must be in 0.5..1.5")
         for key in ("position_noise", "speed_noise", "accel_noise", "boot_s"):
-            require(math.isfinite(getattr(self, key)) and getattr(self, key) >= 0, key,
-                    "must be finite and >= 0")
+            require(
+                math.isfinite(getattr(self, key)) and getattr(self, key) >= 0, key, "must be finite and >= 0"
+            )
         require(0.01 <= self.noise_tau <= 100.0, "noise_tau", "must be in 0.01..100 s")
 
 
@@ -296,14 +307,23 @@ class SitlConfig:
     profile: ProfileConfig = field(default_factory=ProfileConfig)
 
     def __post_init__(self) -> None:
-        require(self.lead.sysid != self.link.gcs_sysid, "lead.sysid",
-                f"must differ from link.gcs_sysid ({self.link.gcs_sysid})")
+        require(
+            self.lead.sysid != self.link.gcs_sysid,
+            "lead.sysid",
+            f"must differ from link.gcs_sysid ({self.link.gcs_sysid})",
+        )
         paced = self.ardupilot.enabled and (self.clock.lockstep or self.clock.speedup != 1.0)
-        require(not paced, "clock", "ArduPilot paces the JSON backend (use its --speedup, "
-                "SIM_SPEEDUP); drop --lockstep and --speedup with --ardupilot-json")
-        require(self.clock.lockstep_link < len(self.link.mavlink), "clock.lockstep_link",
-                f"{self.clock.lockstep_link} is not an index of link.mavlink "
-                f"({len(self.link.mavlink)} links)")
+        require(
+            not paced,
+            "clock",
+            "ArduPilot paces the JSON backend (use its --speedup, "
+            "SIM_SPEEDUP); drop --lockstep and --speedup with --ardupilot-json",
+        )
+        require(
+            self.clock.lockstep_link < len(self.link.mavlink),
+            "clock.lockstep_link",
+            f"{self.clock.lockstep_link} is not an index of link.mavlink ({len(self.link.mavlink)} links)",
+        )
 
 
 def load_config(path: Path | None = None, overrides: list[str] | None = None) -> SitlConfig:

@@ -57,8 +57,7 @@ class InputCounters:
         return nonzero_summary(self)
 
 
-_BAD_CAUSES = tuple(f.name for f in fields(InputCounters)
-                    if f.name not in ("refused", "fault_dropped"))
+_BAD_CAUSES = tuple(f.name for f in fields(InputCounters) if f.name not in ("refused", "fault_dropped"))
 """The InputCounters that bad_total adds up (asked twice a period: computed once)."""
 
 

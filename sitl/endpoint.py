@@ -74,15 +74,18 @@ def make_lead(config: SitlConfig) -> tuple[LeadTrajectory, tuple[float, ...]]:
     return lead, scenario.ego_initial
 
 
-def make_world(
-    config: SitlConfig, dt: float, lead: LeadTrajectory, ego_initial: tuple[float, ...]
-) -> World:
+def make_world(config: SitlConfig, dt: float, lead: LeadTrajectory, ego_initial: tuple[float, ...]) -> World:
     """A world at t = 0 with the configured vehicle, disturbance, seeded noise and sensor faults."""
     snr = config.sensor.snr_db
     noise = SnrNoise(None if math.isinf(snr) else snr, config.seed)
     return World(
-        config.vehicle, config.disturbance, lead, ego_initial, noise,
-        SensorFaults(config.faults), dt,
+        config.vehicle,
+        config.disturbance,
+        lead,
+        ego_initial,
+        noise,
+        SensorFaults(config.faults),
+        dt,
     )
 
 
@@ -99,12 +102,14 @@ class Endpoint:
         self.autopilot = Autopilot(config.link.override_timeout)
         self.counters = InputCounters()
         link = config.link
-        self.handlers = Handlers(
-            self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel)
-        )
+        self.handlers = Handlers(self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel))
         self.lead = EmulatedSystem(
-            config.lead.sysid, config.lead.compid, StreamSet(_rates(config.lead.rates), dt),
-            dict(LEAD_STREAMS), lead_params(config.lead.sysid), COMMON_COMMANDS,
+            config.lead.sysid,
+            config.lead.compid,
+            StreamSet(_rates(config.lead.rates), dt),
+            dict(LEAD_STREAMS),
+            lead_params(config.lead.sysid),
+            COMMON_COMMANDS,
             frozenset(LEAD_SENSED),
         )
         self.vehicle: EmulatedSystem | None = None
@@ -112,9 +117,13 @@ class Endpoint:
         links_key, urls = "ardupilot.lead_links", config.ardupilot.lead_links
         if not lead_only:
             self.vehicle = EmulatedSystem(
-                VEHICLE_SYSID, VEHICLE_COMPID, StreamSet(_rates(config.rates), dt),
-                {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST}, vehicle_params(self),
-                VEHICLE_COMMANDS, frozenset({"DISTANCE_SENSOR"}),
+                VEHICLE_SYSID,
+                VEHICLE_COMPID,
+                StreamSet(_rates(config.rates), dt),
+                {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST},
+                vehicle_params(self),
+                VEHICLE_COMMANDS,
+                frozenset({"DISTANCE_SENSOR"}),
             )
             identities.insert(0, (VEHICLE_SYSID, VEHICLE_COMPID))
             links_key, urls = "link.mavlink", link.mavlink
@@ -124,14 +133,14 @@ class Endpoint:
         self.profile = AutopilotProfile(config.profile, config.seed + 2)
         self.clock_offset = 0.0
         """Added to simulation time in time_boot_ms (the JSON backend: physics time)."""
-        self.truth = (TruthPublisher(config.truth) if config.truth.enabled and not lead_only
-                      else None)  # lead only, the JSON backend publishes the truth
+        self.truth = (
+            TruthPublisher(config.truth) if config.truth.enabled and not lead_only else None
+        )  # lead only, the JSON backend publishes the truth
         key = load_signing_key(link.signing_key) if link.signing_key else None
         self.links: list[Link] = []
         try:
             for i, url in enumerate(urls):
-                self.links.append(Link(url, identities, key, i + 1,
-                                       link.peer_release_timeout))
+                self.links.append(Link(url, identities, key, i + 1, link.peer_release_timeout))
         except (OSError, ValueError, OverflowError) as exc:
             self.close()
             raise ConfigError(f"{links_key}: cannot open {url}: {exc}") from exc
@@ -154,15 +163,25 @@ class Endpoint:
         ap = self.autopilot
         ekf_flags, system_status = self.profile.health(self.t)
         return View(
-            self.profile.observe(self.world.sample), ap.armed, ap.mode,
-            self.counters.bad_total(), self.epoch_us, self.config.home, self.config.sensor,
-            ekf_flags, system_status, self.clock_offset,
+            self.profile.observe(self.world.sample),
+            ap.armed,
+            ap.mode,
+            self.counters.bad_total(),
+            self.epoch_us,
+            self.config.home,
+            self.config.sensor,
+            ekf_flags,
+            system_status,
+            self.clock_offset,
         )
 
     # -- output ---------------------------------------------------------------------------
 
     def send(
-        self, system: EmulatedSystem, msg: Message, link: Link | None = None,
+        self,
+        system: EmulatedSystem,
+        msg: Message,
+        link: Link | None = None,
         marker: int | None = None,
     ) -> None:
         """Queue `msg` from `system` on one link (or all), through the link faults.
@@ -184,7 +203,7 @@ class Endpoint:
             log.debug("lead link: %s", text)
             return
         log.info("%s", text)
-        chunks = [text[i:i + STATUSTEXT_LEN] for i in range(0, len(text), STATUSTEXT_LEN)]
+        chunks = [text[i : i + STATUSTEXT_LEN] for i in range(0, len(text), STATUSTEXT_LEN)]
         if len(chunks) > 1:
             self._statustext_id = self._statustext_id % 65535 + 1
         ident = self._statustext_id if len(chunks) > 1 else 0
@@ -207,8 +226,12 @@ class Endpoint:
             link.new_period()
         view = self.view()
         visible = view.sample.lead_visible
-        due = [(system, name) for system in self.systems for name in system.streams.due(self.t)
-               if visible or name not in system.sensed]
+        due = [
+            (system, name)
+            for system in self.systems
+            for name in system.streams.due(self.t)
+            if visible or name not in system.sensed
+        ]
         # Heartbeats lead the batch, the vehicle's first: a receiver that admits a system
         # only once its autopilot has proved itself then loses nothing of the first batch.
         due.sort(key=self._batch_rank)  # stable: the rest keeps its order
@@ -261,8 +284,7 @@ class Endpoint:
         if self.controller_link is None:
             index = self.config.clock.lockstep_link
             self.controller_link = self.links[index] if index >= 0 else link
-            self.clock.peer = (f"system {self.handlers.policy.gcs_sysid} "
-                               f"on {self.controller_link.url}")
+            self.clock.peer = f"system {self.handlers.policy.gcs_sysid} on {self.controller_link.url}"
         if link is not self.controller_link:
             self.counters.not_for_us += 1
             return

@@ -118,8 +118,11 @@ class Handlers:
     def _proves(self, msg: Message) -> bool:
         """Whether a valid message may make its sender the link's peer: from SYSID_MYGCS (any
         system without SYSID_ENFORCE); lead only, the autopilot beside it (any system)."""
-        return (msg.get_srcSystem() == self.policy.gcs_sysid or not self.policy.sysid_enforce
-                or self.ep.vehicle is None)
+        return (
+            msg.get_srcSystem() == self.policy.gcs_sysid
+            or not self.policy.sysid_enforce
+            or self.ep.vehicle is None
+        )
 
     def _reply(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         self.ep.send(system, msg, link)
@@ -158,8 +161,7 @@ class Handlers:
         command = system.commands.get(msg.command)
         try:
             result, follow = (
-                command(self.ep, system, params) if command
-                else (mavlink.MAV_RESULT_UNSUPPORTED, [])
+                command(self.ep, system, params) if command else (mavlink.MAV_RESULT_UNSUPPORTED, [])
             )
         except (ValueError, OverflowError):  # NaN or infinite where a number is needed
             self._count("malformed")
@@ -168,9 +170,7 @@ class Handlers:
         for reply in follow:
             self._reply(link, system, reply)
 
-    def _ack(
-        self, link: Link, system: EmulatedSystem, msg: Message, command: int, result: int
-    ) -> None:
+    def _ack(self, link: Link, system: EmulatedSystem, msg: Message, command: int, result: int) -> None:
         ack = mavlink.MAVLink_command_ack_message(
             command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         )
@@ -222,8 +222,13 @@ class Handlers:
         seq = (request[0] | request[1] << 8) + 1
         nak = bytes([seq & 0xFF, seq >> 8 & 0xFF, request[2], FTP_NAK, 1, request[3], 0, 0])
         payload = list(nak + bytes(4) + bytes([FTP_UNKNOWN_COMMAND])) + [0] * 238
-        self._reply(link, system, mavlink.MAVLink_file_transfer_protocol_message(
-            0, msg.get_srcSystem(), msg.get_srcComponent(), payload))
+        self._reply(
+            link,
+            system,
+            mavlink.MAVLink_file_transfer_protocol_message(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), payload
+            ),
+        )
 
     def _throttle_source_ok(self, system: EmulatedSystem, msg: Message) -> bool:
         """Throttle only for the vehicle, only from the GCS id; counts what it turns away."""

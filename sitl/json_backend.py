@@ -48,14 +48,13 @@ class JsonBackend:
             self.sock.bind((cfg.address, cfg.port))
         except OSError as exc:
             self.close()
-            key = "ardupilot.port" if exc.errno in (errno.EADDRINUSE, errno.EACCES) else (
-                "ardupilot.address")
-            raise ConfigError(f"{key}: cannot listen on udp {cfg.address}:{cfg.port}: "
-                              f"{exc}") from exc
+            key = "ardupilot.port" if exc.errno in (errno.EADDRINUSE, errno.EACCES) else ("ardupilot.address")
+            raise ConfigError(f"{key}: cannot listen on udp {cfg.address}:{cfg.port}: {exc}") from exc
         self.sock.setblocking(False)
         self.truth = TruthPublisher(config.truth) if config.truth.enabled else None
-        self.session = JsonSession(config, on_world=self.endpoint.restart,
-                                   on_truth=self.truth.publish if self.truth else None)
+        self.session = JsonSession(
+            config, on_world=self.endpoint.restart, on_truth=self.truth.publish if self.truth else None
+        )
         self._stop = threading.Event()
 
     @property
@@ -73,9 +72,11 @@ class JsonBackend:
                 self._serve()
             if any(fd in links for fd in ready):
                 self.endpoint.poll(0.0)
-        log.info("ArduPilot frames: %s; lead link ignored: %s",
-                 self.session.counters.summary() or "none",
-                 self.endpoint.counters.summary() or "nothing")
+        log.info(
+            "ArduPilot frames: %s; lead link ignored: %s",
+            self.session.counters.summary() or "none",
+            self.endpoint.counters.summary() or "nothing",
+        )
 
     def _serve(self) -> None:
         """Answer the frames that have arrived, then emit the lead's messages now due."""

@@ -70,8 +70,12 @@ class HeldLead:
 class JsonSession:
     """The world as ArduPilot's frames drive it; `on_world` hears of every new world."""
 
-    def __init__(self, config: SitlConfig, on_world: Callable[[World], None],
-                 on_truth: Callable[[float, Sample], None] | None = None) -> None:
+    def __init__(
+        self,
+        config: SitlConfig,
+        on_world: Callable[[World], None],
+        on_truth: Callable[[float, Sample], None] | None = None,
+    ) -> None:
         """on_truth(physics time, sample) after every frame of a started scenario."""
         self.config = config
         self.on_world = on_world
@@ -120,8 +124,9 @@ class JsonSession:
         if self.world is None or peer != self.peer or gap < 0 or gap > MAX_GAP_S * self.frame_rate:
             if self.world is not None:
                 self.counters.restarts += 1
-                log.info("ArduPilot restarted (frame %d from %s): the world restarts",
-                         frame.frame_count, peer)
+                log.info(
+                    "ArduPilot restarted (frame %d from %s): the world restarts", frame.frame_count, peer
+                )
             self._restart(frame, peer)
             return 1
         if gap == 0:
@@ -167,8 +172,7 @@ class JsonSession:
         timeout = self.config.ardupilot.start_timeout
         if not self.started and (throttle != 0.0 or 0 < timeout <= self.timestamp + 1e-9):
             self.started = True
-            log.info("scenario %s starts at physics time %.3f s", self.config.scenario,
-                     self.timestamp)
+            log.info("scenario %s starts at physics time %.3f s", self.config.scenario, self.timestamp)
             self._new_world(self.lead, self.ego_initial)
         if self.started:
             sample = self.world.step(throttle)
@@ -180,5 +184,4 @@ class JsonSession:
     def _state(self) -> bytes:
         assert self.world is not None
         cfg = self.config
-        return state_line(self.timestamp, self.world.sample, cfg.home, cfg.sensor,
-                          cfg.ardupilot.rc_neutral)
+        return state_line(self.timestamp, self.world.sample, cfg.home, cfg.sensor, cfg.ardupilot.rc_neutral)

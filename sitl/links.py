@@ -48,15 +48,22 @@ class Link:
     """One connection string's link: input parsing, per-system encoders, a timed output queue."""
 
     def __init__(
-        self, url: str, systems: list[tuple[int, int]], key: bytes | None, link_id: int,
+        self,
+        url: str,
+        systems: list[tuple[int, int]],
+        key: bytes | None,
+        link_id: int,
         peer_release_timeout: float = 10.0,
     ) -> None:
         """peer_release_timeout: a UDP link's proven peer silent this long [s] is released."""
         self.url = url
         sysid, compid = systems[0]
         self.conn = open_connection(url, sysid, compid)
-        self.pins = (PeerPins(self.conn, "gcs", {"gcs": None}, peer_release_timeout)
-                     if isinstance(self.conn, PinnedUdp) else None)
+        self.pins = (
+            PeerPins(self.conn, "gcs", {"gcs": None}, peer_release_timeout)
+            if isinstance(self.conn, PinnedUdp)
+            else None
+        )
         self.strangers = 0
         """Messages from a sender that is not this link's peer: dropped, never answered."""
         self.conn.mav.robust_parsing = True
@@ -154,7 +161,7 @@ class Link:
     def _discard_partial(self) -> Message:
         """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""
         mav = self.conn.mav
-        rest = bytes(mav.buf[mav.buf_index:])
+        rest = bytes(mav.buf[mav.buf_index :])
         mav.buf, mav.buf_index = bytearray(), 0
         mav.expected_length = mavlink.HEADER_LEN_V1 + 2
         return mavlink.MAVLink_bad_data(rest, TRUNCATED)
@@ -167,9 +174,7 @@ class Link:
             self.conn.port = None
             self.conn.fd = listen.fileno()
 
-    def queue(
-        self, sysid: int, msg: Message, release: float, marker: int | None = None
-    ) -> None:
+    def queue(self, sysid: int, msg: Message, release: float, marker: int | None = None) -> None:
         """Encode `msg` as system `sysid` now; write it at simulation time `release`.
 
         `marker` tags the frame that a lockstep controller must acknowledge once written.

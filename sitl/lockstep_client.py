@@ -47,7 +47,12 @@ class LockstepClient:
     """Drives a lockstep endpoint over one pymavlink connection as the GCS system id."""
 
     def __init__(
-        self, url: str, sysid: int = 255, compid: int = 190, vehicle: int = 1, lead: int = 2,
+        self,
+        url: str,
+        sysid: int = 255,
+        compid: int = 190,
+        vehicle: int = 1,
+        lead: int = 2,
         timeout: float = 5.0,
     ) -> None:
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
@@ -103,9 +108,11 @@ class LockstepClient:
 
     def next_period(self) -> PeriodState:
         """Wait for the next period's batch (a newer vehicle LOCAL_POSITION_NED) and read it."""
+
         def ends_batch(m: Message) -> bool:
             return (
-                m.get_type() == "LOCAL_POSITION_NED" and m.get_srcSystem() == self.vehicle
+                m.get_type() == "LOCAL_POSITION_NED"
+                and m.get_srcSystem() == self.vehicle
                 and m.time_boot_ms > self._answered_ms
             )
 

@@ -80,10 +80,14 @@ def _global(view: View, position: float, speed: float) -> Message:
     lat = home.lat + math.degrees(north / EARTH_RADIUS)
     lon = home.lon + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(home.lat))))
     return mavlink.MAVLink_global_position_int_message(
-        _ms(view), _int_or_unknown(lat * 1e7), _int_or_unknown(lon * 1e7),
-        round(home.alt * 1000.0), 0,
+        _ms(view),
+        _int_or_unknown(lat * 1e7),
+        _int_or_unknown(lon * 1e7),
+        round(home.alt * 1000.0),
+        0,
         _int_or_unknown(vn * 100.0, INT16_UNKNOWN),
-        _int_or_unknown(ve * 100.0, INT16_UNKNOWN), 0,
+        _int_or_unknown(ve * 100.0, INT16_UNKNOWN),
+        0,
         round(home.heading * 100.0) % 36000,
     )
 
@@ -102,16 +106,24 @@ def heartbeat(view: View) -> Message:
     if view.system_status is not None:
         status = view.system_status
     return mavlink.MAVLink_heartbeat_message(
-        mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, view.mode,
-        status, 3,
+        mavlink.MAV_TYPE_GROUND_ROVER,
+        mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base,
+        view.mode,
+        status,
+        3,
     )
 
 
 def lead_heartbeat(view: View) -> Message:
     """The lead's HEARTBEAT: a ground rover with no autopilot of its own."""
     return mavlink.MAVLink_heartbeat_message(
-        mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-        mavlink.MAV_STATE_ACTIVE, 3,
+        mavlink.MAV_TYPE_GROUND_ROVER,
+        mavlink.MAV_AUTOPILOT_INVALID,
+        0,
+        0,
+        mavlink.MAV_STATE_ACTIVE,
+        3,
     )
 
 
@@ -128,7 +140,19 @@ def sys_status(view: View) -> Message:
     )
     healthy = sensors | mavlink.MAV_SYS_STATUS_GEOFENCE  # no fence, so never breached
     return mavlink.MAVLink_sys_status_message(
-        sensors, sensors, healthy, 0, 12600, -1, -1, 0, min(view.errors_comm, 65535), 0, 0, 0, 0,
+        sensors,
+        sensors,
+        healthy,
+        0,
+        12600,
+        -1,
+        -1,
+        0,
+        min(view.errors_comm, 65535),
+        0,
+        0,
+        0,
+        0,
     )
 
 
@@ -142,7 +166,9 @@ def gps_global_origin(view: View) -> Message:
     """GPS_GLOBAL_ORIGIN: home, the origin of LOCAL_POSITION_NED for both systems."""
     home = view.home
     return mavlink.MAVLink_gps_global_origin_message(
-        round(home.lat * 1e7), round(home.lon * 1e7), round(home.alt * 1000.0),
+        round(home.lat * 1e7),
+        round(home.lon * 1e7),
+        round(home.alt * 1000.0),
         round(view.sample.t * 1e6),
     )
 
@@ -151,8 +177,17 @@ def home_position(view: View) -> Message:
     """HOME_POSITION at the start of the track."""
     home = view.home
     return mavlink.MAVLink_home_position_message(
-        round(home.lat * 1e7), round(home.lon * 1e7), round(home.alt * 1000.0),
-        0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, round(view.sample.t * 1e6),
+        round(home.lat * 1e7),
+        round(home.lon * 1e7),
+        round(home.alt * 1000.0),
+        0.0,
+        0.0,
+        0.0,
+        (1.0, 0.0, 0.0, 0.0),
+        0.0,
+        0.0,
+        0.0,
+        round(view.sample.t * 1e6),
     )
 
 
@@ -166,8 +201,21 @@ def highres_imu(view: View) -> Message:
     """HIGHRES_IMU: body-frame acceleration (x forward along the track, z down reads -g)."""
     accel = view.sample.ego_measured[2]
     return mavlink.MAVLink_highres_imu_message(
-        round(view.sample.t * 1e6), accel, 0.0, -GRAVITY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-        0.0, 0.0, 0.0, 25.0, 0b111,
+        round(view.sample.t * 1e6),
+        accel,
+        0.0,
+        -GRAVITY,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        25.0,
+        0b111,
     )
 
 
@@ -181,8 +229,12 @@ def vfr_hud(view: View) -> Message:
     """VFR_HUD: groundspeed, heading, |throttle| in percent."""
     v = view.sample.ego_measured[1]
     return mavlink.MAVLink_vfr_hud_message(
-        v, v, round(view.home.heading) % 360, round(abs(view.sample.throttle) * 100.0),
-        view.home.alt, 0.0,
+        v,
+        v,
+        round(view.home.heading) % 360,
+        round(abs(view.sample.throttle) * 100.0),
+        view.home.alt,
+        0.0,
     )
 
 
@@ -196,8 +248,15 @@ def distance_sensor(view: View) -> Message:
     else:
         distance, quality = max(lo, min(hi + 1, round(gap * 100.0))), 100
     return mavlink.MAVLink_distance_sensor_message(
-        _ms(view), lo, hi, distance, mavlink.MAV_DISTANCE_SENSOR_LASER, 0,
-        mavlink.MAV_SENSOR_ROTATION_NONE, 255, signal_quality=quality,
+        _ms(view),
+        lo,
+        hi,
+        distance,
+        mavlink.MAV_DISTANCE_SENSOR_LASER,
+        0,
+        mavlink.MAV_SENSOR_ROTATION_NONE,
+        255,
+        signal_quality=quality,
     )
 
 
@@ -205,7 +264,8 @@ def ekf_status_report(view: View) -> Message:
     """EKF_STATUS_REPORT: the profile's flags; variances small when healthy, as ArduPilot's."""
     variance = 0.02 if view.ekf_flags & mavlink.EKF_POS_HORIZ_ABS else 1.0
     return mavlink.MAVLink_ekf_status_report_message(
-        view.ekf_flags, variance, variance, variance, variance, 0.0, 0.0)
+        view.ekf_flags, variance, variance, variance, variance, 0.0, 0.0
+    )
 
 
 def local_position_ned(view: View) -> Message:
@@ -232,8 +292,17 @@ def follow_target(view: View) -> Message:
     _, _, an, ae = _track(view, 0.0, view.sample.lead[2])
     half = math.radians(view.home.heading) / 2.0
     return mavlink.MAVLink_follow_target_message(
-        _ms(view), 0b111, g.lat, g.lon, view.home.alt, (vn, ve, 0.0), (an, ae, 0.0),
-        (math.cos(half), 0.0, 0.0, math.sin(half)), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0,
+        _ms(view),
+        0b111,
+        g.lat,
+        g.lon,
+        view.home.alt,
+        (vn, ve, 0.0),
+        (an, ae, 0.0),
+        (math.cos(half), 0.0, 0.0, math.sin(half)),
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+        0,
     )
 
 
@@ -243,7 +312,17 @@ def autopilot_version(view: View) -> Message:
     major, minor, patch = digits[:3]
     version = (major << 24) | (minor << 16) | (patch << 8) | mavlink.FIRMWARE_VERSION_TYPE_DEV
     return mavlink.MAVLink_autopilot_version_message(
-        CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0,
+        CAPABILITIES,
+        version,
+        0,
+        0,
+        0,
+        [0] * 8,
+        [0] * 8,
+        [0] * 8,
+        0,
+        0,
+        0,
     )
 
 

@@ -87,8 +87,7 @@ def _fault_params(ep: Endpoint) -> list[Param]:
         def apply(v: float) -> None:
             windows.add(world.t + world.dt, v)
 
-        return Param(name, lambda: windows.remaining(world.t + world.dt), apply,
-                     low=0.0, high=FAULT_MAX)
+        return Param(name, lambda: windows.remaining(world.t + world.dt), apply, low=0.0, high=FAULT_MAX)
 
     def set_nan_sensor(v: float) -> None:
         sensors.nan_sensor = NAN_SENSORS[int(v)]
@@ -97,20 +96,38 @@ def _fault_params(ep: Endpoint) -> list[Param]:
         world.noise.set_snr(None if math.isinf(v) else v)
 
     return [
-        Param("SIM_SNR_DB", lambda: math.inf if world.noise.snr_db is None else world.noise.snr_db,
-              set_snr, allow_inf=True, low=-100.0, high=200.0),
-        Param("SIM_DROP_PROB", lambda: links.drop_probability,
-              _checked(lambda v: 0 <= v <= 1, "must be in [0, 1]",
-                       lambda v: setattr(links, "drop_probability", v))),
-        Param("SIM_LATENCY", lambda: links.latency,
-              _checked(lambda v: 0 <= v <= 10, "must be in [0, 10] s",
-                       lambda v: setattr(links, "latency", v))),
+        Param(
+            "SIM_SNR_DB",
+            lambda: math.inf if world.noise.snr_db is None else world.noise.snr_db,
+            set_snr,
+            allow_inf=True,
+            low=-100.0,
+            high=200.0,
+        ),
+        Param(
+            "SIM_DROP_PROB",
+            lambda: links.drop_probability,
+            _checked(
+                lambda v: 0 <= v <= 1, "must be in [0, 1]", lambda v: setattr(links, "drop_probability", v)
+            ),
+        ),
+        Param(
+            "SIM_LATENCY",
+            lambda: links.latency,
+            _checked(lambda v: 0 <= v <= 10, "must be in [0, 10] s", lambda v: setattr(links, "latency", v)),
+        ),
         window("SIM_OUTAGE", links.outages),
         window("SIM_LEAD_DROP", sensors.lead_dropouts),
-        Param("SIM_NAN_SENSOR", lambda: float(NAN_SENSORS.index(sensors.nan_sensor)),
-              _checked(lambda v: 0 <= v < len(NAN_SENSORS),
-                       "0 none, 1 position, 2 speed, 3 accel, 4 range", set_nan_sensor),
-              integer=True),
+        Param(
+            "SIM_NAN_SENSOR",
+            lambda: float(NAN_SENSORS.index(sensors.nan_sensor)),
+            _checked(
+                lambda v: 0 <= v < len(NAN_SENSORS),
+                "0 none, 1 position, 2 speed, 3 accel, 4 range",
+                set_nan_sensor,
+            ),
+            integer=True,
+        ),
         window("SIM_NAN_TIME", sensors.nan_windows),
     ]
 
@@ -119,15 +136,24 @@ def _link_params(ep: Endpoint) -> list[Param]:
     policy, autopilot = ep.handlers.policy, ep.autopilot
 
     def integer(name: str, key: str, lo: int, hi: int) -> Param:
-        return Param(name, lambda: float(getattr(policy, key)),
-                     _checked(lambda v: lo <= v <= hi, f"must be in {lo}..{hi}",
-                              lambda v: setattr(policy, key, int(v))), integer=True)
+        return Param(
+            name,
+            lambda: float(getattr(policy, key)),
+            _checked(
+                lambda v: lo <= v <= hi, f"must be in {lo}..{hi}", lambda v: setattr(policy, key, int(v))
+            ),
+            integer=True,
+        )
 
     return [
         integer("RCMAP_THROTTLE", "throttle_channel", 1, 18),
-        Param("RC_OVERRIDE_TIME", lambda: autopilot.override_timeout,
-              lambda v: setattr(autopilot, "override_timeout", v),
-              low=OVERRIDE_TIME_MIN, high=OVERRIDE_TIME_MAX),
+        Param(
+            "RC_OVERRIDE_TIME",
+            lambda: autopilot.override_timeout,
+            lambda v: setattr(autopilot, "override_timeout", v),
+            low=OVERRIDE_TIME_MIN,
+            high=OVERRIDE_TIME_MAX,
+        ),
         integer("SYSID_MYGCS", "gcs_sysid", 1, 255),
         integer("SYSID_ENFORCE", "sysid_enforce", 0, 1),
         Param("SYSID_THISMAV", lambda: float(ep.vehicle_sysid), integer=True),
@@ -146,7 +172,10 @@ def _counter_params(ep: Endpoint) -> list[Param]:
 def vehicle_params(ep: Endpoint) -> ParamTable:
     """The vehicle's parameter table."""
     return ParamTable(
-        _vehicle_params(ep) + _disturbance_params(ep) + _fault_params(ep) + _link_params(ep)
+        _vehicle_params(ep)
+        + _disturbance_params(ep)
+        + _fault_params(ep)
+        + _link_params(ep)
         + _counter_params(ep)
     )
 

@@ -61,12 +61,16 @@ class AutopilotProfile:
         x, v, _ = self._lagged(sample.t - cfg.estimate_lag)
         dt = self._history[-1][0] - self._history[-2][0] if len(self._history) > 1 else 0.0
         keep = math.exp(-dt / cfg.noise_tau)
-        self._wander = keep * self._wander + math.sqrt(1 - keep * keep) * rng.gauss(
-            0.0, cfg.position_noise)
-        measured = (x + self._wander, cfg.speed_scale * v + rng.gauss(0.0, cfg.speed_noise),
-                    sample.ego[2] + rng.gauss(0.0, cfg.accel_noise))
-        x_m, v_m, a_m = (m if math.isfinite(o) else o  # a NaN fault stays a NaN
-                         for m, o in zip(measured, sample.ego_measured, strict=True))
+        self._wander = keep * self._wander + math.sqrt(1 - keep * keep) * rng.gauss(0.0, cfg.position_noise)
+        measured = (
+            x + self._wander,
+            cfg.speed_scale * v + rng.gauss(0.0, cfg.speed_noise),
+            sample.ego[2] + rng.gauss(0.0, cfg.accel_noise),
+        )
+        x_m, v_m, a_m = (
+            m if math.isfinite(o) else o  # a NaN fault stays a NaN
+            for m, o in zip(measured, sample.ego_measured, strict=True)
+        )
         measured = (x_m, v_m, a_m)
         reported = replace(sample, ego_measured=measured)
         self._cached = (sample.t, reported)

@@ -33,9 +33,21 @@ from smlc_rover.telemetry.zconfig import peer_config
 log = logging.getLogger("sitl")
 
 TRUTH_LEAF = "truth"
-TRUTH_FIELDS = ("seq", "vehicle", "time", "physics_time", "wall_time", "ego_position",
-                "ego_speed", "ego_accel", "lead_position", "lead_speed", "lead_accel", "gap",
-                "throttle")
+TRUTH_FIELDS = (
+    "seq",
+    "vehicle",
+    "time",
+    "physics_time",
+    "wall_time",
+    "ego_position",
+    "ego_speed",
+    "ego_accel",
+    "lead_position",
+    "lead_speed",
+    "lead_accel",
+    "gap",
+    "throttle",
+)
 
 
 def truth_key(prefix: str, vehicle: str) -> str:
@@ -46,10 +58,21 @@ def truth_key(prefix: str, vehicle: str) -> str:
 def truth_record(seq: int, vehicle: str, physics_time: float, sample: Sample) -> dict[str, Any]:
     """One truth payload from a world sample (fields and units as TRUTH_FIELDS)."""
     (x, v, a), (lx, lv, la) = sample.ego, sample.lead
-    return {"seq": seq, "vehicle": vehicle, "time": sample.t, "physics_time": physics_time,
-            "wall_time": time.time(), "ego_position": x, "ego_speed": v, "ego_accel": a,
-            "lead_position": lx, "lead_speed": lv, "lead_accel": la, "gap": lx - x,
-            "throttle": sample.throttle}
+    return {
+        "seq": seq,
+        "vehicle": vehicle,
+        "time": sample.t,
+        "physics_time": physics_time,
+        "wall_time": time.time(),
+        "ego_position": x,
+        "ego_speed": v,
+        "ego_accel": a,
+        "lead_position": lx,
+        "lead_speed": lv,
+        "lead_accel": la,
+        "gap": lx - x,
+        "throttle": sample.throttle,
+    }
 
 
 class TruthPublisher:
@@ -60,7 +83,8 @@ class TruthPublisher:
         self.key = truth_key(config.prefix, config.vehicle_id)
         self.session = zenoh.open(peer_config(listen=config.listen, connect=config.connect))
         self.publisher = self.session.declare_publisher(
-            self.key, congestion_control=zenoh.CongestionControl.DROP)
+            self.key, congestion_control=zenoh.CongestionControl.DROP
+        )
         self.seq = 0
         self._next = 0.0
         log.info("truth on %s", self.key)

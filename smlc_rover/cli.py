@@ -67,8 +67,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print_json(metrics)
     else:
         print(f"{scenario.name} with {config.controller.kind}: {scenario.description}")
-        for key in ("rms_error_late", "max_abs_error_late", "uc_share_late", "min_gap_m",
-                    "collided", "k_final", "alpha_final", "q_final", "realtime_factor"):
+        for key in (
+            "rms_error_late",
+            "max_abs_error_late",
+            "uc_share_late",
+            "min_gap_m",
+            "collided",
+            "k_final",
+            "alpha_final",
+            "q_final",
+            "realtime_factor",
+        ):
             print(f"  {key:20s} {metrics[key]}")
     return 0
 
@@ -82,8 +91,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print_json(results)
         return 0
     for name, figures in results.items():
-        line = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                         for k, v in figures.items())
+        line = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items())
         print(f"{name:24s} {line}")
     return 0
 
@@ -132,8 +140,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     checkpoint = config.checkpoint.path
     if checkpoint is not None and not Path(checkpoint).parent.is_dir():
         raise ConfigError(f"checkpoint.path: the directory of {checkpoint} does not exist")
-    configure_logging(args.log_level.upper(), "%(asctime)s %(levelname)s %(name)s: %(message)s",
-                      args.log_repeat_interval)
+    configure_logging(
+        args.log_level.upper(), "%(asctime)s %(levelname)s %(name)s: %(message)s", args.log_repeat_interval
+    )
     service = ControlService(config)
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: service.stop())
@@ -157,8 +166,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         except ZenohConfigError as exc:
             raise ConfigError(f"demo --zenoh-config: {exc}") from None
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise ConfigError(f"demo --duration: must be a positive number of seconds, got "
-                          f"{args.duration:g}")
+        raise ConfigError(f"demo --duration: must be a positive number of seconds, got {args.duration:g}")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         result = run_demo(args.scenario, args.duration, args.zenoh_config)
@@ -169,16 +177,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from smlc_rover.consumers.columns import samples_to_columns
         from smlc_rover.consumers.plots import plot_run
 
-        plot_run(samples_to_columns(result.samples), args.plot,
-                 f"demo {args.scenario}: SITL + service, from telemetry")
+        plot_run(
+            samples_to_columns(result.samples),
+            args.plot,
+            f"demo {args.scenario}: SITL + service, from telemetry",
+        )
     if args.json:
         print_json(result.metrics)
         return 0 if result.samples else 1
     m = result.metrics
-    print(f"demo {args.scenario}: {m['samples_received']} telemetry samples over "
-          f"{m['simulated_s']:.1f} s simulated in {result.wall_s:.1f} s wall "
-          f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on "
-          f"{args.zenoh_config or result.zenoh_endpoint}")
+    print(
+        f"demo {args.scenario}: {m['samples_received']} telemetry samples over "
+        f"{m['simulated_s']:.1f} s simulated in {result.wall_s:.1f} s wall "
+        f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on "
+        f"{args.zenoh_config or result.zenoh_endpoint}"
+    )
     for key, value in m.items():  # the figures of `simulate --json`, from the telemetry
         print(f"  {key:22s} {value}")
     if args.plot:
@@ -199,14 +212,18 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(f"fuzz: {summary['frames']} frames, {summary['crashes']} crashes, "
-              f"{summary['out_of_limits']} throttle commands outside the limits: "
-              f"{'OK' if summary['ok'] else 'FAILED'}")
+        print(
+            f"fuzz: {summary['frames']} frames, {summary['crashes']} crashes, "
+            f"{summary['out_of_limits']} throttle commands outside the limits: "
+            f"{'OK' if summary['ok'] else 'FAILED'}"
+        )
         for part in ("service", "sitl"):
             p = summary[part]
-            print(f"  {part:8s} {p['frames']} frames {p['kinds']}, {p['crashes']} crashes, "
-                  f"{p['throttle_commands']} throttle checked, {p['out_of_limits']} outside; "
-                  f"{p['counters']}")
+            print(
+                f"  {part:8s} {p['frames']} frames {p['kinds']}, {p['crashes']} crashes, "
+                f"{p['throttle_commands']} throttle checked, {p['out_of_limits']} outside; "
+                f"{p['counters']}"
+            )
             for note in p["notes"][:10]:
                 print(f"           {note}")
     return 0 if summary["ok"] else 1
@@ -228,8 +245,11 @@ def cmd_soak(args: argparse.Namespace) -> int:
 
     hours = args.hours if args.minutes is None else args.minutes / 60.0
     interval = args.interval if args.interval is not None else min(3600.0, hours * 3600.0)
-    for name, value in (("--hours/--minutes", hours), ("--interval", interval),
-                        ("--memory-max", args.memory_max)):
+    for name, value in (
+        ("--hours/--minutes", hours),
+        ("--interval", interval),
+        ("--memory-max", args.memory_max),
+    ):
         if not (math.isfinite(value) and value > 0):
             raise ConfigError(f"soak {name}: must be a positive number, got {value:g}")
     if not (math.isfinite(args.memory_growth) and args.memory_growth >= 0):
@@ -262,8 +282,7 @@ def cmd_config_write(args: argparse.Namespace) -> int:
     try:
         written = write_configs(Path(args.directory), force=args.force)
     except FileExistsError as exc:
-        print(f"smlc-rover config write: {exc}; nothing written (--force overwrites)",
-              file=sys.stderr)
+        print(f"smlc-rover config write: {exc}; nothing written (--force overwrites)", file=sys.stderr)
         return 1
     for path in written:
         print(path)
@@ -282,25 +301,37 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("simulate", help="offline closed loop with a plot, CSV or JSON metrics")
     source = sim.add_mutually_exclusive_group()
-    source.add_argument("--scenario", default="paper-acc",
-                        help="paper-acc, paper-noise, stop-and-go, lead-braking, cut-in")
+    source.add_argument(
+        "--scenario", default="paper-acc", help="paper-acc, paper-noise, stop-and-go, lead-braking, cut-in"
+    )
     source.add_argument("--lead-csv", metavar="FILE", help="lead trajectory with columns t,x[,v,a]")
     sim.add_argument("--controller", choices=("smlc", "pid", "smc"))
     sim.add_argument("--duration", type=float, metavar="S")
     sim.add_argument("--seed", type=int)
-    sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="override any parameter, e.g. vehicle.mass=18 (repeatable)")
+    sim.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any parameter, e.g. vehicle.mass=18 (repeatable)",
+    )
     sim.add_argument("--print-config", action="store_true", help="print the run's config and exit")
     sim.add_argument("--csv", metavar="FILE", help="write every step to a CSV file")
     sim.add_argument("--plot", metavar="FILE.png", help="write the paper's figure panels")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     sim.set_defaults(func=cmd_simulate)
 
-    bench = sub.add_parser("bench", help="print speed figures: controller step, simulator, "
-                                         "lockstep SITL, service loop latency")
+    bench = sub.add_parser(
+        "bench", help="print speed figures: controller step, simulator, lockstep SITL, service loop latency"
+    )
     bench.add_argument("--json", action="store_true")
-    bench.add_argument("--service-seconds", type=float, default=60.0, metavar="S",
-                       help="length of the real-time service latency run (0: skip; 60)")
+    bench.add_argument(
+        "--service-seconds",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="length of the real-time service latency run (0: skip; 60)",
+    )
     bench.set_defaults(func=cmd_bench)
 
     compare = sub.add_parser("compare", help="smlc vs pid vs smc on nominal and perturbed runs")
@@ -309,57 +340,95 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="the controller service (MAVLink in, throttle out, telemetry)")
     run.add_argument("--config", metavar="FILE", help="TOML config (default: built-in defaults)")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a config key, e.g. cruise.set_speed=1.5 (repeatable)")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. cruise.set_speed=1.5 (repeatable)",
+    )
     run.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config for telemetry")
     run.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     add_repeat_option(run)
-    run.add_argument("--print-config", action="store_true",
-                     help="print the effective configuration as JSON and exit")
+    run.add_argument(
+        "--print-config", action="store_true", help="print the effective configuration as JSON and exit"
+    )
     run.set_defaults(func=cmd_run)
 
     demo = sub.add_parser("demo", help="SITL in lockstep + service + telemetry, nothing to set up")
-    demo.add_argument("--scenario", default="paper-acc",
-                      choices=("paper-acc", "stop-and-go", "lead-braking", "cut-in"))
-    demo.add_argument("--duration", type=float, default=None, metavar="S",
-                      help="simulated seconds (default: the scenario's)")
+    demo.add_argument(
+        "--scenario", default="paper-acc", choices=("paper-acc", "stop-and-go", "lead-braking", "cut-in")
+    )
+    demo.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's)",
+    )
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     demo.add_argument("--plot", metavar="FILE.png", help="the paper's panels, from telemetry")
-    demo.add_argument("--zenoh-config", metavar="FILE",
-                      help="Zenoh JSON5 config for the service and the demo's subscriber alike "
-                           "(a client of a router, e.g. config/zenoh-client.json5)")
+    demo.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh JSON5 config for the service and the demo's subscriber alike "
+        "(a client of a router, e.g. config/zenoh-client.json5)",
+    )
     demo.set_defaults(func=cmd_demo)
 
-    fuzz = sub.add_parser("fuzz", help="throw random, mutated and replayed MAVLink frames at "
-                          "the service and the SITL on loopback; exit 1 on a crash or a "
-                          "throttle outside the limits")
+    fuzz = sub.add_parser(
+        "fuzz",
+        help="throw random, mutated and replayed MAVLink frames at "
+        "the service and the SITL on loopback; exit 1 on a crash or a "
+        "throttle outside the limits",
+    )
     fuzz.add_argument("--frames", type=int, default=100_000, help="frames in all (100000)")
     fuzz.add_argument("--seed", type=int, default=0)
     fuzz.add_argument("--json", action="store_true", help="print the summary as JSON")
     fuzz.set_defaults(func=cmd_fuzz)
 
-    soak = sub.add_parser("soak", help="the SITL and the service in lockstep for hours "
-                          "(scenario soak), streaming; k, alpha, gap, memory per hour; exit 1 "
-                          "when k or alpha reach their caps, memory grows or a collision happens")
+    soak = sub.add_parser(
+        "soak",
+        help="the SITL and the service in lockstep for hours "
+        "(scenario soak), streaming; k, alpha, gap, memory per hour; exit 1 "
+        "when k or alpha reach their caps, memory grows or a collision happens",
+    )
     length = soak.add_mutually_exclusive_group()
     length.add_argument("--hours", type=float, default=24.0, help="simulated hours (24)")
     length.add_argument("--minutes", type=float, help="simulated minutes instead")
-    soak.add_argument("--interval", type=float, metavar="S",
-                      help="simulated seconds a row of the report (3600, or the run if shorter)")
-    soak.add_argument("--memory-growth", type=float, default=8.0, metavar="MB",
-                      help="bound on either process's RSS growth, first window to last (8)")
-    soak.add_argument("--memory-max", type=float, default=400.0, metavar="MB",
-                      help="bound on either process's RSS (400)")
-    soak.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                      help="override a service config key, e.g. controller.smlc.k_max=10")
+    soak.add_argument(
+        "--interval",
+        type=float,
+        metavar="S",
+        help="simulated seconds a row of the report (3600, or the run if shorter)",
+    )
+    soak.add_argument(
+        "--memory-growth",
+        type=float,
+        default=8.0,
+        metavar="MB",
+        help="bound on either process's RSS growth, first window to last (8)",
+    )
+    soak.add_argument(
+        "--memory-max", type=float, default=400.0, metavar="MB", help="bound on either process's RSS (400)"
+    )
+    soak.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a service config key, e.g. controller.smlc.k_max=10",
+    )
     soak.add_argument("--json", action="store_true", help="print the report as JSON")
     soak.set_defaults(func=cmd_soak)
 
     config = sub.add_parser("config", help="the shipped configuration files")
     config_sub = config.add_subparsers(dest="config_command", required=True)
     write = config_sub.add_parser(
-        "write", help="write rover.toml, sitl.toml, the Zenoh configs, the systemd unit and the "
-                      "ArduPilot files into DIR, to start a deployment from")
+        "write",
+        help="write rover.toml, sitl.toml, the Zenoh configs, the systemd unit and the "
+        "ArduPilot files into DIR, to start a deployment from",
+    )
     write.add_argument("directory", metavar="DIR")
     write.add_argument("--force", action="store_true", help="overwrite files that exist")
     write.set_defaults(func=cmd_config_write)
@@ -388,8 +457,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         package = (exc.name or "").split(".")[0]
         if package not in OPTIONAL_PACKAGES:
             raise
-        print(f"smlc-rover: this command needs {package}, which is not installed: "
-              f"pip install 'smlc-rover[{OPTIONAL_PACKAGES[package]}]'", file=sys.stderr)
+        print(
+            f"smlc-rover: this command needs {package}, which is not installed: "
+            f"pip install 'smlc-rover[{OPTIONAL_PACKAGES[package]}]'",
+            file=sys.stderr,
+        )
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         return 0

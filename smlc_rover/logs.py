@@ -25,8 +25,9 @@ _NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 class RepeatFilter(logging.Filter):
     """Pass a record only if its kind has not passed within `interval` seconds."""
 
-    def __init__(self, interval: float = DEFAULT_INTERVAL,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, interval: float = DEFAULT_INTERVAL, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         super().__init__()
         self.interval = interval
         self.clock = clock
@@ -71,13 +72,17 @@ def _interval(text: str) -> float:
 
 def add_repeat_option(parser: argparse.ArgumentParser) -> None:
     """The --log-repeat-interval option of the long-running commands."""
-    parser.add_argument("--log-repeat-interval", type=_interval, default=DEFAULT_INTERVAL,
-                        metavar="S", help="log a repeated line at most once per S seconds, "
-                        f"with a count of the dropped ones (0: every line; {DEFAULT_INTERVAL:g})")
+    parser.add_argument(
+        "--log-repeat-interval",
+        type=_interval,
+        default=DEFAULT_INTERVAL,
+        metavar="S",
+        help="log a repeated line at most once per S seconds, "
+        f"with a count of the dropped ones (0: every line; {DEFAULT_INTERVAL:g})",
+    )
 
 
-def configure_logging(level: int | str, fmt: str,
-                      interval: float = DEFAULT_INTERVAL) -> RepeatFilter:
+def configure_logging(level: int | str, fmt: str, interval: float = DEFAULT_INTERVAL) -> RepeatFilter:
     """logging.basicConfig with one stream handler of ours that drops repeats.
 
     Only our own handler gets the filter: when the root logger already has handlers

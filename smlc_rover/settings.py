@@ -98,15 +98,18 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
         raise ConfigError(f"unknown key {where}{unknown[0]} (known here: {known})")
     defaults = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {
-        name: _coerce(_over_default(defaults[name], value), hints[name],
-                      f"{prefix}.{name}" if prefix else name)
+        name: _coerce(
+            _over_default(defaults[name], value), hints[name], f"{prefix}.{name}" if prefix else name
+        )
         for name, value in data.items()
     }
     allowed: frozenset[str] = getattr(cls, "INFINITE_ALLOWED", frozenset())
     for name, value in kwargs.items():
         if isinstance(value, float) and math.isinf(value) and name not in allowed:
-            raise ConfigError(f"{prefix + '.' if prefix else ''}{name}: must be finite, got "
-                              f"{value} (an infinite timeout, limit or gain switches a guard off)")
+            raise ConfigError(
+                f"{prefix + '.' if prefix else ''}{name}: must be finite, got "
+                f"{value} (an infinite timeout, limit or gain switches a guard off)"
+            )
     try:
         return cls(**kwargs)
     except ConfigError as exc:
@@ -137,8 +140,11 @@ def deep_merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
     """Recursive merge of mappings: values of `top` win."""
     out = dict(base)
     for key, value in top.items():
-        out[key] = (deep_merge(out[key], value)
-                    if isinstance(value, Mapping) and isinstance(out.get(key), dict) else value)
+        out[key] = (
+            deep_merge(out[key], value)
+            if isinstance(value, Mapping) and isinstance(out.get(key), dict)
+            else value
+        )
     return out
 
 
@@ -197,8 +203,9 @@ def read_config_text(path: Any) -> str:
     except OSError as exc:
         raise ConfigError(f"config file {path}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"config file {path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} "
-                          f"at offset {exc.start})") from None
+        raise ConfigError(
+            f"config file {path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})"
+        ) from None
 
 
 def load_toml_text(text: str, source: str) -> dict[str, Any]:
@@ -221,5 +228,8 @@ def require_in(value: float, key: str, low: float, high: float, unit: str = "") 
     The documented physical range of every timeout, limit, gain and count (docs/hardening.md).
     """
     unit = f" {unit}" if unit else ""
-    require(math.isfinite(value) and low <= value <= high, key,
-            f"must be finite and in {low:g}..{high:g}{unit}, got {value:g}")
+    require(
+        math.isfinite(value) and low <= value <= high,
+        key,
+        f"must be finite and in {low:g}..{high:g}{unit}, got {value:g}",
+    )

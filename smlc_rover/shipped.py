@@ -13,8 +13,11 @@ def shipped_files() -> dict[str, bytes]:
     """Every shipped file by name: rover.toml, sitl.toml, the Zenoh configs, the systemd
     unit, the ArduPilot parameter file and its service config."""
     folder = resources.files("smlc_rover").joinpath(PACKAGE_DIR)
-    return {entry.name: entry.read_bytes() for entry in sorted(folder.iterdir(), key=lambda e: e.name)
-            if entry.is_file()}
+    return {
+        entry.name: entry.read_bytes()
+        for entry in sorted(folder.iterdir(), key=lambda e: e.name)
+        if entry.is_file()
+    }
 
 
 def write_configs(directory: Path, force: bool = False) -> list[Path]:
@@ -24,8 +27,9 @@ def write_configs(directory: Path, force: bool = False) -> list[Path]:
     files = shipped_files()
     existing = [directory / name for name in files if (directory / name).exists()]
     if existing and not force:
-        raise FileExistsError(", ".join(str(path) for path in existing) + " already exist"
-                              + ("s" if len(existing) == 1 else ""))
+        raise FileExistsError(
+            ", ".join(str(path) for path in existing) + " already exist" + ("s" if len(existing) == 1 else "")
+        )
     directory.mkdir(parents=True, exist_ok=True)
     written = []
     for name, content in files.items():

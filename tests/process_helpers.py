@@ -15,11 +15,20 @@ class Cli:
     """`python -m MODULE ARGS` in a subprocess (smlc_rover.cli by default); the `watch`
     stream ("stdout" or "stderr", where logs go) is read line by line in the background."""
 
-    def __init__(self, *args: str | Path, module: str = "smlc_rover.cli", watch: str = "stdout",
-                 env: Mapping[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        *args: str | Path,
+        module: str = "smlc_rover.cli",
+        watch: str = "stdout",
+        env: Mapping[str, str] | None = None,
+    ) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", module, *map(str, args)], stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, env=None if env is None else dict(env))
+            [sys.executable, "-m", module, *map(str, args)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=None if env is None else dict(env),
+        )
         self._watched = self.proc.stdout if watch == "stdout" else self.proc.stderr
         self._other = self.proc.stderr if watch == "stdout" else self.proc.stdout
         self.lines: list[str] = []
@@ -39,8 +48,9 @@ class Cli:
             try:
                 line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
             except queue.Empty:
-                raise AssertionError(f"no such line within {timeout} s; got {self.lines}; "
-                                     f"other stream: {self.other_so_far()}") from None
+                raise AssertionError(
+                    f"no such line within {timeout} s; got {self.lines}; other stream: {self.other_so_far()}"
+                ) from None
             self.lines.append(line)
             if predicate(line):
                 return line

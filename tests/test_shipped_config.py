@@ -11,8 +11,9 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 
 def test_the_package_ships_every_file_of_config():
     assert shipped_files() == {path.name: path.read_bytes() for path in CONFIG.iterdir()}
-    assert {"rover.toml", "smlc-rover.service", "ardupilot-rover.parm",
-            "zenoh-peer.json5"} <= set(shipped_files())
+    assert {"rover.toml", "smlc-rover.service", "ardupilot-rover.parm", "zenoh-peer.json5"} <= set(
+        shipped_files()
+    )
 
 
 def test_config_write_writes_them_and_refuses_to_overwrite(tmp_path, capsys):

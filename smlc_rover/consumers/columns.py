@@ -50,8 +50,10 @@ def _regime(value: Any) -> float:
 def samples_to_columns(samples: Sequence[dict[str, Any]]) -> dict[str, np.ndarray]:
     """One column per mapped field, one row per sample, and the regime column (REGIME_COLUMN);
     spacing-error columns are NaN in cruise."""
-    cols = {column: np.array([_number(s.get(field)) for s in samples], dtype=float)
-            for field, column in TELEMETRY_TO_COLUMN.items()}
+    cols = {
+        column: np.array([_number(s.get(field)) for s in samples], dtype=float)
+        for field, column in TELEMETRY_TO_COLUMN.items()
+    }
     cols[REGIME_COLUMN] = np.array([_regime(s.get("regime")) for s in samples], dtype=float)
     cruise = np.array([s.get("regime") == "cruise" for s in samples], dtype=bool)
     for column in _SPACING_ONLY:

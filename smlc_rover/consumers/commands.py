@@ -19,7 +19,6 @@ if TYPE_CHECKING:  # the feed imports zenoh: only the live commands load it, whe
 Handler = Callable[[argparse.Namespace], int]
 
 
-
 class CommandError(RuntimeError):
     """A consumer cannot start; the message says why (printed, exit status 2)."""
 
@@ -50,21 +49,37 @@ def _count(text: str) -> int:
 
 def _live_options(parser: argparse.ArgumentParser) -> None:
     """The options of every live consumer: which vehicle, which prefix, which Zenoh config, how long."""
-    parser.add_argument("--vehicle", default=WILDCARD_VEHICLE, metavar="ID",
-                        help="one vehicle id, or * for every vehicle (default)")
-    parser.add_argument("--prefix", default=DEFAULT_PREFIX,
-                        help=f"telemetry key prefix (default {DEFAULT_PREFIX})")
-    parser.add_argument("--zenoh-config", metavar="FILE",
-                        help="Zenoh JSON5 config (default: connect to tcp/127.0.0.1:7447, "
-                             "multicast scouting off)")
+    parser.add_argument(
+        "--vehicle",
+        default=WILDCARD_VEHICLE,
+        metavar="ID",
+        help="one vehicle id, or * for every vehicle (default)",
+    )
+    parser.add_argument(
+        "--prefix", default=DEFAULT_PREFIX, help=f"telemetry key prefix (default {DEFAULT_PREFIX})"
+    )
+    parser.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh JSON5 config (default: connect to tcp/127.0.0.1:7447, multicast scouting off)",
+    )
     parser.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
     defaults = SubscriberHistory()
-    parser.add_argument("--history-samples", type=_count, default=defaults.samples, metavar="N",
-                        help="recent samples to ask each service's cache for on joining or on a "
-                             f"restart (default {defaults.samples}; 0: none)")
-    parser.add_argument("--history-events", type=_count, default=defaults.events, metavar="N",
-                        help="events of the current run to ask for likewise "
-                             f"(default {defaults.events}; 0: none)")
+    parser.add_argument(
+        "--history-samples",
+        type=_count,
+        default=defaults.samples,
+        metavar="N",
+        help="recent samples to ask each service's cache for on joining or on a "
+        f"restart (default {defaults.samples}; 0: none)",
+    )
+    parser.add_argument(
+        "--history-events",
+        type=_count,
+        default=defaults.events,
+        metavar="N",
+        help=f"events of the current run to ask for likewise (default {defaults.events}; 0: none)",
+    )
 
 
 def _say(command: str, text: str) -> None:
@@ -72,8 +87,9 @@ def _say(command: str, text: str) -> None:
     print(f"smlc-rover {command}: {text}", file=sys.stderr, flush=True)
 
 
-def _open_feed(args: argparse.Namespace, command: str,
-               on_refused: Callable[[str], None] | None = None) -> LiveFeed:
+def _open_feed(
+    args: argparse.Namespace, command: str, on_refused: Callable[[str], None] | None = None
+) -> LiveFeed:
     """The live feed the options ask for, or CommandError saying why it cannot open."""
     import zenoh
 
@@ -84,8 +100,7 @@ def _open_feed(args: argparse.Namespace, command: str,
     refused = on_refused or (lambda reason: _say(command, f"refused {reason}"))
     try:
         history = SubscriberHistory(samples=args.history_samples, events=args.history_events)
-        return LiveFeed(args.zenoh_config, args.vehicle, args.prefix, on_refused=refused,
-                        history=history)
+        return LiveFeed(args.zenoh_config, args.vehicle, args.prefix, on_refused=refused, history=history)
     except (ZenohConfigError, KeyExprError, zenoh.ZError) as exc:
         raise CommandError(str(exc)) from exc
 
@@ -101,8 +116,9 @@ def cmd_watch(args: argparse.Namespace) -> int:
     interval = args.interval if args.interval is not None else (0.25 if screen else 1.0)
     with stop_on_signals() as stop:
         dashboard = Dashboard(f"{args.prefix}/{args.vehicle}/v1")
-        with Watch(dashboard, sys.stdout, screen=screen, interval=interval, once=args.once,
-                   stop=stop) as watch:
+        with Watch(
+            dashboard, sys.stdout, screen=screen, interval=interval, once=args.once, stop=stop
+        ) as watch:
             feed = _open_feed(args, "watch", on_refused=watch.refused)
             pump(feed, watch.consume, stop, args.duration)
     if not dashboard.samples:
@@ -123,8 +139,10 @@ def cmd_record(args: argparse.Namespace) -> int:
         except OSError as exc:
             feed.close()
             raise CommandError(f"cannot write {args.out}: {exc}") from exc
-        print(f"recording {feed.keys.telemetry} and {feed.keys.event} to {args.out} "
-              "(Ctrl-C or SIGTERM stops)", flush=True)
+        print(
+            f"recording {feed.keys.telemetry} and {feed.keys.event} to {args.out} (Ctrl-C or SIGTERM stops)",
+            flush=True,
+        )
         try:
             record(feed, recorder, stop, args.duration)
         except OSError as exc:
@@ -159,8 +177,7 @@ def drawn_lines(drawn: tuple[Any, ...]) -> list[str]:
     panels left out for want of data and the regime spans shaded."""
     from smlc_rover.consumers.plots import PANELS
 
-    lines = [f"  {d.title}: " + ", ".join(f"{label} {n}" for label, n in d.lines.items())
-             for d in drawn]
+    lines = [f"  {d.title}: " + ", ".join(f"{label} {n}" for label, n in d.lines.items()) for d in drawn]
     titles = {d.title for d in drawn}
     missing = [p.title for p in PANELS if p.title not in titles]
     if missing:
@@ -180,14 +197,22 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
     with stop_on_signals() as stop:
         feed = _open_feed(args, "foxglove")
         try:
-            bridge = FoxgloveBridge(args.host, args.port, classic=not args.no_classic,
-                                    replay_events=args.replay_events, backlog=args.backlog,
-                                    grace_s=args.grace)
+            bridge = FoxgloveBridge(
+                args.host,
+                args.port,
+                classic=not args.no_classic,
+                replay_events=args.replay_events,
+                backlog=args.backlog,
+                grace_s=args.grace,
+            )
         except Exception as exc:  # the SDK raises its own error types for bind failures
             feed.close()
             raise CommandError(f"cannot serve on {args.host}:{args.port}: {exc}") from exc
-        print(f"Foxglove WebSocket on {bridge.url()}: in Foxglove, Open connection > "
-              f"Foxglove WebSocket > {bridge.url()} (Ctrl-C stops)", flush=True)
+        print(
+            f"Foxglove WebSocket on {bridge.url()}: in Foxglove, Open connection > "
+            f"Foxglove WebSocket > {bridge.url()} (Ctrl-C stops)",
+            flush=True,
+        )
         try:
             pump(feed, bridge.forward, stop, args.duration)
         finally:
@@ -198,12 +223,14 @@ def cmd_foxglove(args: argparse.Namespace) -> int:
 
 def _guarded(command: str, handler: Handler) -> Handler:
     """`handler` with CommandError turned into a message on stderr and exit status 2."""
+
     def run(args: argparse.Namespace) -> int:
         try:
             return handler(args)
         except CommandError as exc:
             _say(command, str(exc))
             return 2
+
     return run
 
 
@@ -211,11 +238,17 @@ def register_consumer_commands(sub: Any) -> None:
     """Add watch, record, plot and foxglove to the `smlc-rover` subparsers `sub`."""
     watch = sub.add_parser("watch", help="live terminal dashboard of the Zenoh telemetry")
     _live_options(watch)
-    watch.add_argument("--interval", type=_positive, metavar="S",
-                       help="refresh period (default 0.25 s on a terminal, 1 s otherwise)")
-    watch.add_argument("--once", action="store_true",
-                       help="print once samples and their rate are known, then exit (status 1 if "
-                            "none by --duration)")
+    watch.add_argument(
+        "--interval",
+        type=_positive,
+        metavar="S",
+        help="refresh period (default 0.25 s on a terminal, 1 s otherwise)",
+    )
+    watch.add_argument(
+        "--once",
+        action="store_true",
+        help="print once samples and their rate are known, then exit (status 1 if none by --duration)",
+    )
     watch.set_defaults(func=_guarded("watch", cmd_watch))
 
     rec = sub.add_parser("record", help="record the Zenoh telemetry to an MCAP file")
@@ -224,8 +257,9 @@ def register_consumer_commands(sub: Any) -> None:
     rec.set_defaults(func=_guarded("record", cmd_record))
 
     plot = sub.add_parser("plot", help="the paper's figure panels from a recording or a CSV")
-    plot.add_argument("input", metavar="FILE.mcap|FILE.csv",
-                      help="an MCAP recording or a `simulate --csv` file")
+    plot.add_argument(
+        "input", metavar="FILE.mcap|FILE.csv", help="an MCAP recording or a `simulate --csv` file"
+    )
     plot.add_argument("--out", required=True, metavar="FILE.png", help="the PNG to write")
     plot.add_argument("--vehicle", metavar="ID", help="the vehicle to plot (MCAP with several)")
     plot.add_argument("--title", help="figure title (default: file and vehicle)")
@@ -233,20 +267,44 @@ def register_consumer_commands(sub: Any) -> None:
 
     fox = sub.add_parser("foxglove", help="serve the Zenoh telemetry live to Foxglove (WebSocket)")
     _live_options(fox)
-    fox.add_argument("--host", default=fox_defaults.HOST,
-                     help=f"address to bind (default {fox_defaults.HOST}: this machine only)")
-    fox.add_argument("--port", type=int, default=fox_defaults.PORT,
-                     help=f"TCP port (default {fox_defaults.PORT}; 0 picks a free one)")
-    fox.add_argument("--no-classic", action="store_true",
-                     help="serve foxglove-sdk's subprotocol only, without the front that also "
-                          "admits foxglove.websocket.v1 clients")
-    fox.add_argument("--replay-events", type=_count, default=fox_defaults.REPLAY_EVENTS, metavar="N",
-                     help="events of a vehicle's current run sent to each new subscriber "
-                          f"(default {fox_defaults.REPLAY_EVENTS})")
-    fox.add_argument("--backlog", type=_count, default=fox_defaults.BACKLOG, metavar="N",
-                     help=f"messages buffered per client before the oldest is dropped "
-                          f"(default {fox_defaults.BACKLOG})")
-    fox.add_argument("--grace", type=_non_negative, default=fox_defaults.GRACE_S, metavar="S",
-                     help="hold a newly seen vehicle's payloads S seconds, so connected clients "
-                          f"subscribe before they flow (default {fox_defaults.GRACE_S})")
+    fox.add_argument(
+        "--host",
+        default=fox_defaults.HOST,
+        help=f"address to bind (default {fox_defaults.HOST}: this machine only)",
+    )
+    fox.add_argument(
+        "--port",
+        type=int,
+        default=fox_defaults.PORT,
+        help=f"TCP port (default {fox_defaults.PORT}; 0 picks a free one)",
+    )
+    fox.add_argument(
+        "--no-classic",
+        action="store_true",
+        help="serve foxglove-sdk's subprotocol only, without the front that also "
+        "admits foxglove.websocket.v1 clients",
+    )
+    fox.add_argument(
+        "--replay-events",
+        type=_count,
+        default=fox_defaults.REPLAY_EVENTS,
+        metavar="N",
+        help="events of a vehicle's current run sent to each new subscriber "
+        f"(default {fox_defaults.REPLAY_EVENTS})",
+    )
+    fox.add_argument(
+        "--backlog",
+        type=_count,
+        default=fox_defaults.BACKLOG,
+        metavar="N",
+        help=f"messages buffered per client before the oldest is dropped (default {fox_defaults.BACKLOG})",
+    )
+    fox.add_argument(
+        "--grace",
+        type=_non_negative,
+        default=fox_defaults.GRACE_S,
+        metavar="S",
+        help="hold a newly seen vehicle's payloads S seconds, so connected clients "
+        f"subscribe before they flow (default {fox_defaults.GRACE_S})",
+    )
     fox.set_defaults(func=_guarded("foxglove", cmd_foxglove))

@@ -50,8 +50,7 @@ ROWS = (
 )
 
 _RESET = "\x1b[0m"
-_STATE_COLOURS = {"ACTIVE": "\x1b[32m", "STANDBY": "\x1b[33m", "FAILSAFE": "\x1b[1;31m",
-                  "WAITING": "\x1b[2m"}
+_STATE_COLOURS = {"ACTIVE": "\x1b[32m", "STANDBY": "\x1b[33m", "FAILSAFE": "\x1b[1;31m", "WAITING": "\x1b[2m"}
 _OFFLINE = "\x1b[31m"
 _BOLD = "\x1b[1m"
 
@@ -86,10 +85,12 @@ class VehicleView:
     last_event: str | None = None
     seq: SeqCounter = field(default_factory=SeqCounter)
     history: dict[str, deque[float | None]] = field(
-        default_factory=lambda: {row.field: deque(maxlen=HISTORY) for row in ROWS})
+        default_factory=lambda: {row.field: deque(maxlen=HISTORY) for row in ROWS}
+    )
     latencies: deque[float] = field(default_factory=lambda: deque(maxlen=HISTORY))
     recent: deque[tuple[int, float]] = field(  # (received_ns, vehicle time) of this run's samples
-        default_factory=lambda: deque(maxlen=RATE_MAX_SAMPLES))
+        default_factory=lambda: deque(maxlen=RATE_MAX_SAMPLES)
+    )
     history_time: float | None = None
     first_ns: int | None = None  # when its first samples arrived (a joiner: the cache's burst)
     last_ns: int | None = None  # when its latest samples arrived
@@ -102,8 +103,7 @@ class VehicleView:
             seen = self.seq.restarts
             self.seq.observe(sample["seq"])
             t = sample.get("time")
-            if self.seq.restarts > seen or (t is not None and self.recent
-                                            and t < self.recent[-1][1]):
+            if self.seq.restarts > seen or (t is not None and self.recent and t < self.recent[-1][1]):
                 self.recent.clear()  # a new run (or the vehicle's clock went back): count anew
             if t is not None:
                 self.recent.append((received_ns, t))
@@ -121,8 +121,12 @@ class VehicleView:
     def _history_due(self, t: float | None) -> bool:
         """Whether a sample at vehicle time `t` adds a sparkline point (every HISTORY_STEP_S, and
         after time went back, i.e. a restart)."""
-        due = (t is None or self.history_time is None or t < self.history_time
-               or t >= self.history_time + HISTORY_STEP_S)
+        due = (
+            t is None
+            or self.history_time is None
+            or t < self.history_time
+            or t >= self.history_time + HISTORY_STEP_S
+        )
         if due:
             self.history_time = t
         return due
@@ -152,8 +156,12 @@ class VehicleView:
         """Whether its samples have kept arriving for SETTLE_NS since the first ones: what a
         consumer joins with (the cache, in one burst over a few batches) is in, so the latest
         sample is the vehicle's current state."""
-        return (self.first_ns is not None and self.last_ns is not None
-                and self.last_ns > self.first_ns and now_ns - self.first_ns >= SETTLE_NS)
+        return (
+            self.first_ns is not None
+            and self.last_ns is not None
+            and self.last_ns > self.first_ns
+            and now_ns - self.first_ns >= SETTLE_NS
+        )
 
     def error_unit(self) -> str:
         """The unit of e: m when following, m/s in cruise."""
@@ -183,8 +191,10 @@ class Dashboard:
 
     def update(self, batch: Batch) -> list[str]:
         """Take in a batch; return the notices it caused (vehicles coming and going, events)."""
-        notices = [self.notice(f"{vehicle} {'online' if online else 'offline'}")
-                   for vehicle, online in self._liveliness(batch.alive)]
+        notices = [
+            self.notice(f"{vehicle} {'online' if online else 'offline'}")
+            for vehicle, online in self._liveliness(batch.alive)
+        ]
         by_vehicle: dict[str, list[dict[str, Any]]] = {}
         for sample in batch.samples:
             by_vehicle.setdefault(sample["vehicle"], []).append(sample)
@@ -210,8 +220,11 @@ class Dashboard:
     def current(self, now_ns: int) -> bool:
         """Whether every vehicle that sent samples has a known rate and is past the burst it
         joined with (what `watch --once` waits for)."""
-        return all(view.rate(now_ns) is not None and view.settled(now_ns)
-                   for view in self.views.values() if view.last)
+        return all(
+            view.rate(now_ns) is not None and view.settled(now_ns)
+            for view in self.views.values()
+            if view.last
+        )
 
     def _liveliness(self, alive: frozenset[str]) -> Iterable[tuple[str, bool]]:
         """The (vehicle, online) changes that `alive` brings."""
@@ -229,8 +242,11 @@ class Dashboard:
     def screen(self, now_ns: int, width: int = HISTORY) -> str:
         """The full-screen view: a block per vehicle, then the recent notices."""
         clock = time.strftime("%H:%M:%S", time.localtime(now_ns / 1e9))
-        lines = [f"{_BOLD}smlc-rover watch{_RESET}  {self.scope}  {len(self.views)} vehicle(s)  "
-                 f"{clock}  (Ctrl-C quits)", ""]
+        lines = [
+            f"{_BOLD}smlc-rover watch{_RESET}  {self.scope}  {len(self.views)} vehicle(s)  "
+            f"{clock}  (Ctrl-C quits)",
+            "",
+        ]
         if not self.views:
             lines.append("waiting for telemetry ...")
         for _, view in sorted(self.views.items()):
@@ -245,10 +261,16 @@ def _status(view: VehicleView, now_ns: int) -> dict[str, str]:
     last = view.last or {}
     latency = fmt(last.get("step_latency_us"), ".0f")
     worst = fmt(max(view.latencies, default=None), ".0f")
-    return {"state": last.get("state", "-"), "regime": last.get("regime", "-"),
-            "t": fmt(last.get("time"), ".3f"), "rate": fmt(view.rate(now_ns), ".1f"),
-            "latency_us": latency, "latency_max_us": worst, "missed": str(view.seq.missed),
-            "lost": str(view.lost)}
+    return {
+        "state": last.get("state", "-"),
+        "regime": last.get("regime", "-"),
+        "t": fmt(last.get("time"), ".3f"),
+        "rate": fmt(view.rate(now_ns), ".1f"),
+        "latency_us": latency,
+        "latency_max_us": worst,
+        "missed": str(view.seq.missed),
+        "lost": str(view.lost),
+    }
 
 
 def _plain_line(view: VehicleView, now_ns: int) -> str:
@@ -257,11 +279,21 @@ def _plain_line(view: VehicleView, now_ns: int) -> str:
     last = view.last or {}
     values = [f"{row.label}={fmt(last.get(row.field), row.spec)}" for row in ROWS]
     share = u_n_share(last)
-    return " ".join([view.vehicle, status["state"], status["regime"], f"t={status['t']}", *values,
-                     f"u_n_share={fmt(share, '.0%')}", f"rate={status['rate']}/s",
-                     f"latency_us={status['latency_us']}", f"missed={status['missed']}",
-                     f"lost={status['lost']}",
-                     "online" if view.alive else "offline"])
+    return " ".join(
+        [
+            view.vehicle,
+            status["state"],
+            status["regime"],
+            f"t={status['t']}",
+            *values,
+            f"u_n_share={fmt(share, '.0%')}",
+            f"rate={status['rate']}/s",
+            f"latency_us={status['latency_us']}",
+            f"missed={status['missed']}",
+            f"lost={status['lost']}",
+            "online" if view.alive else "offline",
+        ]
+    )
 
 
 def _screen_block(view: VehicleView, now_ns: int, width: int) -> list[str]:
@@ -269,20 +301,23 @@ def _screen_block(view: VehicleView, now_ns: int, width: int) -> list[str]:
     status = _status(view, now_ns)
     colour = _STATE_COLOURS.get(status["state"], "")
     online = "online" if view.alive else f"{_OFFLINE}offline{_RESET}"
-    lines = [f"{_BOLD}{view.vehicle}{_RESET}  {online}  {colour}{status['state']}{_RESET}  "
-             f"{status['regime']}  t {status['t']} s  {status['rate']} samples/s  latency "
-             f"{status['latency_us']} us (max {status['latency_max_us']})  "
-             f"missed {status['missed']} (lost in transit {status['lost']})"]
+    lines = [
+        f"{_BOLD}{view.vehicle}{_RESET}  {online}  {colour}{status['state']}{_RESET}  "
+        f"{status['regime']}  t {status['t']} s  {status['rate']} samples/s  latency "
+        f"{status['latency_us']} us (max {status['latency_max_us']})  "
+        f"missed {status['missed']} (lost in transit {status['lost']})"
+    ]
     last = view.last or {}
     for row in ROWS:
         unit = view.error_unit() if row.field == "e" else row.unit
         value = fmt(last.get(row.field), row.spec)
-        lines.append(f"  {row.label:9s}{value:>10s} {unit:4s} "
-                     f"{sparkline(view.history[row.field], width)}")
+        lines.append(f"  {row.label:9s}{value:>10s} {unit:4s} {sparkline(view.history[row.field], width)}")
     share = u_n_share(last)
     filled = 0 if share is None else round(share * 20)
-    lines.append(f"  {'u_n share':9s}{fmt(share, '.0%'):>10s}      "
-                 f"[{'#' * filled}{'.' * (20 - filled)}] |u_n| / (|u_c| + |u_n|)")
+    lines.append(
+        f"  {'u_n share':9s}{fmt(share, '.0%'):>10s}      "
+        f"[{'#' * filled}{'.' * (20 - filled)}] |u_n| / (|u_c| + |u_n|)"
+    )
     if view.last_event:
         lines.append(f"  last event: {view.last_event}")
     lines.append("")

@@ -36,10 +36,15 @@ class Batch:
 class LiveFeed:
     """Telemetry of one vehicle (or all, with `*`) as batches; payloads it cannot decode are refused."""
 
-    def __init__(self, zenoh_config: ConfigSource = None, vehicle: str = WILDCARD_VEHICLE,
-                 prefix: str = DEFAULT_PREFIX, *,
-                 on_refused: Callable[[str], None] | None = None,
-                 history: SubscriberHistory | None = None) -> None:
+    def __init__(
+        self,
+        zenoh_config: ConfigSource = None,
+        vehicle: str = WILDCARD_VEHICLE,
+        prefix: str = DEFAULT_PREFIX,
+        *,
+        on_refused: Callable[[str], None] | None = None,
+        history: SubscriberHistory | None = None,
+    ) -> None:
         """Subscribe (ZenohConfigError or KeyExprError say what is wrong); `on_refused` hears each
         distinct reason once; `history` says what to ask a publisher's cache for."""
         self.subscriber = TelemetrySubscriber(zenoh_config, vehicle, prefix, history=history)
@@ -63,8 +68,13 @@ class LiveFeed:
         rejected = self.subscriber.rejected
         while rejected:  # only this thread pops; Zenoh's thread appends
             self._refuse(rejected.popleft())
-        return Batch(time.time_ns(), self.subscriber.take_samples(), self.subscriber.take_events(),
-                     frozenset(self.subscriber.alive()), tuple(self.subscriber.take_misses()))
+        return Batch(
+            time.time_ns(),
+            self.subscriber.take_samples(),
+            self.subscriber.take_events(),
+            frozenset(self.subscriber.alive()),
+            tuple(self.subscriber.take_misses()),
+        )
 
     def _refuse(self, reason: str) -> None:
         """Count one refused payload; report its reason the first time it is seen."""
@@ -75,8 +85,13 @@ class LiveFeed:
                 self._on_refused(reason)
 
 
-def pump(feed: LiveFeed, consume: Callable[[Batch], None], stop: threading.Event,
-         duration: float | None = None, poll_s: float = POLL_S) -> None:
+def pump(
+    feed: LiveFeed,
+    consume: Callable[[Batch], None],
+    stop: threading.Event,
+    duration: float | None = None,
+    poll_s: float = POLL_S,
+) -> None:
     """Hand `consume` a batch per poll until `stop` is set or `duration` s pass, then the last one
     (taken after the subscription is closed)."""
     deadline = None if duration is None else time.monotonic() + duration

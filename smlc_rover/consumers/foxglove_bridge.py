@@ -48,8 +48,19 @@ _SAMPLE = "sample"
 
 # Every sample field but the header's schema and vehicle, each in exactly one group (plus time).
 SIGNAL_GROUPS: dict[str, tuple[str, ...]] = {
-    "spacing": ("time", "lead_position", "lead_speed", "lead_accel", "ego_position", "ego_speed",
-                "ego_accel", "gap", "e", "e_dot", "e_ddot"),
+    "spacing": (
+        "time",
+        "lead_position",
+        "lead_speed",
+        "lead_accel",
+        "ego_position",
+        "ego_speed",
+        "ego_accel",
+        "gap",
+        "e",
+        "e_dot",
+        "e_ddot",
+    ),
     "control": ("time", "s", "u", "u_c", "u_n", "throttle", "saturated"),
     "learning": ("time", "k", "alpha", "q"),
     "state": ("time", "seq", "state", "regime", "step_latency_us"),
@@ -82,17 +93,25 @@ class _Vehicle:
 class FoxgloveBridge(ServerListener):
     """A Foxglove WebSocket server fed with telemetry batches, in a context of its own."""
 
-    def __init__(self, host: str, port: int, *, classic: bool = True,
-                 replay_events: int = REPLAY_EVENTS, backlog: int = BACKLOG,
-                 grace_s: float = GRACE_S) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        *,
+        classic: bool = True,
+        replay_events: int = REPLAY_EVENTS,
+        backlog: int = BACKLOG,
+        grace_s: float = GRACE_S,
+    ) -> None:
         """Start the server (port 0 picks a free one; see `port`); with `classic`, behind a front
         that also admits `foxglove.websocket.v1` clients. A vehicle's payloads are held for
         `grace_s` after its channels are first advertised, so that connected clients subscribe
         before they flow (a consumer joining gets the run's cache at once)."""
         self._context = Context()
         self._schemas = {group: group_schema(group) for group in SIGNAL_GROUPS}
-        self._schemas[EVENTS] = Schema(name=EVENT_SCHEMA_NAME, encoding=SCHEMA_ENCODING,
-                                       data=schema_bytes(event_json_schema()))
+        self._schemas[EVENTS] = Schema(
+            name=EVENT_SCHEMA_NAME, encoding=SCHEMA_ENCODING, data=schema_bytes(event_json_schema())
+        )
         self._channels: dict[str, Channel] = {}
         self._vehicles: dict[str, _Vehicle] = {}
         self._clients: set[int] = set()
@@ -103,9 +122,13 @@ class FoxgloveBridge(ServerListener):
         self.forwarded = 0
         self.host = host
         self.server = foxglove.start_server(
-            name=f"smlc-rover {__version__}", host="127.0.0.1" if classic else host,
-            port=0 if classic else port, context=self._context, server_listener=self,
-            message_backlog_size=backlog)
+            name=f"smlc-rover {__version__}",
+            host="127.0.0.1" if classic else host,
+            port=0 if classic else port,
+            context=self._context,
+            server_listener=self,
+            message_backlog_size=backlog,
+        )
         try:
             self.front = SubprotocolFront(host, port, self.server.port) if classic else None
         except OSError:
@@ -145,9 +168,13 @@ class FoxgloveBridge(ServerListener):
             self._vehicles[vehicle] = _Vehicle(release_ns=now_ns + self._grace_ns)
             for group in (*SIGNAL_GROUPS, EVENTS):
                 name = topic(vehicle, group)
-                self._channels[name] = Channel(name, schema=self._schemas[group],
-                                               message_encoding=MESSAGE_ENCODING,
-                                               context=self._context, metadata={"vehicle": vehicle})
+                self._channels[name] = Channel(
+                    name,
+                    schema=self._schemas[group],
+                    message_encoding=MESSAGE_ENCODING,
+                    context=self._context,
+                    metadata={"vehicle": vehicle},
+                )
         return self._vehicles[vehicle]
 
     def _log(self, kind: str, item: dict[str, Any], log_time: int) -> None:
@@ -168,7 +195,7 @@ class FoxgloveBridge(ServerListener):
         if run and event["seq"] <= run[-1]["seq"]:
             run.clear()
         run.append(event)
-        del run[:-self._replay_events]
+        del run[: -self._replay_events]
 
     def _status(self, vehicle: str, key: str, message: str, level: StatusLevel) -> None:
         """Publish a status message about `vehicle` and keep it for clients yet to come."""
@@ -187,8 +214,9 @@ class FoxgloveBridge(ServerListener):
             if vehicle not in self._vehicles:  # a loss zenoh-ext could not attribute
                 continue
             what = "samples" if stream == "telemetry" else "events"
-            self._status(vehicle, f"lost/{stream}", f"{vehicle}: {count} {what} lost in transit",
-                         StatusLevel.Warning)
+            self._status(
+                vehicle, f"lost/{stream}", f"{vehicle}: {count} {what} lost in transit", StatusLevel.Warning
+            )
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         """Note a subscription for `forward` to answer: the SDK calls this from its own thread,

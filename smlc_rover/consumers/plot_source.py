@@ -90,8 +90,7 @@ def read_mcap_samples(path: Path) -> tuple[dict[str, list[dict[str, Any]]], str 
     return samples, None
 
 
-def _pick_vehicle(path: Path, per_vehicle: dict[str, list[dict[str, Any]]],
-                  vehicle: str | None) -> str:
+def _pick_vehicle(path: Path, per_vehicle: dict[str, list[dict[str, Any]]], vehicle: str | None) -> str:
     """The vehicle to plot: the one asked for, or the only one recorded."""
     found = ", ".join(sorted(per_vehicle)) or "none"
     if vehicle is not None:
@@ -113,8 +112,10 @@ def mcap_plot_data(path: Path, vehicle: str | None) -> PlotData:
     run = last_run(samples)
     notes = [] if cut is None else [cut]
     if len(run) < len(samples):
-        notes.append(f"{path}: {chosen} restarted during the recording; plotting its last run "
-                     f"({len(run)} of {len(samples)} samples)")
+        notes.append(
+            f"{path}: {chosen} restarted during the recording; plotting its last run "
+            f"({len(run)} of {len(samples)} samples)"
+        )
     return PlotData(samples_to_columns(run), f"{path.name}: {chosen}", tuple(notes))
 
 

@@ -82,8 +82,9 @@ def held(values: np.ndarray) -> np.ndarray:
     return values[index]
 
 
-def _draw_per_regime(ax, t: np.ndarray, y: np.ndarray, label: str, cruise: np.ndarray,
-                     lines: dict[str, int]) -> None:
+def _draw_per_regime(
+    ax, t: np.ndarray, y: np.ndarray, label: str, cruise: np.ndarray, lines: dict[str, int]
+) -> None:
     """Each regime's values solid while in charge, then faint at their held value while idle."""
     for colour, (regime, in_charge) in enumerate(zip(REGIMES, (~cruise, cruise))):
         active = np.where(in_charge, y, np.nan)
@@ -91,8 +92,15 @@ def _draw_per_regime(ax, t: np.ndarray, y: np.ndarray, label: str, cruise: np.nd
             continue
         ax.plot(t, active, color=f"C{colour}", linewidth=1.2, label=f"{label} ({regime})")
         idle = np.where(in_charge, np.nan, held(active))
-        ax.plot(t, idle, color=f"C{colour}", linewidth=1.0, alpha=IDLE_ALPHA, linestyle="--",
-                label=f"{label} ({regime}, idle)")
+        ax.plot(
+            t,
+            idle,
+            color=f"C{colour}",
+            linewidth=1.0,
+            alpha=IDLE_ALPHA,
+            linestyle="--",
+            label=f"{label} ({regime}, idle)",
+        )
         lines[f"{label} ({regime})"] = int(np.sum(np.isfinite(active)))
         lines[f"{label} ({regime}, idle)"] = int(np.sum(np.isfinite(idle)))
 
@@ -116,8 +124,7 @@ def plot_run(cols: Mapping[str, np.ndarray], path: str | Path, title: str) -> tu
     cruise = np.nan_to_num(cols[REGIME_COLUMN]) > 0.5 if regimes else np.zeros(len(t), bool)
     spans = cruise_spans(t, cruise) if regimes else []
     rows = (len(shown) + 1) // 2
-    fig, axes = plt.subplots(rows, 2, figsize=(12, PANEL_HEIGHT_IN * rows + 0.5), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(rows, 2, figsize=(12, PANEL_HEIGHT_IN * rows + 0.5), sharex=True, squeeze=False)
     drawn = []
     for ax, panel in zip(axes.flat, shown):
         lines: dict[str, int] = {}
@@ -138,9 +145,9 @@ def plot_run(cols: Mapping[str, np.ndarray], path: str | Path, title: str) -> tu
         if len(lines) > 1:
             ax.legend(fontsize=8, loc="best")
         drawn.append(Drawn(panel.title, lines, len(spans)))
-    for ax in axes.flat[len(shown):]:
+    for ax in axes.flat[len(shown) :]:
         ax.remove()
-    for ax in axes.flat[max(0, len(shown) - 2):len(shown)]:
+    for ax in axes.flat[max(0, len(shown) - 2) : len(shown)]:
         ax.set_xlabel("time [s]")
         ax.xaxis.set_tick_params(labelbottom=True)
     if spans:

@@ -48,9 +48,11 @@ class McapRecorder:
         self._writer.start(profile="", library=f"smlc-rover {__version__}")
         self._schema_ids = {
             _SAMPLE: self._writer.register_schema(
-                SAMPLE_SCHEMA_NAME, SCHEMA_ENCODING, schema_bytes(json_schema())),
+                SAMPLE_SCHEMA_NAME, SCHEMA_ENCODING, schema_bytes(json_schema())
+            ),
             _EVENT: self._writer.register_schema(
-                EVENT_SCHEMA_NAME, SCHEMA_ENCODING, schema_bytes(event_json_schema())),
+                EVENT_SCHEMA_NAME, SCHEMA_ENCODING, schema_bytes(event_json_schema())
+            ),
         }
         self._channels: dict[str, int] = {}
         self.counts: dict[str, SeqCounter] = defaultdict(SeqCounter)
@@ -73,16 +75,23 @@ class McapRecorder:
         keys = VehicleKeys(self.prefix, item["vehicle"])
         topic = keys.telemetry if kind == _SAMPLE else keys.event
         self.counts[topic].observe(item["seq"])
-        self._writer.add_message(self._channel(topic, kind, item["vehicle"]), log_time=log_time,
-                                 data=encode(item), publish_time=log_time,
-                                 sequence=item["seq"] & 0xFFFFFFFF)
+        self._writer.add_message(
+            self._channel(topic, kind, item["vehicle"]),
+            log_time=log_time,
+            data=encode(item),
+            publish_time=log_time,
+            sequence=item["seq"] & 0xFFFFFFFF,
+        )
 
     def _channel(self, topic: str, kind: str, vehicle: str) -> int:
         """The channel id of `topic`, registered the first time it is seen."""
         if topic not in self._channels:
             self._channels[topic] = self._writer.register_channel(
-                topic, MESSAGE_ENCODING, self._schema_ids[kind],
-                metadata={"vehicle": vehicle, "schema_version": SCHEMA_VERSION})
+                topic,
+                MESSAGE_ENCODING,
+                self._schema_ids[kind],
+                metadata={"vehicle": vehicle, "schema_version": SCHEMA_VERSION},
+            )
         return self._channels[topic]
 
     def totals(self, kind: str = _SAMPLE) -> tuple[int, int]:
@@ -97,9 +106,14 @@ class McapRecorder:
         self._closed = True
         summary = {"refused": str(refused)}
         for topic, c in self.counts.items():
-            summary.update({f"{topic}:written": str(c.received), f"{topic}:missed": str(c.missed),
-                            f"{topic}:restarts": str(c.restarts),
-                            f"{topic}:lost_in_transit": str(self.lost.get(topic, 0))})
+            summary.update(
+                {
+                    f"{topic}:written": str(c.received),
+                    f"{topic}:missed": str(c.missed),
+                    f"{topic}:restarts": str(c.restarts),
+                    f"{topic}:lost_in_transit": str(self.lost.get(topic, 0)),
+                }
+            )
         try:
             self._writer.add_metadata(METADATA_NAME, summary)
             self._writer.finish()
@@ -107,8 +121,9 @@ class McapRecorder:
             self._file.close()
 
 
-def record(feed: LiveFeed, recorder: McapRecorder, stop: threading.Event,
-           duration: float | None = None) -> None:
+def record(
+    feed: LiveFeed, recorder: McapRecorder, stop: threading.Event, duration: float | None = None
+) -> None:
     """Record `feed` until `stop` is set or `duration` s pass; the file is closed in every case."""
     try:
         pump(feed, recorder.write, stop, duration)
@@ -118,14 +133,17 @@ def record(feed: LiveFeed, recorder: McapRecorder, stop: threading.Event,
 
 def summary_lines(recorder: McapRecorder, refused: int) -> list[str]:
     """The report of a recording: per channel, then the totals."""
-    lines = [f"  {topic}: {c.received} written, {c.missed} missed (seq gaps)"
-             + (f", {recorder.lost[topic]} lost in transit" if recorder.lost.get(topic)
-                else "")
-             + (f", {c.restarts} restarts" if c.restarts else "")
-             for topic, c in sorted(recorder.counts.items())]
+    lines = [
+        f"  {topic}: {c.received} written, {c.missed} missed (seq gaps)"
+        + (f", {recorder.lost[topic]} lost in transit" if recorder.lost.get(topic) else "")
+        + (f", {c.restarts} restarts" if c.restarts else "")
+        for topic, c in sorted(recorder.counts.items())
+    ]
     written, missed = recorder.totals()
     events, _ = recorder.totals(_EVENT)
-    lines.append(f"wrote {written} samples and {events} events to {recorder.path}; "
-                 f"{missed} samples dropped before they reached the recorder (seq gaps); "
-                 f"{refused} payloads refused")
+    lines.append(
+        f"wrote {written} samples and {events} events to {recorder.path}; "
+        f"{missed} samples dropped before they reached the recorder (seq gaps); "
+        f"{refused} payloads refused"
+    )
     return lines

@@ -30,8 +30,7 @@ class TcpRelay:
                 client, _ = self._listener.accept()
             except OSError:
                 return
-            threading.Thread(target=self._serve, args=(client,), name="tcp-relay-conn",
-                             daemon=True).start()
+            threading.Thread(target=self._serve, args=(client,), name="tcp-relay-conn", daemon=True).start()
 
     def track(self, sock: socket.socket) -> bool:
         """Remember `sock` so that close() ends it; False (and close it) if already closing."""

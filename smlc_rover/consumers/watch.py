@@ -18,8 +18,17 @@ class Watch:
     """Feeds batches to the dashboard and writes it every `interval` s; `once` stops after the first
     write that shows samples, their rate and the current state."""
 
-    def __init__(self, dashboard: Dashboard, out: TextIO, *, screen: bool, interval: float,
-                 once: bool, stop: threading.Event, err: TextIO = sys.stderr) -> None:
+    def __init__(
+        self,
+        dashboard: Dashboard,
+        out: TextIO,
+        *,
+        screen: bool,
+        interval: float,
+        once: bool,
+        stop: threading.Event,
+        err: TextIO = sys.stderr,
+    ) -> None:
         """`screen` redraws with ANSI codes (a terminal); otherwise lines are appended."""
         self.dashboard = dashboard
         self.out = out

@@ -24,6 +24,7 @@ Regime = Literal["follow", "cruise"]
 SPEED_MAX = 100.0
 """The largest speed [m/s] a rover's cruise settings accept."""
 
+
 @dataclass(frozen=True)
 class CruiseConfig:
     """Speed regime: the set speed, the hard cap on any target, and when a lead counts.
@@ -61,8 +62,14 @@ class AccStep:
 class AdaptiveCruise:
     """Follow and cruise regimes with min-selection, bumpless transfer and a throttle slew limit."""
 
-    def __init__(self, follow: ControllerConfig, cruise: CruiseConfig, spacing: SpacingPolicy,
-                 u_max: float, slew_rate: float) -> None:
+    def __init__(
+        self,
+        follow: ControllerConfig,
+        cruise: CruiseConfig,
+        spacing: SpacingPolicy,
+        u_max: float,
+        slew_rate: float,
+    ) -> None:
         require(slew_rate >= 0, "slew_rate", "must be >= 0 (0: no limit)")
         self.cruise_config = cruise
         self.spacing = spacing
@@ -79,8 +86,9 @@ class AdaptiveCruise:
         """Take `throttle` as the command in force (e.g. 0 after a stop or a failsafe)."""
         self.throttle = throttle
 
-    def step(self, ego: Kinematics, lead: Kinematics | None, dt: float,
-             speed_limit: float = math.inf) -> AccStep:
+    def step(
+        self, ego: Kinematics, lead: Kinematics | None, dt: float, speed_limit: float = math.inf
+    ) -> AccStep:
         """Choose the regime, step its controller (learning), and slew-limit the throttle.
 
         `lead` None (or farther than follow_range) leaves cruise alone in charge; the cruise

@@ -67,9 +67,22 @@ class SMLCConfig:
     def __post_init__(self) -> None:
         require(self.order >= 2, "order", "the T2NFC needs e and e', so n >= 2")
         require_in(self.order, "order", 2, 10)
-        for name in ("lam", "gamma_k", "gamma_alpha", "k0", "alpha0", "chi", "dead_zone",
-                     "denominator_floor", "sigma_min", "centre_offset_max", "consequent_gain",
-                     "k_max", "alpha_max", "sigma_max"):
+        for name in (
+            "lam",
+            "gamma_k",
+            "gamma_alpha",
+            "k0",
+            "alpha0",
+            "chi",
+            "dead_zone",
+            "denominator_floor",
+            "sigma_min",
+            "centre_offset_max",
+            "consequent_gain",
+            "k_max",
+            "alpha_max",
+            "sigma_max",
+        ):
             require_in(getattr(self, name), name, 1e-9, GAIN_MAX)
         require_in(self.f0, "f0", -GAIN_MAX, GAIN_MAX)
         require(0.0 <= self.q0 <= 1.0, "q0", "must be in [0, 1]")
@@ -81,14 +94,22 @@ class SMLCConfig:
                 require_in(c, name, -self.centre_offset_max, self.centre_offset_max)
         for inp in ("e", "de"):
             lo, up = getattr(self, f"{inp}_sigma_lower"), getattr(self, f"{inp}_sigma_upper")
-            require(self.sigma_min <= lo <= self.sigma_max, f"{inp}_sigma_lower",
-                    "must lie in [sigma_min, sigma_max]")
-            require(lo < up <= self.sigma_max, f"{inp}_sigma_upper",
-                    "must be > the lower width (the q law needs lower and upper MFs to differ)"
-                    " and <= sigma_max")
+            require(
+                self.sigma_min <= lo <= self.sigma_max,
+                f"{inp}_sigma_lower",
+                "must lie in [sigma_min, sigma_max]",
+            )
+            require(
+                lo < up <= self.sigma_max,
+                f"{inp}_sigma_upper",
+                "must be > the lower width (the q law needs lower and upper MFs to differ) and <= sigma_max",
+            )
             centres = getattr(self, f"{inp}_centres")
-            require(all(a < b for a, b in zip(centres, centres[1:])), f"{inp}_centres",
-                    "must be strictly increasing")
+            require(
+                all(a < b for a, b in zip(centres, centres[1:])),
+                f"{inp}_centres",
+                "must be strictly increasing",
+            )
 
 
 @dataclass
@@ -150,9 +171,7 @@ class SMLCState:
         values = np.concatenate([centres.ravel(), sigmas.ravel(), f.ravel(), [k, alpha, q]])
         if not np.all(np.isfinite(values)) or np.any(sigmas <= 0) or not 0 <= q <= 1:
             raise ValueError("SMLC state: non-finite values, non-positive widths or q outside [0, 1]")
-        net = t2nfc.NetworkParams(
-            centres.ravel().tolist(), sigmas.ravel().tolist(), f.ravel().tolist(), q
-        )
+        net = t2nfc.NetworkParams(centres.ravel().tolist(), sigmas.ravel().tolist(), f.ravel().tolist(), q)
         return cls(k, alpha, net, steps, frozen)
 
 
@@ -183,8 +202,10 @@ class SMLC:
         self._coefficients = surface_coefficients(config.order, config.lam)
         self._needed = max(config.order, 3)
         self._guards = t2nfc.Guards(
-            denominator_floor=config.denominator_floor, consequent_gain=config.consequent_gain,
-            sigma_min=config.sigma_min, sigma_max=config.sigma_max,
+            denominator_floor=config.denominator_floor,
+            consequent_gain=config.consequent_gain,
+            sigma_min=config.sigma_min,
+            sigma_max=config.sigma_max,
             centre_offset_max=config.centre_offset_max,
         )
         self._evaluated: tuple[tuple[Any, ...], _Evaluation] | None = None
@@ -221,15 +242,33 @@ class SMLC:
             st.frozen_steps += 1
             return out
         e, de, dde = values[0], values[1], values[2]
-        self._learn((e, de), evaluation.offsets, (de, dde), evaluation.w_lower, evaluation.w_upper,
-                    evaluation.blended, out.s, sgn, dt)
+        self._learn(
+            (e, de),
+            evaluation.offsets,
+            (de, dde),
+            evaluation.w_lower,
+            evaluation.w_upper,
+            evaluation.blended,
+            out.s,
+            sgn,
+            dt,
+        )
         return out
 
     def _evaluation_inputs(self, values: list[float]) -> tuple[Any, ...]:
         """Everything `_evaluate` reads, by value (the lists copied: learning changes them)."""
         st, net = self.state, self.state.net
-        return (values, st.k, st.alpha, net.q, tuple(net.centres), tuple(net.sigmas),
-                tuple(net.f), self.u_max, self.config)
+        return (
+            values,
+            st.k,
+            st.alpha,
+            net.q,
+            tuple(net.centres),
+            tuple(net.sigmas),
+            tuple(net.f),
+            self.u_max,
+            self.config,
+        )
 
     def _evaluate(self, values: list[float]) -> _Evaluation:
         """The command at the current state for error derivatives `values` (nothing learned)."""
@@ -247,13 +286,23 @@ class SMLC:
         out = ControlOutput(s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
         return _Evaluation(out, offsets, w_lower, w_upper, blended, sgn)
 
-    def _learn(self, inputs: tuple[float, float], offsets: list[float],
-               input_rates: tuple[float, float], w_lower: list[float], w_upper: list[float],
-               blended: list[float], s: float, sgn: float, dt: float) -> None:
+    def _learn(
+        self,
+        inputs: tuple[float, float],
+        offsets: list[float],
+        input_rates: tuple[float, float],
+        w_lower: list[float],
+        w_upper: list[float],
+        blended: list[float],
+        s: float,
+        sgn: float,
+        dt: float,
+    ) -> None:
         """Euler step of the laws (eqs. 13-22), then of k (eq. 3) and alpha (eq. 23)."""
         cfg, st = self.config, self.state
-        t2nfc.learn(st.net, inputs, input_rates, offsets, w_lower, w_upper, st.alpha * sgn, dt,
-                    self._guards, blended)
+        t2nfc.learn(
+            st.net, inputs, input_rates, offsets, w_lower, w_upper, st.alpha * sgn, dt, self._guards, blended
+        )
         if abs(s) >= cfg.dead_zone:  # the dead-zone freezes k and alpha
             st.k = min(cfg.k_max, st.k + dt * cfg.gamma_k * abs(s) / 2.0)  # eq. 3
             st.alpha = min(cfg.alpha_max, st.alpha + dt * cfg.gamma_alpha * abs(s))  # eq. 23
@@ -283,13 +332,19 @@ def _beyond_caps(state: SMLCState, cfg: SMLCConfig) -> str | None:
     net = state.net
     checks = (
         (0.0 <= state.k <= cfg.k_max, f"k = {state.k:g} not in 0..k_max {cfg.k_max:g}"),
-        (0.0 <= state.alpha <= cfg.alpha_max,
-         f"alpha = {state.alpha:g} not in 0..alpha_max {cfg.alpha_max:g}"),
-        (all(cfg.sigma_min <= w <= cfg.sigma_max for w in net.sigmas),
-         f"a width is outside sigma_min..sigma_max ({cfg.sigma_min:g}..{cfg.sigma_max:g})"),
+        (
+            0.0 <= state.alpha <= cfg.alpha_max,
+            f"alpha = {state.alpha:g} not in 0..alpha_max {cfg.alpha_max:g}",
+        ),
+        (
+            all(cfg.sigma_min <= w <= cfg.sigma_max for w in net.sigmas),
+            f"a width is outside sigma_min..sigma_max ({cfg.sigma_min:g}..{cfg.sigma_max:g})",
+        ),
         (all(abs(c) <= GAIN_MAX for c in net.centres), f"a centre is beyond +-{GAIN_MAX:g}"),
         (all(abs(f) <= GAIN_MAX for f in net.f), f"a consequent is beyond +-{GAIN_MAX:g}"),
-        (state.steps >= 0 and 0 <= state.frozen_steps <= state.steps,
-         "step counts are negative or inconsistent"),
+        (
+            state.steps >= 0 and 0 <= state.frozen_steps <= state.steps,
+            "step counts are negative or inconsistent",
+        ),
     )
     return next((why for ok, why in checks if not ok), None)

@@ -18,9 +18,7 @@ def surface_coefficients(order: int, lam: float) -> tuple[float, ...]:
 def sliding_surface(derivatives: Sequence[float], coefficients: Sequence[float]) -> float:
     """s = sum_k coefficients[k] * e^(k) (eq. 12); e.g. n = 3: s = e'' + 2 lambda e' + lambda^2 e."""
     if len(derivatives) < len(coefficients):
-        raise ValueError(
-            f"the surface needs {len(coefficients)} error derivatives, got {len(derivatives)}"
-        )
+        raise ValueError(f"the surface needs {len(coefficients)} error derivatives, got {len(derivatives)}")
     return sum(map(mul, coefficients, derivatives))
 
 

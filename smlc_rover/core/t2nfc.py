@@ -78,8 +78,9 @@ def _group_factors(a: float, b: float, c: float) -> tuple[float, float, float]:
     return ea / total, eb / total, ec / total
 
 
-def network_output(params: NetworkParams, w_lower: list[float], w_upper: list[float],
-                   blended: list[float] | None = None) -> float:
+def network_output(
+    params: NetworkParams, w_lower: list[float], w_upper: list[float], blended: list[float] | None = None
+) -> float:
     """u_n = q sum f_ij w~_ij(lower) + (1 - q) sum f_ij w~_ij(upper) (eq. 10, BMM type reduction).
 
     blended: `blend(params, w_lower, w_upper)` if the caller has it already.
@@ -152,8 +153,9 @@ def learn(
             # eqs. 13-16: c' = x' + (x - c) alpha sgn(s); |x - c| kept within reach
             # (the clamp is min(reach, max(-reach, new_offset)) written out)
             new_offset = o - dt * (x_dot + o * alpha_sgn)
-            centres[i] = x - (reach if new_offset > reach else
-                              (new_offset if new_offset > -reach else -reach))
+            centres[i] = x - (
+                reach if new_offset > reach else (new_offset if new_offset > -reach else -reach)
+            )
             # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
             # (the divisor is floor_magnitude(o, floor) written out)
             r = sigma / (o if o >= floor or o <= -floor else (-floor if o < 0 else floor))

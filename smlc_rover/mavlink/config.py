@@ -39,7 +39,11 @@ class Endpoint:
 
 
 _SOCKET_KINDS = {
-    "udpin": "udpin", "udp": "udpin", "udpout": "udpout", "tcp": "tcp", "tcpin": "tcpin",
+    "udpin": "udpin",
+    "udp": "udpin",
+    "udpout": "udpout",
+    "tcp": "tcp",
+    "tcpin": "tcpin",
 }
 _DEFAULT_BAUD = 115200
 
@@ -139,26 +143,53 @@ class MavlinkSettings:
         _require_id(self.vehicle_system, "vehicle_system")
         _require_id(self.vehicle_component, "vehicle_component", low=0)
         _require_id(self.lead_system, "lead_system")
-        require(self.vehicle_system != self.source_system, "vehicle_system",
-                f"must differ from source_system ({self.source_system})")
-        require(self.lead_system not in (self.vehicle_system, self.source_system), "lead_system",
-                "must differ from vehicle_system and source_system")
-        require(self.signing_key_file is None or self.signing_key_file != "", "signing_key_file",
-                "must be a path (leave it out to disable signing)")
-        require(1 <= self.rc_throttle_channel <= 18, "rc_throttle_channel",
-                f"must be in 1..18, got {self.rc_throttle_channel}")
-        require(800 <= self.rc_pwm_min < self.rc_pwm_trim < self.rc_pwm_max <= 2200, "rc_pwm_trim",
-                "need 800 <= rc_pwm_min < rc_pwm_trim < rc_pwm_max <= 2200 "
-                f"(got {self.rc_pwm_min}, {self.rc_pwm_trim}, {self.rc_pwm_max})")
-        require(self.track_heading_deg is None or math.isfinite(self.track_heading_deg),
-                "track_heading_deg", "must be finite")
+        require(
+            self.vehicle_system != self.source_system,
+            "vehicle_system",
+            f"must differ from source_system ({self.source_system})",
+        )
+        require(
+            self.lead_system not in (self.vehicle_system, self.source_system),
+            "lead_system",
+            "must differ from vehicle_system and source_system",
+        )
+        require(
+            self.signing_key_file is None or self.signing_key_file != "",
+            "signing_key_file",
+            "must be a path (leave it out to disable signing)",
+        )
+        require(
+            1 <= self.rc_throttle_channel <= 18,
+            "rc_throttle_channel",
+            f"must be in 1..18, got {self.rc_throttle_channel}",
+        )
+        require(
+            800 <= self.rc_pwm_min < self.rc_pwm_trim < self.rc_pwm_max <= 2200,
+            "rc_pwm_trim",
+            "need 800 <= rc_pwm_min < rc_pwm_trim < rc_pwm_max <= 2200 "
+            f"(got {self.rc_pwm_min}, {self.rc_pwm_trim}, {self.rc_pwm_max})",
+        )
+        require(
+            self.track_heading_deg is None or math.isfinite(self.track_heading_deg),
+            "track_heading_deg",
+            "must be finite",
+        )
         _require_id(self.range_sensor_id, "range_sensor_id", low=0)
-        require((self.origin_lat_deg is None) == (self.origin_lon_deg is None), "origin_lat_deg",
-                "set origin_lat_deg and origin_lon_deg together, or neither")
-        require(self.origin_lat_deg is None or abs(self.origin_lat_deg) <= 90, "origin_lat_deg",
-                "must be within -90..90")
-        require(self.origin_lon_deg is None or abs(self.origin_lon_deg) <= 180, "origin_lon_deg",
-                "must be within -180..180")
+        require(
+            (self.origin_lat_deg is None) == (self.origin_lon_deg is None),
+            "origin_lat_deg",
+            "set origin_lat_deg and origin_lon_deg together, or neither",
+        )
+        require(
+            self.origin_lat_deg is None or abs(self.origin_lat_deg) <= 90,
+            "origin_lat_deg",
+            "must be within -90..90",
+        )
+        require(
+            self.origin_lon_deg is None or abs(self.origin_lon_deg) <= 180,
+            "origin_lon_deg",
+            "must be within -180..180",
+        )
         require_in(self.heading_max_age, "heading_max_age", 0.001, 60.0, "s")
         require_in(self.max_yaw_rate_deg, "max_yaw_rate_deg", 1.0, 3600.0, "deg/s")
         require_in(self.max_speed, "max_speed", 0.01, 1000.0, "m/s")
@@ -173,9 +204,11 @@ class MavlinkSettings:
                     parse_address(text)
                 except ValueError as exc:
                     raise ConfigError(f"{key}: {exc}") from None
-        require(self.peer_release_timeout == 0 or 1.0 <= self.peer_release_timeout <= 3600.0,
-                "peer_release_timeout", f"must be 0 (never) or in 1..3600 s, got "
-                f"{self.peer_release_timeout}")
+        require(
+            self.peer_release_timeout == 0 or 1.0 <= self.peer_release_timeout <= 3600.0,
+            "peer_release_timeout",
+            f"must be 0 (never) or in 1..3600 s, got {self.peer_release_timeout}",
+        )
 
     @property
     def parsed_endpoint(self) -> Endpoint:

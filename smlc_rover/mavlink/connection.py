@@ -44,7 +44,8 @@ def read_signing_key(path: str) -> bytes:
         raise SigningKeyError(
             f"{path!r}: a MAVLink 2 signing key is {SIGNING_KEY_BYTES} raw bytes or "
             f"{2 * SIGNING_KEY_BYTES} hex digits, this file has {len(data)} bytes "
-            "(make one with: head -c 32 /dev/urandom > KEYFILE)")
+            "(make one with: head -c 32 /dev/urandom > KEYFILE)"
+        )
     return key
 
 
@@ -76,11 +77,21 @@ def _reject_unsigned(_mav: object, _msg_id: int) -> bool:
 def _connect(endpoint: Endpoint, settings: MavlinkSettings) -> mavutil.mavfile:
     """The transport: an exclusively bound, single-peer socket for UDP, pymavlink's otherwise."""
     if endpoint.is_datagram:
-        return PinnedUdp(endpoint.address, endpoint.number, endpoint.kind == "udpin",
-                         settings.source_system, settings.source_component)
+        return PinnedUdp(
+            endpoint.address,
+            endpoint.number,
+            endpoint.kind == "udpin",
+            settings.source_system,
+            settings.source_component,
+        )
     return mavutil.mavlink_connection(
-        endpoint.device, baud=endpoint.number, source_system=settings.source_system,
-        source_component=settings.source_component, autoreconnect=False, retries=0)
+        endpoint.device,
+        baud=endpoint.number,
+        source_system=settings.source_system,
+        source_component=settings.source_component,
+        autoreconnect=False,
+        retries=0,
+    )
 
 
 def open_connection(settings: MavlinkSettings) -> tuple[mavutil.mavfile, bool]:
@@ -96,12 +107,15 @@ def open_connection(settings: MavlinkSettings) -> tuple[mavutil.mavfile, bool]:
     try:
         connection = _connect(endpoint, settings)
     except ModuleNotFoundError as exc:
-        raise LinkError(f"endpoint {settings.endpoint!r}: needs the {exc.name!r} package "
-                        "(serial links need pyserial)") from None
+        raise LinkError(
+            f"endpoint {settings.endpoint!r}: needs the {exc.name!r} package (serial links need pyserial)"
+        ) from None
     except (OSError, ValueError) as exc:
         if getattr(exc, "errno", None) == errno.EADDRINUSE:
-            raise LinkError(f"endpoint {settings.endpoint!r}: the port is already bound by "
-                            "another process (another smlc-rover on this vehicle?)") from None
+            raise LinkError(
+                f"endpoint {settings.endpoint!r}: the port is already bound by "
+                "another process (another smlc-rover on this vehicle?)"
+            ) from None
         raise LinkError(f"endpoint {settings.endpoint!r}: cannot open it ({exc})") from None
     # Never let pymavlink re-create its parser on the first byte it sees (that would also
     # drop the signing state); the dialect is already MAVLink 2.

@@ -83,8 +83,13 @@ class LinkCounters:
 class VehicleLink:
     """One MAVLink connection to the vehicle's autopilot (and the lead system, if any)."""
 
-    def __init__(self, settings: MavlinkSettings, connection: Any, datagram: bool,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        settings: MavlinkSettings,
+        connection: Any,
+        datagram: bool,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self._s = settings
         self._conn = connection
         self._datagram = datagram
@@ -92,7 +97,8 @@ class VehicleLink:
         self._decoder = Decoder(settings)
         self._intervals = IntervalRequests(settings.command_timeout, settings.command_retries)
         self._accepted = {settings.vehicle_system} | (
-            {settings.lead_system} if settings.lead_system is not None else set())
+            {settings.lead_system} if settings.lead_system is not None else set()
+        )
         self._received: Counter[str] = Counter()
         self._sent: Counter[str] = Counter()
         self._foreign: Counter[int] = Counter()
@@ -103,8 +109,7 @@ class VehicleLink:
         """When (link clock) the last throttle command left (None: never)."""
 
     @classmethod
-    def open(cls, settings: MavlinkSettings,
-             clock: Callable[[], float] = time.monotonic) -> VehicleLink:
+    def open(cls, settings: MavlinkSettings, clock: Callable[[], float] = time.monotonic) -> VehicleLink:
         """Open the configured endpoint (MAVLink 2, signed if a key file is configured)."""
         connection, datagram = open_connection(settings)
         return cls(settings, connection, datagram, clock)
@@ -124,12 +129,19 @@ class VehicleLink:
         """Counts of received, sent, dropped and rejected traffic."""
         e = self._errors
         return LinkCounters(
-            received=dict(self._received), sent=dict(self._sent), foreign=dict(self._foreign),
-            ignored=dict(self._decoder.ignored), bad_data=e["bad_data"],
-            signing_rejected=e["signing_rejected"], mavlink1_dropped=e["mavlink1"],
-            unknown_messages=e["unknown"], invalid_samples=e["invalid"],
-            stray_acks=e["stray_ack"], nonfinite_throttle=e["nonfinite_throttle"],
-            receive_errors=e["receive"], send_errors=e["send"],
+            received=dict(self._received),
+            sent=dict(self._sent),
+            foreign=dict(self._foreign),
+            ignored=dict(self._decoder.ignored),
+            bad_data=e["bad_data"],
+            signing_rejected=e["signing_rejected"],
+            mavlink1_dropped=e["mavlink1"],
+            unknown_messages=e["unknown"],
+            invalid_samples=e["invalid"],
+            stray_acks=e["stray_ack"],
+            nonfinite_throttle=e["nonfinite_throttle"],
+            receive_errors=e["receive"],
+            send_errors=e["send"],
             strangers=e["stranger"] + getattr(self._conn, "strangers_dropped", 0),
             unsent=getattr(self._conn, "unsent", 0),
             peers_pinned=self._pins.pinned if self._pins else 0,
@@ -188,9 +200,11 @@ class VehicleLink:
 
     def send_heartbeat(self, system_status: int = mavlink.MAV_STATE_ACTIVE) -> None:
         """Announce this onboard controller (type 18, autopilot 8); send at 1 Hz."""
-        self._send(self._conn.mav.heartbeat_encode(
-            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-            system_status))
+        self._send(
+            self._conn.mav.heartbeat_encode(
+                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, system_status
+            )
+        )
 
     def send_lockstep_ack(self, time_boot_ms: int) -> None:
         """Tell a lockstep SITL this step is done: SYSTEM_TIME at the vehicle time it acted on.
@@ -221,14 +235,12 @@ class VehicleLink:
             z = INT16_MAX if throttle is None else manual_control_z(throttle)
             steer = 0 if throttle is not None and s.steering == "neutral" else INT16_MAX
             # Rover reads only y (steering) and z (throttle); x and r are marked unused.
-            msg = self._conn.mav.manual_control_encode(
-                s.vehicle_system, INT16_MAX, steer, z, INT16_MAX, 0)
+            msg = self._conn.mav.manual_control_encode(s.vehicle_system, INT16_MAX, steer, z, INT16_MAX, 0)
         else:
-            pwm = None if throttle is None else rc_pwm(
-                throttle, s.rc_pwm_min, s.rc_pwm_trim, s.rc_pwm_max)
+            pwm = None if throttle is None else rc_pwm(throttle, s.rc_pwm_min, s.rc_pwm_trim, s.rc_pwm_max)
             msg = self._conn.mav.rc_channels_override_encode(
-                s.vehicle_system, s.vehicle_component,
-                *rc_override_channels(s.rc_throttle_channel, pwm))
+                s.vehicle_system, s.vehicle_component, *rc_override_channels(s.rc_throttle_channel, pwm)
+            )
         if self._send(msg) and throttle is not None:
             self.throttle_sent_at = self._clock()
 
@@ -244,13 +256,27 @@ class VehicleLink:
         """Send the rate request that is due, if any; return any request given up on."""
         given_up, attempt = self._intervals.tick(self._clock())
         if attempt is not None:
-            self._send(self._conn.mav.command_long_encode(
-                self._s.vehicle_system, self._s.vehicle_component,
-                mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, attempt.confirmation,
-                attempt.message_id, attempt.interval_us, 0, 0, 0, 0, 0))
+            self._send(
+                self._conn.mav.command_long_encode(
+                    self._s.vehicle_system,
+                    self._s.vehicle_component,
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    attempt.confirmation,
+                    attempt.message_id,
+                    attempt.interval_us,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
+            )
         if given_up is not None:
-            log.warning("no COMMAND_ACK for the rate of message %d after %d attempts",
-                        given_up.message_id, given_up.attempts)
+            log.warning(
+                "no COMMAND_ACK for the rate of message %d after %d attempts",
+                given_up.message_id,
+                given_up.attempts,
+            )
             return [given_up]
         return []
 
@@ -261,8 +287,11 @@ class VehicleLink:
         events, self._backlog = self._backlog, []
         if self._pins is not None:
             for name in self._pins.expire(self._clock()):
-                log.warning("MAVLink %s peer silent for %g s: released, waiting for it to prove "
-                            "itself again", name, self._pins.release_after)
+                log.warning(
+                    "MAVLink %s peer silent for %g s: released, waiting for it to prove itself again",
+                    name,
+                    self._pins.release_after,
+                )
         for msg, sender in self._receive(max_messages):
             if not self._admit(msg, sender):
                 self._errors["stranger"] += 1
@@ -285,8 +314,14 @@ class VehicleLink:
         deadline = self._clock() + timeout
         next_heartbeat = self._clock()
         while True:
-            status = next((e for e in self.poll() if isinstance(e, VehicleStatus)
-                           and e.system_id == self._s.vehicle_system), None)
+            status = next(
+                (
+                    e
+                    for e in self.poll()
+                    if isinstance(e, VehicleStatus) and e.system_id == self._s.vehicle_system
+                ),
+                None,
+            )
             now = self._clock()
             if status is not None or now >= next_heartbeat:
                 self.send_heartbeat()  # after the poll: a udpin link now knows the sender
@@ -319,7 +354,9 @@ class VehicleLink:
             return system == s.lead_system
         if pins.unpinned("vehicle"):
             if msg.get_type() == "HEARTBEAT" and (system, msg.get_srcComponent()) == (
-                    s.vehicle_system, s.vehicle_component):
+                s.vehicle_system,
+                s.vehicle_component,
+            ):
                 pins.pin("vehicle", sender, now)
                 log.info("MAVLink autopilot %d proved itself at %s:%d", system, *sender)
                 return True
@@ -398,8 +435,10 @@ class VehicleLink:
     def _command_ack(self, msg: Any) -> IntervalResult | None:
         """Settle the rate request in flight with the vehicle's COMMAND_ACK."""
         result = None
-        if (msg.get_srcSystem() == self._s.vehicle_system
-                and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL):
+        if (
+            msg.get_srcSystem() == self._s.vehicle_system
+            and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+        ):
             result = self._intervals.acknowledge(msg.result, self._clock())
         if result is None and msg.result != mavlink.MAV_RESULT_IN_PROGRESS:
             self._errors["stray_ack"] += 1

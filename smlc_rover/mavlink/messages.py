@@ -45,8 +45,12 @@ mavlink = mavutil.mavlink
 GRAVITY_MSS = 9.80665
 LOCATION_SCALING_FACTOR = 0.011131884502145034  # m per 1e-7 degree of latitude
 _BOOT_CLOCK_LIMIT_US = 1.0e15  # ~31 years: a larger time_usec is UNIX time, not boot time
-_NOT_A_VEHICLE = (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                  mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB)
+_NOT_A_VEHICLE = (
+    mavlink.MAV_TYPE_GCS,
+    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+    mavlink.MAV_TYPE_GIMBAL,
+    mavlink.MAV_TYPE_ADSB,
+)
 _FOLLOW_POS, _FOLLOW_VEL = 1, 2  # FOLLOW_TARGET est_capabilities bits 0 and 1
 
 
@@ -163,8 +167,7 @@ class Invalid:
     reason: str
 
 
-Sample = (VehicleStatus | EgoSample | LeadSample | GroundSpeed | RangeSample | EstimatorReport
-          | Invalid)
+Sample = VehicleStatus | EgoSample | LeadSample | GroundSpeed | RangeSample | EstimatorReport | Invalid
 
 
 def _latlon_problem(lat: int, lon: int) -> str | None:
@@ -194,14 +197,14 @@ class Decoder:
 
     def __init__(self, settings: MavlinkSettings) -> None:
         self._s = settings
-        self._fixed_heading = (None if settings.track_heading_deg is None
-                               else math.radians(settings.track_heading_deg))
+        self._fixed_heading = (
+            None if settings.track_heading_deg is None else math.radians(settings.track_heading_deg)
+        )
         self._yaw: tuple[float, float] | None = None  # (vehicle time, yaw)
         self._vehicle_time: float | None = None
         self._origin: tuple[int, int] | None = None  # (lat, lon) in 1e-7 degrees
         if settings.origin_lat_deg is not None and settings.origin_lon_deg is not None:
-            self._origin = (round(settings.origin_lat_deg * 1e7),
-                            round(settings.origin_lon_deg * 1e7))
+            self._origin = (round(settings.origin_lat_deg * 1e7), round(settings.origin_lon_deg * 1e7))
         self._configured_origin = self._origin is not None
         self.ignored: Counter[str] = Counter()
         self._ego: dict[str, Callable[[Any], Sample | None]] = {
@@ -296,8 +299,7 @@ class Decoder:
         rate = math.degrees(turn) / dt if dt > 0 else math.inf
         if rate <= self._s.max_yaw_rate_deg:
             return None
-        return (f"yaw turns at {rate:.3g} deg/s, beyond max_yaw_rate_deg "
-                f"{self._s.max_yaw_rate_deg:g}")
+        return f"yaw turns at {rate:.3g} deg/s, beyond max_yaw_rate_deg {self._s.max_yaw_rate_deg:g}"
 
     def _heading(self, age_reference: float | None) -> float | str:
         """The track heading [rad], or why there is none (no ATTITUDE yet, or too old)."""
@@ -307,20 +309,24 @@ class Decoder:
             return "no heading yet (no ATTITUDE received)"
         yaw_time, yaw = self._yaw
         if age_reference is not None and abs(age_reference - yaw_time) > self._s.heading_max_age:
-            return (f"heading is {abs(age_reference - yaw_time):.3f} s old "
-                    f"(heading_max_age {self._s.heading_max_age} s)")
+            return (
+                f"heading is {abs(age_reference - yaw_time):.3f} s old "
+                f"(heading_max_age {self._s.heading_max_age} s)"
+            )
         return yaw
 
-    def _along(self, msg: Any, north: float, east: float, v_north: float, v_east: float,
-               age_reference: float | None) -> Measurement | Invalid:
+    def _along(
+        self, msg: Any, north: float, east: float, v_north: float, v_east: float, age_reference: float | None
+    ) -> Measurement | Invalid:
         """Position and speed projected on the heading, validated against the limits."""
         heading = self._heading(age_reference)
         if isinstance(heading, str):
             return self._invalid(msg, heading)
         position = {"north": north, "east": east}
         velocity = {"v_north": v_north, "v_east": v_east}
-        problem = (_nonfinite_or_beyond(position, self._s.max_position)
-                   or _nonfinite_or_beyond(velocity, self._s.max_speed))
+        problem = _nonfinite_or_beyond(position, self._s.max_position) or _nonfinite_or_beyond(
+            velocity, self._s.max_speed
+        )
         if problem:
             return self._invalid(msg, problem)
         c, s = math.cos(heading), math.sin(heading)
@@ -345,8 +351,10 @@ class Decoder:
     def _north_east(self, msg: Any, lat: int, lon: int) -> tuple[float, float] | Invalid:
         """Metres north and east of the origin (equirectangular, as ArduPilot's Location)."""
         if self._origin is None:
-            return self._invalid(msg, "no origin yet (set origin_lat_deg/origin_lon_deg or "
-                                      "stream the vehicle's GPS_GLOBAL_ORIGIN)")
+            return self._invalid(
+                msg,
+                "no origin yet (set origin_lat_deg/origin_lon_deg or stream the vehicle's GPS_GLOBAL_ORIGIN)",
+            )
         problem = _latlon_problem(lat, lon)
         if problem:
             return self._invalid(msg, problem)
@@ -431,8 +439,9 @@ class Decoder:
             return None
         time = self._boot_time_ms(msg, msg.time_boot_ms)
         if msg.min_distance > msg.max_distance:
-            return self._invalid(msg, f"min_distance {msg.min_distance} cm > max_distance "
-                                      f"{msg.max_distance} cm")
+            return self._invalid(
+                msg, f"min_distance {msg.min_distance} cm > max_distance {msg.max_distance} cm"
+            )
         in_range = msg.min_distance <= msg.current_distance <= msg.max_distance
         valid_signal = msg.signal_quality != 1  # 1 = invalid signal (0 = unknown)
         distance = msg.current_distance * 0.01 if in_range and valid_signal else None

@@ -20,8 +20,9 @@ from smlc_rover.mavlink.udp import Address, PinnedUdp
 class PeerPins:
     """The named peers of one PinnedUdp, kept in step with its destination and admitted set."""
 
-    def __init__(self, conn: PinnedUdp, destination: str, fixed: Mapping[str, Address | None],
-                 release_after: float) -> None:
+    def __init__(
+        self, conn: PinnedUdp, destination: str, fixed: Mapping[str, Address | None], release_after: float
+    ) -> None:
         """fixed: every peer's name and configured address (None: pinned on proof)."""
         self.conn = conn
         self.destination = destination
@@ -66,9 +67,14 @@ class PeerPins:
         def silent(name: str) -> bool:
             return now - self.heard_at[name] > self.release_after
 
-        gone = [n for n, a in self.addresses.items() if a is not None and n not in self.fixed
-                and silent(n) and not any(m != n and b == a and not silent(m)
-                                          for m, b in self.addresses.items())]
+        gone = [
+            n
+            for n, a in self.addresses.items()
+            if a is not None
+            and n not in self.fixed
+            and silent(n)
+            and not any(m != n and b == a and not silent(m) for m, b in self.addresses.items())
+        ]
         for name in gone:
             self.addresses[name] = None
             self.released += 1

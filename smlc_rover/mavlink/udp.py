@@ -22,8 +22,7 @@ READS_PER_RECV = 256
 class PinnedUdp(mavutil.mavudp):
     """One UDP socket: listening (udpin) or sending to a fixed address (udpout)."""
 
-    def __init__(self, host: str, port: int, listen: bool, source_system: int,
-                 source_component: int) -> None:
+    def __init__(self, host: str, port: int, listen: bool, source_system: int, source_component: int) -> None:
         """Bind host:port exclusively (listen), or send to host:port from the port the OS picks."""
         self.port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -57,8 +56,14 @@ class PinnedUdp(mavutil.mavudp):
         self._held: list[bytes] | None = None
         """Frames written while output is held (`hold`), sent by `release` as one datagram."""
         device = f"{'udpin' if listen else 'udpout'}:{host}:{port}"
-        mavutil.mavfile.__init__(self, self.port.fileno(), device, source_system=source_system,
-                                 source_component=source_component, input=listen)
+        mavutil.mavfile.__init__(
+            self,
+            self.port.fileno(),
+            device,
+            source_system=source_system,
+            source_component=source_component,
+            input=listen,
+        )
 
     @property
     def local_address(self) -> Address:
@@ -100,4 +105,3 @@ class PinnedUdp(mavutil.mavudp):
         held, self._held = self._held, None
         if held and self.destination is not None:
             self.port.sendto(b"".join(held), self.destination)
-

@@ -31,8 +31,7 @@ def controller_step_times(kind: str, repeats: int = 3) -> dict[str, float]:
             controller.step(errors, dt)
             samples.append(time.perf_counter_ns() - start)
     ns = np.array(samples) / 1000.0
-    return {"median_us": float(np.median(ns)), "p99_us": float(np.percentile(ns, 99)),
-            "steps": len(samples)}
+    return {"median_us": float(np.median(ns)), "p99_us": float(np.percentile(ns, 99)), "steps": len(samples)}
 
 
 def simulate_speed(repeats: int = 3) -> dict[str, float]:
@@ -41,18 +40,31 @@ def simulate_speed(repeats: int = 3) -> dict[str, float]:
     factors = []
     for _ in range(repeats):
         record = simulate(config)
-        factors.append(compute_metrics(record.columns, config.duration, record.wall_s)[
-            "realtime_factor"])
+        factors.append(compute_metrics(record.columns, config.duration, record.wall_s)["realtime_factor"])
     return {"realtime_factor": max(factors), "simulated_s": config.duration}
 
 
 def machine() -> dict[str, Any]:
     """What the figures were measured on: CPU model, cores, Python, and the load then."""
-    model = next((line.split(":", 1)[1].strip() for line in
-                  Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")),
-                 platform.processor() or "unknown") if Path("/proc/cpuinfo").exists() else "unknown"
-    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
-            "system": platform.platform(), "load_1min": os.getloadavg()[0]}
+    model = (
+        next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")
+            ),
+            platform.processor() or "unknown",
+        )
+        if Path("/proc/cpuinfo").exists()
+        else "unknown"
+    )
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "system": platform.platform(),
+        "load_1min": os.getloadavg()[0],
+    }
 
 
 def demo_speed(duration: float = 60.0) -> dict[str, float]:
@@ -60,8 +72,11 @@ def demo_speed(duration: float = 60.0) -> dict[str, float]:
     from smlc_rover.rig.demo import run_demo
 
     result = run_demo("paper-acc", duration)
-    return {"wall_s": result.wall_s, "realtime_factor": duration / result.wall_s,
-            "samples_active": result.metrics["samples_active"]}
+    return {
+        "wall_s": result.wall_s,
+        "realtime_factor": duration / result.wall_s,
+        "samples_active": result.metrics["samples_active"],
+    }
 
 
 def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:
@@ -75,8 +90,10 @@ def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:
     results["simulate_paper_acc"] = simulate_speed()
     results["sitl_lockstep_paper_acc"] = bench_lockstep("paper-acc")
     results["demo_paper_acc"] = demo_speed()
-    ratios = {"demo_vs_simulate": results["demo_paper_acc"]["realtime_factor"]
-              / results["simulate_paper_acc"]["realtime_factor"]}
+    ratios = {
+        "demo_vs_simulate": results["demo_paper_acc"]["realtime_factor"]
+        / results["simulate_paper_acc"]["realtime_factor"]
+    }
     if service_seconds > 0:
         on = results["service_telemetry_on"] = service_run(service_seconds, telemetry=True)
         off = results["service_telemetry_off"] = service_run(service_seconds, telemetry=False)

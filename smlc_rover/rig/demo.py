@@ -58,8 +58,9 @@ def demo_service_config(scenario_name: str) -> ServiceConfig:
     base = ServiceConfig()
     if scenario.paper:  # the paper's controller, not the service's headway settings
         base = replace(base, controller=ControllerConfig())
-    config = updated(base, {key: preset[key] for key in ("spacing", "controller", "estimator")
-                            if key in preset})
+    config = updated(
+        base, {key: preset[key] for key in ("spacing", "controller", "estimator") if key in preset}
+    )
     return replace(
         config,
         # The SITL's track runs north from home; knowing it, the lead's first position (sent
@@ -88,13 +89,15 @@ def arm_as_pilot(gcs_url: str, timeout: float = 10.0, arm: bool = True) -> None:
 
     mavlink = mavutil.mavlink
     host, port = gcs_url.rsplit(":", 2)[1:]
-    conn = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=PILOT_SYSID,
-                                      source_component=PILOT_COMPID)
+    conn = mavutil.mavlink_connection(
+        f"udpout:{host}:{port}", source_system=PILOT_SYSID, source_component=PILOT_COMPID
+    )
     deadline = time.monotonic() + timeout
     try:
         while time.monotonic() < deadline:
-            conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
-                                       0, int(arm), 0, 0, 0, 0, 0, 0)
+            conn.mav.command_long_send(
+                1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, int(arm), 0, 0, 0, 0, 0, 0
+            )
             ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
             if ack is not None and ack.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
                 if ack.result != mavlink.MAV_RESULT_ACCEPTED:
@@ -128,17 +131,34 @@ def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
         time.sleep(0.005)
 
 
-def _start_sitl(scenario: str, duration: float, sitl_clock: list[str], service_port: int,
-                sitl_set: Sequence[str] = ()) -> tuple[subprocess.Popen[str], str]:
+def _start_sitl(
+    scenario: str, duration: float, sitl_clock: list[str], service_port: int, sitl_set: Sequence[str] = ()
+) -> tuple[subprocess.Popen[str], str]:
     """`smlc-sitl` sending to the service's port; its READY line names its GCS port."""
     sitl = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--scenario", scenario, *sitl_clock,
-         "--duration", str(duration), "--quiet", "--ready",
-         "--mavlink", "udpin:127.0.0.1:0",  # the pilot's
-         "--mavlink", f"udpout:127.0.0.1:{service_port}",
-         "--set", "clock.lockstep_link=1",  # only the service acknowledges periods
-         *(arg for item in sitl_set for arg in ("--set", item))],
-        env={**os.environ, "MAVLINK20": "1"}, stdout=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--scenario",
+            scenario,
+            *sitl_clock,
+            "--duration",
+            str(duration),
+            "--quiet",
+            "--ready",
+            "--mavlink",
+            "udpin:127.0.0.1:0",  # the pilot's
+            "--mavlink",
+            f"udpout:127.0.0.1:{service_port}",
+            "--set",
+            "clock.lockstep_link=1",  # only the service acknowledges periods
+            *(arg for item in sitl_set for arg in ("--set", item)),
+        ],
+        env={**os.environ, "MAVLINK20": "1"},
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert sitl.stdout is not None
     words = sitl.stdout.readline().split()
     if words[:1] != ["READY"] or len(words) < 2:
@@ -155,8 +175,13 @@ class Rig:
     it while draining the subscriber in batches (`smlc_rover.sim.soak`).
     """
 
-    def __init__(self, service: ControlService, thread: threading.Thread,
-                 subscriber: TelemetrySubscriber, endpoint: str) -> None:
+    def __init__(
+        self,
+        service: ControlService,
+        thread: threading.Thread,
+        subscriber: TelemetrySubscriber,
+        endpoint: str,
+    ) -> None:
         self.service, self.thread, self.subscriber, self.endpoint = service, thread, subscriber, endpoint
         self.sitl: subprocess.Popen[str] | None = None
         self.start = time.monotonic()
@@ -186,14 +211,23 @@ class Rig:
     def wait_received(self, received: Callable[[], int], timeout: float = 10.0) -> None:
         """Wait until `received()` counts everything the service has published so far."""
         published = self.published()
-        _wait(lambda: received() >= published, timeout,
-              "the subscriber did not receive everything the service published")
+        _wait(
+            lambda: received() >= published,
+            timeout,
+            "the subscriber did not receive everything the service published",
+        )
 
 
 @contextmanager
-def open_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
-             zenoh_config: str | None = None, arm: bool = True,
-             sitl_set: Sequence[str] = ()) -> Iterator[Rig]:
+def open_rig(
+    config: ServiceConfig,
+    scenario: str,
+    duration: float,
+    sitl_clock: list[str],
+    zenoh_config: str | None = None,
+    arm: bool = True,
+    sitl_set: Sequence[str] = (),
+) -> Iterator[Rig]:
     """Start the service (in a thread), a subscriber and `smlc-sitl`, on loopback; yield the rig.
 
     `sitl_clock` is the SITL's clock options (["--lockstep"], or [] for real time);
@@ -212,21 +246,28 @@ def open_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: 
     service = ControlService(config, zenoh_config=zenoh_config or peer_config(listen=(endpoint,)))
     service_thread = threading.Thread(target=service.run, name="smlc-service", daemon=True)
     service_thread.start()
-    subscriber = TelemetrySubscriber(consumer_config((endpoint,)) if zenoh_config is None
-                                     else zenoh_config, vehicle=config.telemetry.vehicle_id,
-                                     prefix=config.telemetry.prefix)
+    subscriber = TelemetrySubscriber(
+        consumer_config((endpoint,)) if zenoh_config is None else zenoh_config,
+        vehicle=config.telemetry.vehicle_id,
+        prefix=config.telemetry.prefix,
+    )
     rig = Rig(service, service_thread, subscriber, endpoint)
     try:
-        _wait(lambda: service.started.is_set() or not service_thread.is_alive(), 10.0,
-              "the service did not start")
+        _wait(
+            lambda: service.started.is_set() or not service_thread.is_alive(),
+            10.0,
+            "the service did not start",
+        )
         link, telemetry = service.link, service.telemetry
         if link is None or link.local_address is None:
             raise RigError("the service could not open its MAVLink link")
         if config.telemetry.enabled:
-            _wait(lambda: telemetry is not None and telemetry.subscribed(), 10.0,
-                  "no telemetry subscriber matched the service's keys")
-        rig.sitl, gcs_url = _start_sitl(scenario, duration, sitl_clock, link.local_address[1],
-                                        sitl_set)
+            _wait(
+                lambda: telemetry is not None and telemetry.subscribed(),
+                10.0,
+                "no telemetry subscriber matched the service's keys",
+            )
+        rig.sitl, gcs_url = _start_sitl(scenario, duration, sitl_clock, link.local_address[1], sitl_set)
         arm_as_pilot(gcs_url, arm=arm)
         rig.start = time.monotonic()
         yield rig
@@ -237,8 +278,14 @@ def open_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: 
             subscriber.close()
 
 
-def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: list[str],
-            zenoh_config: str | None = None, arm: bool = True) -> RigRun:
+def run_rig(
+    config: ServiceConfig,
+    scenario: str,
+    duration: float,
+    sitl_clock: list[str],
+    zenoh_config: str | None = None,
+    arm: bool = True,
+) -> RigRun:
     """The service against `smlc-sitl` with a subscriber (`open_rig`), keeping everything.
 
     The run ends when the SITL has run `duration` and everything the service published
@@ -260,12 +307,10 @@ def run_rig(config: ServiceConfig, scenario: str, duration: float, sitl_clock: l
         service = rig.service
         stats = service.telemetry.stats() if service.telemetry is not None else {}
         link_sent = service.link.counters.sent if service.link is not None else {}
-        return RigRun(samples, events, wall, rig.endpoint, dict(service.counters), stats,
-                      link_sent)
+        return RigRun(samples, events, wall, rig.endpoint, dict(service.counters), stats, link_sent)
 
 
-def run_demo(scenario: str, duration: float | None = None,
-             zenoh_config: str | None = None) -> DemoResult:
+def run_demo(scenario: str, duration: float | None = None, zenoh_config: str | None = None) -> DemoResult:
     """Run the scenario in lockstep end to end; metrics from what the subscriber saw."""
     from smlc_rover.consumers.columns import samples_to_columns
     from smlc_rover.sim.metrics import compute_metrics

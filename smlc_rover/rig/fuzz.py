@@ -84,8 +84,7 @@ def fuzz_service(frames: int, seed: int) -> PartResult:
     from smlc_rover.service.loop import ControlService
 
     result = PartResult()
-    config = load_service_config(None, ['mavlink.endpoint="udpin:127.0.0.1:0"',
-                                        "telemetry.enabled=false"])
+    config = load_service_config(None, ['mavlink.endpoint="udpin:127.0.0.1:0"', "telemetry.enabled=false"])
     service = ControlService(config)
     thread = threading.Thread(target=service.run, name="fuzzed-service", daemon=True)
     thread.start()
@@ -102,9 +101,11 @@ def fuzz_service(frames: int, seed: int) -> PartResult:
     try:
         while result.frames < frames and thread.is_alive():
             ms = k * 10
-            state = [(lead, lead.local_position_ned_encode(ms, 3.0 + 0.01 * k, 0, 0, 1, 0, 0)),
-                     (vehicle, vehicle.attitude_encode(ms, 0, 0, 0, 0, 0, 0)),
-                     (vehicle, vehicle.local_position_ned_encode(ms, 0.01 * k, 0, 0, 1, 0, 0))]
+            state = [
+                (lead, lead.local_position_ned_encode(ms, 3.0 + 0.01 * k, 0, 0, 1, 0, 0)),
+                (vehicle, vehicle.attitude_encode(ms, 0, 0, 0, 0, 0, 0)),
+                (vehicle, vehicle.local_position_ned_encode(ms, 0.01 * k, 0, 0, 1, 0, 0)),
+            ]
             if k % 20 == 0:  # armed, MANUAL
                 state.insert(0, (vehicle, vehicle.heartbeat_encode(10, 3, 0xC1, 0, 4)))
             for encoder, msg in state:
@@ -131,10 +132,13 @@ def fuzz_service(frames: int, seed: int) -> PartResult:
     result.kinds = dict(maker.kinds)
     result.crashes += 0 if alive else 1
     counters = service.counters
-    result.counters = {"entered_active": counters["entered_active"],
-                       "entered_failsafe": counters["entered_failsafe"],
-                       "steps": counters["steps"], "bad_data": service.link.counters.bad_data,
-                       "invalid_samples": service.link.counters.invalid_samples}
+    result.counters = {
+        "entered_active": counters["entered_active"],
+        "entered_failsafe": counters["entered_failsafe"],
+        "steps": counters["steps"],
+        "bad_data": service.link.counters.bad_data,
+        "invalid_samples": service.link.counters.invalid_samples,
+    }
     if not counters["entered_active"]:
         result.notes.append("the service never became ACTIVE (its throttle was not exercised)")
     return result
@@ -154,9 +158,11 @@ def fuzz_sitl(frames: int, seed: int) -> PartResult:
     maker = FrameMaker(rng, gcs_corpus())
     gcs, replies = mavlink.MAVLink(None, 255, 190), mavlink.MAVLink(None, 254, 1)
     replies.robust_parsing = True
-    hello = [gcs.heartbeat_encode(6, 8, 0, 0, 4),
-             gcs.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),  # arm
-             gcs.manual_control_encode(1, 0, 0, 300, 0, 0)]
+    hello = [
+        gcs.heartbeat_encode(6, 8, 0, 0, 4),
+        gcs.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0),  # arm
+        gcs.manual_control_encode(1, 0, 0, 300, 0, 0),
+    ]
     try:
         while result.frames < frames and thread.is_alive():
             for msg in hello:
@@ -169,11 +175,13 @@ def fuzz_sitl(frames: int, seed: int) -> PartResult:
             _drain(sock, replies, PERIOD)
             sample, override = endpoint.world.sample, endpoint.autopilot.override
             result.throttle_commands += 1
-            if not (-1.0 <= sample.throttle <= 1.0 and (override is None or -1 <= override <= 1)
-                    and all(map(math.isfinite, sample.ego))):
+            if not (
+                -1.0 <= sample.throttle <= 1.0
+                and (override is None or -1 <= override <= 1)
+                and all(map(math.isfinite, sample.ego))
+            ):
                 result.out_of_limits += 1
-                result.notes.append(f"SITL throttle {sample.throttle}, override {override}, "
-                                    f"ego {sample.ego}")
+                result.notes.append(f"SITL throttle {sample.throttle}, override {override}, ego {sample.ego}")
     finally:
         alive = thread.is_alive()
         endpoint.stop()
@@ -183,19 +191,24 @@ def fuzz_sitl(frames: int, seed: int) -> PartResult:
     result.kinds = dict(maker.kinds)
     result.crashes = 0 if alive and not errors else 1
     result.notes += [f"SITL raised {exc!r}" for exc in errors]
-    result.counters = {"t": endpoint.t, "bad_input": endpoint.counters.bad_total(),
-                       "strangers": endpoint.links[0].strangers_total}
+    result.counters = {
+        "t": endpoint.t,
+        "bad_input": endpoint.counters.bad_total(),
+        "strangers": endpoint.links[0].strangers_total,
+    }
     return result
 
 
 def run_fuzz(frames: int, seed: int) -> dict[str, Any]:
     """Both parts, half the frames each; the summary `smlc-rover fuzz` prints."""
-    parts = {"service": fuzz_service(frames - frames // 2, seed),
-             "sitl": fuzz_sitl(frames // 2, seed)}
+    parts = {"service": fuzz_service(frames - frames // 2, seed), "sitl": fuzz_sitl(frames // 2, seed)}
     summary: dict[str, Any] = {name: vars(part) for name, part in parts.items()}
     summary["frames"] = sum(p.frames for p in parts.values())
     summary["crashes"] = sum(p.crashes for p in parts.values())
     summary["out_of_limits"] = sum(p.out_of_limits for p in parts.values())
-    summary["ok"] = summary["crashes"] == 0 and summary["out_of_limits"] == 0 and all(
-        p.throttle_commands > 0 for p in parts.values())
+    summary["ok"] = (
+        summary["crashes"] == 0
+        and summary["out_of_limits"] == 0
+        and all(p.throttle_commands > 0 for p in parts.values())
+    )
     return summary

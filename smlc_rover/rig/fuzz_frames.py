@@ -29,9 +29,9 @@ def _with_crc(frame: bytearray) -> bytes:
     entry = mavlink.mavlink_map.get(msg_id)
     if entry is None or len(frame) < HEADER_V2 + length + 2:
         return bytes(frame)
-    crc = mavlink.x25crc(bytes(frame[1:HEADER_V2 + length]))
+    crc = mavlink.x25crc(bytes(frame[1 : HEADER_V2 + length]))
     crc.accumulate(bytes([entry.crc_extra]))
-    frame[HEADER_V2 + length:HEADER_V2 + length + 2] = crc.crc.to_bytes(2, "little")
+    frame[HEADER_V2 + length : HEADER_V2 + length + 2] = crc.crc.to_bytes(2, "little")
     return bytes(frame)
 
 
@@ -69,14 +69,16 @@ class FrameMaker:
                 if len(frame) > HEADER_V2:
                     frame[rng.randrange(HEADER_V2, len(frame))] = rng.randrange(256)
         elif how == 1:  # truncated
-            frame = frame[:rng.randrange(1, len(frame))]
+            frame = frame[: rng.randrange(1, len(frame))]
         elif how == 2:  # extended with junk
             frame += rng.randbytes(rng.randint(1, 40))
         elif how == 3:  # header fields: length, flags, sequence, system, component, id
             frame[rng.randrange(1, HEADER_V2)] = rng.randrange(256)
         else:  # a run of valid and mutated frames in one datagram
-            return b"".join(rng.choice((bytes, self._mutated))(bytearray(rng.choice(self.corpus)))
-                            for _ in range(rng.randint(2, 6)))
+            return b"".join(
+                rng.choice((bytes, self._mutated))(bytearray(rng.choice(self.corpus)))
+                for _ in range(rng.randint(2, 6))
+            )
         return _with_crc(frame) if rng.random() < 0.5 else bytes(frame)
 
 
@@ -95,14 +97,14 @@ def vehicle_corpus() -> list[bytes]:
         lambda m: m.highres_imu_encode(10**6, 0.1, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 7, 0),
         lambda m: m.scaled_imu_encode(1000, 10, 0, -980, 0, 0, 0, 0, 0, 0),
         lambda m: m.distance_sensor_encode(1000, 10, 4000, 300, 0, 0, 0, 100),
-        lambda m: m.global_position_int_encode(1000, -353632620, 1491652370, 584000, 0,
-                                               100, 0, 0, 0),
+        lambda m: m.global_position_int_encode(1000, -353632620, 1491652370, 584000, 0, 100, 0, 0, 0),
         lambda m: m.command_ack_encode(511, 0, 0, 0, 255, 191),
         lambda m: m.vfr_hud_encode(1.0, 1.0, 0, 50, 0.0, 0.0),
         lambda m: m.gps_global_origin_encode(-353632620, 1491652370, 584000, 0),
         lambda m: m.ekf_status_report_encode(0x3FF, 0.1, 0.1, 0.1, 0.1, 0.1),
-        lambda m: m.follow_target_encode(1000, 3, -353632620, 1491652370, 584.0, [1, 0, 0],
-                                         [0] * 3, [1, 0, 0, 0], [0] * 3, [0] * 3, 0),
+        lambda m: m.follow_target_encode(
+            1000, 3, -353632620, 1491652370, 584.0, [1, 0, 0], [0] * 3, [1, 0, 0, 0], [0] * 3, [0] * 3, 0
+        ),
     ]
     return corpus_of(1, 1, vehicle) + corpus_of(2, 1, vehicle)
 

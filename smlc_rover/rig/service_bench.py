@@ -64,8 +64,9 @@ def _cpu_seconds(pid: int) -> float:
 
 def _memory_mb(pid: int) -> dict[str, float]:
     """Resident memory now and at its peak [MB] (/proc/PID/status)."""
-    kb = dict(re.findall(r"^(VmRSS|VmHWM):\s+(\d+) kB", Path(f"/proc/{pid}/status").read_text(),
-                         re.MULTILINE))
+    kb = dict(
+        re.findall(r"^(VmRSS|VmHWM):\s+(\d+) kB", Path(f"/proc/{pid}/status").read_text(), re.MULTILINE)
+    )
     return {"rss_mb": int(kb["VmRSS"]) / 1024, "peak_rss_mb": int(kb["VmHWM"]) / 1024}
 
 
@@ -74,13 +75,20 @@ def _service(tmp: Path, telemetry: bool) -> tuple[subprocess.Popen[str], _Lines,
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     zconfig = tmp / "zenoh.json5"
     zconfig.write_text(json.dumps(peer_config_dict(listen=(endpoint,))))
-    overrides = ['mavlink.endpoint="udpin:127.0.0.1:0"', "mavlink.lead_system=2",
-                 "mavlink.track_heading_deg=0", f'telemetry.vehicle_id="{VEHICLE}"',
-                 f"telemetry.enabled={str(telemetry).lower()}",
-                 f"telemetry.zenoh_config={json.dumps(str(zconfig))}"]
+    overrides = [
+        'mavlink.endpoint="udpin:127.0.0.1:0"',
+        "mavlink.lead_system=2",
+        "mavlink.track_heading_deg=0",
+        f'telemetry.vehicle_id="{VEHICLE}"',
+        f"telemetry.enabled={str(telemetry).lower()}",
+        f"telemetry.zenoh_config={json.dumps(str(zconfig))}",
+    ]
     proc = subprocess.Popen(
         [sys.executable, "-m", "smlc_rover.cli", "run", *(a for o in overrides for a in ("--set", o))],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     lines = _Lines(proc)
     port = int(lines.wait(r"bound 127\.0\.0\.1:(\d+)", 30).group(1))
     return proc, lines, port, endpoint
@@ -92,12 +100,26 @@ def service_run(seconds: float, telemetry: bool = True) -> dict[str, Any]:
 
     with tempfile.TemporaryDirectory() as tmp:
         proc, lines, port, endpoint = _service(Path(tmp), telemetry)
-        subscriber = (TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE)
-                      if telemetry else None)
+        subscriber = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE) if telemetry else None
         sitl = subprocess.Popen(
-            [sys.executable, "-m", "sitl", "--scenario", "stop-and-go", "--quiet", "--ready",
-             "--duration", str(seconds + 30), "--mavlink", "udpin:127.0.0.1:0",
-             "--mavlink", f"udpout:127.0.0.1:{port}"], stdout=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-m",
+                "sitl",
+                "--scenario",
+                "stop-and-go",
+                "--quiet",
+                "--ready",
+                "--duration",
+                str(seconds + 30),
+                "--mavlink",
+                "udpin:127.0.0.1:0",
+                "--mavlink",
+                f"udpout:127.0.0.1:{port}",
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         try:
             assert sitl.stdout is not None
             gcs_url = sitl.stdout.readline().split()[1]
@@ -119,5 +141,11 @@ def service_run(seconds: float, telemetry: bool = True) -> dict[str, Any]:
                 child.wait()
             if subscriber is not None:
                 subscriber.close()
-    return {**summary, "cpu_percent": 100.0 * cpu / wall, **memory, "seconds": wall,
-            "telemetry": telemetry, "samples_received": received}
+    return {
+        **summary,
+        "cpu_percent": 100.0 * cpu / wall,
+        **memory,
+        "seconds": wall,
+        "telemetry": telemetry,
+        "samples_received": received,
+    }

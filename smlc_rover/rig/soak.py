@@ -54,8 +54,7 @@ def soak_service_config(overrides: Sequence[str] = ()) -> ServiceConfig:
     The lead drives 81.8 km in 24 h: within the default mavlink.max_position (1e5 m).
     """
     demo = demo_service_config(SOAK_SCENARIO)
-    return updated(replace(demo, telemetry=replace(demo.telemetry, vehicle_id="soak")),
-                   overrides=overrides)
+    return updated(replace(demo, telemetry=replace(demo.telemetry, vehicle_id="soak")), overrides=overrides)
 
 
 def rss_mb(pid: int) -> float | None:
@@ -112,8 +111,16 @@ class Rms:
 EXTREMES = ("k", "alpha", "q", "gap", "true_gap", "rss_rig", "rss_sitl")
 """The figures of an interval kept as min and max (gap: the service's estimate; true_gap: the
 SITL's truth; rss_*: resident memory [MB] of the rig's process and of the SITL's)."""
-COUNTS = ("samples", "active", "with_throttle", "saturated", "truth_records", "collisions",
-          "failsafe_entries", "missing_periods")
+COUNTS = (
+    "samples",
+    "active",
+    "with_throttle",
+    "saturated",
+    "truth_records",
+    "collisions",
+    "failsafe_entries",
+    "missing_periods",
+)
 
 
 class Interval:
@@ -135,29 +142,42 @@ class Interval:
 
     def row(self) -> dict[str, Any]:
         """One row of the report (plain numbers; None where nothing arrived)."""
-        wall = (self.wall_end - self.wall_start if self.wall_start is not None
-                and self.wall_end is not None else None)
-        missed = self.counters_end.get("missed_periods", 0) - self.counters_start.get(
-            "missed_periods", 0)
+        wall = (
+            self.wall_end - self.wall_start
+            if self.wall_start is not None and self.wall_end is not None
+            else None
+        )
+        missed = self.counters_end.get("missed_periods", 0) - self.counters_start.get("missed_periods", 0)
         count, x = self.count, self.extremes
         return {
-            "from_s": self.start, "to_s": self.end, "samples": count["samples"],
+            "from_s": self.start,
+            "to_s": self.end,
+            "samples": count["samples"],
             "active_share": count["active"] / count["samples"] if count["samples"] else None,
-            "k_min": x["k"].low, "k_max": x["k"].high,
-            "alpha_min": x["alpha"].low, "alpha_max": x["alpha"].high,
-            "q_min": x["q"].low, "q_max": x["q"].high,
-            "e_rms": self.error.rms(), "e_max": self.error.peak if self.error.n else None,
+            "k_min": x["k"].low,
+            "k_max": x["k"].high,
+            "alpha_min": x["alpha"].low,
+            "alpha_max": x["alpha"].high,
+            "q_min": x["q"].low,
+            "q_max": x["q"].high,
+            "e_rms": self.error.rms(),
+            "e_max": self.error.peak if self.error.n else None,
             "e_true_rms": self.true_error.rms(),
             "e_true_max": self.true_error.peak if self.true_error.n else None,
             "truth_records": count["truth_records"],
-            "min_gap": x["gap"].low, "min_true_gap": x["true_gap"].low,
+            "min_gap": x["gap"].low,
+            "min_true_gap": x["true_gap"].low,
             "collisions": count["collisions"],
-            "saturated_share": (count["saturated"] / count["with_throttle"]
-                                if count["with_throttle"] else None),
+            "saturated_share": (
+                count["saturated"] / count["with_throttle"] if count["with_throttle"] else None
+            ),
             "failsafe_entries": count["failsafe_entries"],
-            "missed_periods": missed, "periods_without_sample": count["missing_periods"],
-            "rss_rig_mb": x["rss_rig"].high, "rss_sitl_mb": x["rss_sitl"].high,
-            "wall_s": wall, "realtime_factor": (self.end - self.start) / wall if wall else None,
+            "missed_periods": missed,
+            "periods_without_sample": count["missing_periods"],
+            "rss_rig_mb": x["rss_rig"].high,
+            "rss_sitl_mb": x["rss_sitl"].high,
+            "wall_s": wall,
+            "realtime_factor": (self.end - self.start) / wall if wall else None,
         }
 
 
@@ -168,8 +188,9 @@ class SoakStats:
     hourly rows has H of them.
     """
 
-    def __init__(self, duration: float, interval: float, dt: float, headway: float,
-                 standstill: float) -> None:
+    def __init__(
+        self, duration: float, interval: float, dt: float, headway: float, standstill: float
+    ) -> None:
         self.duration, self.interval, self.dt = duration, interval, dt
         self.headway, self.standstill = headway, standstill
         self.intervals: dict[int, Interval] = {}
@@ -210,8 +231,9 @@ class SoakStats:
         k, alpha = sample.get("k"), sample.get("alpha")
         row.extremes["k"].add(k)
         row.extremes["alpha"].add(alpha)
-        regime = self.by_regime.setdefault(sample.get("regime") or "none",
-                                           {"k": Extremes(), "alpha": Extremes()})
+        regime = self.by_regime.setdefault(
+            sample.get("regime") or "none", {"k": Extremes(), "alpha": Extremes()}
+        )
         regime["k"].add(k)
         regime["alpha"].add(alpha)
         row.extremes["q"].add(sample.get("q"))
@@ -247,8 +269,9 @@ class SoakStats:
         t = max(self.latest_time, 0.0)
         row = self.at(t)
         last = max(1, math.ceil(self.duration / self.memory_window - 1e-9)) - 1
-        window = self.memory.setdefault(min(last, int(t // self.memory_window)),
-                                        {"rss_rig": Extremes(), "rss_sitl": Extremes()})
+        window = self.memory.setdefault(
+            min(last, int(t // self.memory_window)), {"rss_rig": Extremes(), "rss_sitl": Extremes()}
+        )
         for name, value in (("rss_rig", rig_mb), ("rss_sitl", sitl_mb)):
             row.extremes[name].add(value)
             window[name].add(value)
@@ -275,27 +298,38 @@ class SoakStats:
             if len(windows) >= 2:
                 first.merge(windows[0][name])
                 last.merge(windows[-1][name])
-            out[name] = {"first_mb": first.high, "last_mb": last.high,
-                         "growth_mb": (last.high - first.high if first.high is not None
-                                       and last.high is not None else None)}
+            out[name] = {
+                "first_mb": first.high,
+                "last_mb": last.high,
+                "growth_mb": (
+                    last.high - first.high if first.high is not None and last.high is not None else None
+                ),
+            }
         return out
 
 
-def memory_verdict(windows: dict[str, dict[str, float | None]],
-                   peaks: dict[str, float | None], limits: SoakLimits) -> list[str]:
+def memory_verdict(
+    windows: dict[str, dict[str, float | None]], peaks: dict[str, float | None], limits: SoakLimits
+) -> list[str]:
     """The memory bounds broken, each as a message naming the bound (empty: all held)."""
     failures = []
-    for name, what in (("rss_rig", "the rig's process (service, subscriber)"),
-                       ("rss_sitl", "the SITL's process")):
+    for name, what in (
+        ("rss_rig", "the rig's process (service, subscriber)"),
+        ("rss_sitl", "the SITL's process"),
+    ):
         growth = windows[name]["growth_mb"]
         if growth is not None and growth > limits.memory_growth_mb:
-            failures.append(f"memory of {what} grew by {growth:.1f} MB from the first window to "
-                            f"the last: beyond the bound memory_growth_mb = "
-                            f"{limits.memory_growth_mb:g} MB")
+            failures.append(
+                f"memory of {what} grew by {growth:.1f} MB from the first window to "
+                f"the last: beyond the bound memory_growth_mb = "
+                f"{limits.memory_growth_mb:g} MB"
+            )
         peak = peaks.get(name)
         if peak is not None and peak > limits.memory_max_mb:
-            failures.append(f"memory of {what} reached {peak:.1f} MB: beyond the bound "
-                            f"memory_max_mb = {limits.memory_max_mb:g} MB")
+            failures.append(
+                f"memory of {what} reached {peak:.1f} MB: beyond the bound "
+                f"memory_max_mb = {limits.memory_max_mb:g} MB"
+            )
     return failures
 
 
@@ -355,9 +389,13 @@ def _counters(rig: Rig) -> dict[str, int]:
             continue
 
 
-def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = (),
-             limits: SoakLimits = SoakLimits(),
-             on_row: Any = None) -> dict[str, Any]:
+def run_soak(
+    hours: float,
+    interval: float = 3600.0,
+    overrides: Sequence[str] = (),
+    limits: SoakLimits = SoakLimits(),
+    on_row: Any = None,
+) -> dict[str, Any]:
     """Run the soak for `hours` simulated hours; the report (rows, totals, checks, failures).
 
     `on_row(row)` is called with each interval's row as soon as the run has left it.
@@ -403,9 +441,13 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
         stats.add_memory(figures["rss_rig"], figures["rss_sitl"])
 
     tap = TruthTap(prefix, vehicle)
-    sitl_set = ["truth.enabled=true", f"truth.vehicle_id={json.dumps(vehicle)}",
-                f"truth.prefix={json.dumps(prefix)}", f"truth.period={TRUTH_PERIOD}",
-                f"truth.connect={json.dumps([tap.endpoint])}"]  # straight to the tap
+    sitl_set = [
+        "truth.enabled=true",
+        f"truth.vehicle_id={json.dumps(vehicle)}",
+        f"truth.prefix={json.dumps(prefix)}",
+        f"truth.period={TRUTH_PERIOD}",
+        f"truth.connect={json.dumps([tap.endpoint])}",
+    ]  # straight to the tap
     try:
         with open_rig(config, SOAK_SCENARIO, duration, ["--lockstep"], sitl_set=sitl_set) as rig:
             stats.mark(rig.start, _counters(rig))  # the first interval's wall time starts here
@@ -420,8 +462,7 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
                 raise RigError(f"smlc-sitl exited with {code} at t = {stats.latest_time:.2f} s")
             wall = time.monotonic() - rig.start
             rig.stop()
-            rig.wait_received(lambda: received + len(rig.subscriber.samples())
-                              + len(rig.subscriber.events()))
+            rig.wait_received(lambda: received + len(rig.subscriber.samples()) + len(rig.subscriber.events()))
             tap.wait_last(duration - config.control.period / 2, timeout=5.0)
             drain(rig, tap)
             telemetry = rig.service.telemetry.stats() if rig.service.telemetry is not None else {}
@@ -431,22 +472,51 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
         tap.close()
     rows = stats.rows()
     if on_row is not None:
-        for row in rows[reported + 1:]:
+        for row in rows[reported + 1 :]:
             on_row(row)
     host["load_1min_end"] = os.getloadavg()[0]
-    return _report(host, hours, interval, config, scenario, stats, rows, peaks, limits, wall,
-                   time.monotonic() - wall_start, counters, telemetry, misses, tap.overflow)
+    return _report(
+        host,
+        hours,
+        interval,
+        config,
+        scenario,
+        stats,
+        rows,
+        peaks,
+        limits,
+        wall,
+        time.monotonic() - wall_start,
+        counters,
+        telemetry,
+        misses,
+        tap.overflow,
+    )
 
 
-def _report(host: dict[str, Any], hours: float, interval: float, config: ServiceConfig,
-            scenario: Any, stats: SoakStats,
-            rows: list[dict[str, Any]], peaks: dict[str, float | None], limits: SoakLimits,
-            wall: float, wall_total: float, counters: dict[str, int], telemetry: dict[str, int],
-            misses: int, truth_lost: int) -> dict[str, Any]:
+def _report(
+    host: dict[str, Any],
+    hours: float,
+    interval: float,
+    config: ServiceConfig,
+    scenario: Any,
+    stats: SoakStats,
+    rows: list[dict[str, Any]],
+    peaks: dict[str, float | None],
+    limits: SoakLimits,
+    wall: float,
+    wall_total: float,
+    counters: dict[str, int],
+    telemetry: dict[str, int],
+    misses: int,
+    truth_lost: int,
+) -> dict[str, Any]:
     """The soak's report: totals over the rows, the checks and the failures naming their bound."""
     smlc = config.controller.smlc
-    caps = {"follow": ("controller.smlc", smlc), "cruise": ("cruise.controller.smlc",
-                                                          config.cruise.controller.smlc)}
+    caps = {
+        "follow": ("controller.smlc", smlc),
+        "cruise": ("cruise.controller.smlc", config.cruise.controller.smlc),
+    }
 
     def over(key: str, pick: Any) -> Any:
         values = [row[key] for row in rows if row[key] is not None]
@@ -455,67 +525,109 @@ def _report(host: dict[str, Any], hours: float, interval: float, config: Service
     duration = hours * 3600.0
     totals = {
         "simulated_s": stats.latest_time if math.isfinite(stats.latest_time) else 0.0,
-        "samples": stats.samples, "expected_samples": round(duration / config.control.period) + 1,
-        "k_first": stats.first_k, "k_last": stats.last_k, "k_min": over("k_min", min),
-        "k_max": over("k_max", max), "k_cap": smlc.k_max,
-        "alpha_first": stats.first_alpha, "alpha_last": stats.last_alpha,
-        "alpha_min": over("alpha_min", min), "alpha_max": over("alpha_max", max),
-        "alpha_cap": smlc.alpha_max, "q_min": over("q_min", min), "q_max": over("q_max", max),
-        "e_true_max": over("e_true_max", max), "min_gap": over("min_gap", min),
-        "min_true_gap": over("min_true_gap", min), "collisions": sum(r["collisions"] for r in rows),
+        "samples": stats.samples,
+        "expected_samples": round(duration / config.control.period) + 1,
+        "k_first": stats.first_k,
+        "k_last": stats.last_k,
+        "k_min": over("k_min", min),
+        "k_max": over("k_max", max),
+        "k_cap": smlc.k_max,
+        "alpha_first": stats.first_alpha,
+        "alpha_last": stats.last_alpha,
+        "alpha_min": over("alpha_min", min),
+        "alpha_max": over("alpha_max", max),
+        "alpha_cap": smlc.alpha_max,
+        "q_min": over("q_min", min),
+        "q_max": over("q_max", max),
+        "e_true_max": over("e_true_max", max),
+        "min_gap": over("min_gap", min),
+        "min_true_gap": over("min_true_gap", min),
+        "collisions": sum(r["collisions"] for r in rows),
         "failsafe_entries": sum(r["failsafe_entries"] for r in rows),
         "missed_periods": counters.get("missed_periods", 0),
         "periods_without_sample": sum(r["periods_without_sample"] for r in rows),
         "truth_records": sum(r["truth_records"] for r in rows),
         "truth_expected": math.floor(duration / TRUTH_PERIOD + 1e-6) + 1,
         "truth_overflow": truth_lost,
-        "telemetry_dropped": telemetry.get("dropped", 0), "telemetry_missed": misses,
-        "rss_rig_peak_mb": peaks["rss_rig"], "rss_sitl_peak_mb": peaks["rss_sitl"],
-        "wall_s": wall, "wall_total_s": wall_total,
+        "telemetry_dropped": telemetry.get("dropped", 0),
+        "telemetry_missed": misses,
+        "rss_rig_peak_mb": peaks["rss_rig"],
+        "rss_sitl_peak_mb": peaks["rss_sitl"],
+        "wall_s": wall,
+        "wall_total_s": wall_total,
         "realtime_factor": duration / wall if wall > 0 else None,
     }
     memory = stats.memory_windows()
     failures = []
-    by_regime = {regime: {f"{name}_{end}": getattr(x, attr) for name, x in figures.items()
-                          for end, attr in (("min", "low"), ("max", "high"))}
-                 for regime, figures in sorted(stats.by_regime.items())}
+    by_regime = {
+        regime: {
+            f"{name}_{end}": getattr(x, attr)
+            for name, x in figures.items()
+            for end, attr in (("min", "low"), ("max", "high"))
+        }
+        for regime, figures in sorted(stats.by_regime.items())
+    }
     totals["by_regime"] = by_regime
     for regime, (section, law) in caps.items():
         for name in ("k", "alpha"):
             reached, cap = by_regime.get(regime, {}).get(f"{name}_max"), getattr(law, f"{name}_max")
             if reached is not None and reached >= cap:
-                failures.append(f"{name} of the {regime} regime reached {reached:g}: the bound is "
-                                f"its cap {section}.{name}_max = {cap:g}")
+                failures.append(
+                    f"{name} of the {regime} regime reached {reached:g}: the bound is "
+                    f"its cap {section}.{name}_max = {cap:g}"
+                )
     if totals["collisions"]:
-        failures.append(f"{totals['collisions']} collision(s): the true gap reached 0 m "
-                        f"(min {totals['min_true_gap']:.3f} m); the bound is no collision")
+        failures.append(
+            f"{totals['collisions']} collision(s): the true gap reached 0 m "
+            f"(min {totals['min_true_gap']:.3f} m); the bound is no collision"
+        )
     if not totals["truth_records"]:
         failures.append("no truth record arrived from the SITL: collisions cannot be ruled out")
     failures += memory_verdict(memory, peaks, limits)
     return {
-        "command": "smlc-rover soak", "scenario": scenario.name,
-        "scenario_description": scenario.description, "hours": hours, "interval_s": interval,
-        "limits": {"k_cap": smlc.k_max, "alpha_cap": smlc.alpha_max,
-                   "cruise_k_cap": config.cruise.controller.smlc.k_max,
-                   "cruise_alpha_cap": config.cruise.controller.smlc.alpha_max,
-                   "memory_growth_mb": limits.memory_growth_mb,
-                   "memory_max_mb": limits.memory_max_mb},
-        "machine": host, "rows": rows, "totals": totals,
+        "command": "smlc-rover soak",
+        "scenario": scenario.name,
+        "scenario_description": scenario.description,
+        "hours": hours,
+        "interval_s": interval,
+        "limits": {
+            "k_cap": smlc.k_max,
+            "alpha_cap": smlc.alpha_max,
+            "cruise_k_cap": config.cruise.controller.smlc.k_max,
+            "cruise_alpha_cap": config.cruise.controller.smlc.alpha_max,
+            "memory_growth_mb": limits.memory_growth_mb,
+            "memory_max_mb": limits.memory_max_mb,
+        },
+        "machine": host,
+        "rows": rows,
+        "totals": totals,
         "memory": {**memory, "window_s": stats.memory_window},
-        "service_counters": counters, "failures": failures, "ok": not failures,
+        "service_counters": counters,
+        "failures": failures,
+        "ok": not failures,
     }
 
 
 ROW_COLUMNS = (
-    ("to_s", "t_end_s", "{:.0f}"), ("k_min", "k_min", "{:.4f}"), ("k_max", "k_max", "{:.4f}"),
-    ("alpha_min", "a_min", "{:.4f}"), ("alpha_max", "a_max", "{:.4f}"),
-    ("q_min", "q_min", "{:.2f}"), ("q_max", "q_max", "{:.2f}"),
-    ("e_true_rms", "etrue_rms", "{:.4f}"), ("e_true_max", "etrue_max", "{:.4f}"),
-    ("min_true_gap", "gap_min", "{:.3f}"), ("collisions", "coll", "{}"),
-    ("saturated_share", "sat", "{:.3f}"), ("failsafe_entries", "fs", "{}"),
-    ("missed_periods", "miss", "{}"), ("periods_without_sample", "nosamp", "{}"),
-    ("rss_rig_mb", "rss_rig", "{:.1f}"), ("rss_sitl_mb", "rss_sitl", "{:.1f}"),
-    ("wall_s", "wall_s", "{:.0f}"), ("realtime_factor", "x_rt", "{:.2f}"),
+    ("to_s", "t_end_s", "{:.0f}"),
+    ("k_min", "k_min", "{:.4f}"),
+    ("k_max", "k_max", "{:.4f}"),
+    ("alpha_min", "a_min", "{:.4f}"),
+    ("alpha_max", "a_max", "{:.4f}"),
+    ("q_min", "q_min", "{:.2f}"),
+    ("q_max", "q_max", "{:.2f}"),
+    ("e_true_rms", "etrue_rms", "{:.4f}"),
+    ("e_true_max", "etrue_max", "{:.4f}"),
+    ("min_true_gap", "gap_min", "{:.3f}"),
+    ("collisions", "coll", "{}"),
+    ("saturated_share", "sat", "{:.3f}"),
+    ("failsafe_entries", "fs", "{}"),
+    ("missed_periods", "miss", "{}"),
+    ("periods_without_sample", "nosamp", "{}"),
+    ("rss_rig_mb", "rss_rig", "{:.1f}"),
+    ("rss_sitl_mb", "rss_sitl", "{:.1f}"),
+    ("wall_s", "wall_s", "{:.0f}"),
+    ("realtime_factor", "x_rt", "{:.2f}"),
 )
 
 
@@ -539,10 +651,13 @@ def _mb(value: float | None) -> str:
 def format_report(report: dict[str, Any]) -> str:
     """The human table and totals."""
     t, m, lim = report["totals"], report["memory"], report["limits"]
-    lines = [f"soak: {report['hours']:g} simulated h of '{report['scenario']}' in lockstep, "
-             f"{t['wall_s']:.0f} s wall ({t['realtime_factor']:.2f}x real time) on "
-             f"{report['machine']['cpu']} ({report['machine']['cores']} cores, Python "
-             f"{report['machine']['python']})", format_header()]
+    lines = [
+        f"soak: {report['hours']:g} simulated h of '{report['scenario']}' in lockstep, "
+        f"{t['wall_s']:.0f} s wall ({t['realtime_factor']:.2f}x real time) on "
+        f"{report['machine']['cpu']} ({report['machine']['cores']} cores, Python "
+        f"{report['machine']['python']})",
+        format_header(),
+    ]
     lines += [format_row(row) for row in report["rows"]]
     lines += [
         f"k      {t['k_first']} -> {t['k_last']} (range {t['k_min']}..{t['k_max']}, cap "
@@ -560,11 +675,11 @@ def format_report(report: dict[str, Any]) -> str:
     ]
     for name, what in (("rss_rig", "rig (service)"), ("rss_sitl", "SITL")):
         w = m[name]
-        lines.append(f"memory {what}: max of the first {m['window_s']:g} s {_mb(w['first_mb'])}, "
-                     f"of the last {_mb(w['last_mb'])}, growth {_mb(w['growth_mb'])} (bound "
-                     f"{lim['memory_growth_mb']:g} MB), peak {_mb(t[name + '_peak_mb'])} (bound "
-                     f"{lim['memory_max_mb']:g} MB)")
-    lines.append("OK: every bound held" if report["ok"] else "FAILED: " + "; ".join(
-        report["failures"]))
+        lines.append(
+            f"memory {what}: max of the first {m['window_s']:g} s {_mb(w['first_mb'])}, "
+            f"of the last {_mb(w['last_mb'])}, growth {_mb(w['growth_mb'])} (bound "
+            f"{lim['memory_growth_mb']:g} MB), peak {_mb(t[name + '_peak_mb'])} (bound "
+            f"{lim['memory_max_mb']:g} MB)"
+        )
+    lines.append("OK: every bound held" if report["ok"] else "FAILED: " + "; ".join(report["failures"]))
     return "\n".join(lines)
-

@@ -65,12 +65,22 @@ class ClockOffset:
 def predict(k: Kinematics, horizon: float) -> Kinematics:
     """The state `horizon` s later along a constant jerk (Taylor series of the chain)."""
     h = horizon
-    return Kinematics(k.position + h * (k.speed + h * (k.accel / 2 + h * k.jerk / 6)),
-                      k.speed + h * (k.accel + h * k.jerk / 2), k.accel + h * k.jerk, k.jerk)
+    return Kinematics(
+        k.position + h * (k.speed + h * (k.accel / 2 + h * k.jerk / 6)),
+        k.speed + h * (k.accel + h * k.jerk / 2),
+        k.accel + h * k.jerk,
+        k.jerk,
+    )
 
 
-def aligned(k: Kinematics | None, last_time: float | None, offset: float | None, now: float,
-            delay: float, max_horizon: float) -> Kinematics | None:
+def aligned(
+    k: Kinematics | None,
+    last_time: float | None,
+    offset: float | None,
+    now: float,
+    delay: float,
+    max_horizon: float,
+) -> Kinematics | None:
     """`k` (estimated at sender time `last_time`) predicted to our instant `now`."""
     if k is None or last_time is None or offset is None:
         return k

@@ -39,8 +39,11 @@ class AutopilotConfig:
     rerequest_hold: float = 1.0
 
     def __post_init__(self) -> None:
-        require(all(0 <= s <= 8 for s in self.healthy_states) and bool(self.healthy_states),
-                "healthy_states", "must list MAV_STATE values in 0..8")
+        require(
+            all(0 <= s <= 8 for s in self.healthy_states) and bool(self.healthy_states),
+            "healthy_states",
+            "must list MAV_STATE values in 0..8",
+        )
         require(0 <= self.ekf_flags < 2**16, "ekf_flags", "must be an EKF_STATUS_FLAGS mask")
         require_in(self.ekf_timeout, "ekf_timeout", 0.05, 60.0, "s")
         require_in(self.ekf_rate_hz, "ekf_rate_hz", 0.1, 100.0, "Hz")
@@ -48,8 +51,9 @@ class AutopilotConfig:
         require_in(self.rerequest_hold, "rerequest_hold", 0.05, 60.0, "s")
 
 
-def estimate_problem(config: AutopilotConfig, status: VehicleStatus | None,
-                     ekf: tuple[int, float] | None, now: float) -> str | None:
+def estimate_problem(
+    config: AutopilotConfig, status: VehicleStatus | None, ekf: tuple[int, float] | None, now: float
+) -> str | None:
     """Why the autopilot's estimate must not be driven on now (None: it may).
 
     ekf = (flags, arrival time) of the latest EKF_STATUS_REPORT.
@@ -83,5 +87,8 @@ class RateWatch:
 
     def due(self, now: float) -> bool:
         """True if the stream streamed once, is now quiet for the gap, and no request is recent."""
-        return (self.last_position is not None and now - self.last_position > self.gap
-                and now - self.last_request > self.hold)
+        return (
+            self.last_position is not None
+            and now - self.last_position > self.gap
+            and now - self.last_request > self.hold
+        )

@@ -49,13 +49,17 @@ def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise CheckpointError(f"checkpoint {path}: not valid JSON ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"checkpoint {path}: unknown format {data.get('format')!r}"
-                              if isinstance(data, dict) else f"checkpoint {path}: not an object")
+        raise CheckpointError(
+            f"checkpoint {path}: unknown format {data.get('format')!r}"
+            if isinstance(data, dict)
+            else f"checkpoint {path}: not an object"
+        )
     if data.get("fingerprint") != fingerprint:
         raise CheckpointError(
             f"checkpoint {path} was saved under a different controller configuration "
             f"(fingerprint {data.get('fingerprint')!r}, this config {fingerprint!r}); "
-            "starting from the configured initial state")
+            "starting from the configured initial state"
+        )
     states = data.get("states")
     if not isinstance(states, dict):
         raise CheckpointError(f"checkpoint {path}: no controller states")
@@ -66,8 +70,13 @@ class Checkpointer:
     """The regimes' learned state and its file: warm start from it, save to it; what happens
     is counted in `counters` (warm_starts, checkpoint_refused, checkpoints, checkpoint_errors)."""
 
-    def __init__(self, path: str | Path | None, fingerprint: str,
-                 controllers: Mapping[Regime, Controller], counters: Counter[str]) -> None:
+    def __init__(
+        self,
+        path: str | Path | None,
+        fingerprint: str,
+        controllers: Mapping[Regime, Controller],
+        counters: Counter[str],
+    ) -> None:
         self.path = path
         self.fingerprint = fingerprint
         self.controllers = controllers

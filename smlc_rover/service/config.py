@@ -174,8 +174,11 @@ class InstanceConfig:
     lock_dir: str | None = None
 
     def __post_init__(self) -> None:
-        require(self.lock_dir is None or self.lock_dir != "", "lock_dir",
-                "must be a directory (omit for the default)")
+        require(
+            self.lock_dir is None or self.lock_dir != "",
+            "lock_dir",
+            "must be a directory (omit for the default)",
+        )
 
 
 def _mavlink_with_lead() -> MavlinkSettings:
@@ -202,16 +205,24 @@ class ServiceConfig:
     instance: InstanceConfig = field(default_factory=InstanceConfig)
 
     def __post_init__(self) -> None:
-        require(self.lead.source != "mavlink" or self.mavlink.lead_system is not None,
-                "lead.source", "'mavlink' needs mavlink.lead_system (or use 'range')")
-        require(self.failsafe.delivery_timeout >= 2 * self.control.period,
-                "failsafe.delivery_timeout", f"must be at least two control periods "
-                f"({2 * self.control.period:g} s)")
+        require(
+            self.lead.source != "mavlink" or self.mavlink.lead_system is not None,
+            "lead.source",
+            "'mavlink' needs mavlink.lead_system (or use 'range')",
+        )
+        require(
+            self.failsafe.delivery_timeout >= 2 * self.control.period,
+            "failsafe.delivery_timeout",
+            f"must be at least two control periods ({2 * self.control.period:g} s)",
+        )
 
     def learning_fingerprint(self) -> str:
         """A hash of what gives learned state its meaning: both controllers and u_max."""
-        relevant = {"controller": to_mapping(self.controller), "cruise": to_mapping(self.cruise),
-                    "u_max": self.actuator.u_max}
+        relevant = {
+            "controller": to_mapping(self.controller),
+            "cruise": to_mapping(self.cruise),
+            "u_max": self.actuator.u_max,
+        }
         return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()[:16]
 
 

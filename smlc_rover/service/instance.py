@@ -34,8 +34,11 @@ def lock_directory(lock_dir: str | None, checkpoint_path: str | None) -> Path | 
     else:
         return None
     if not path.is_dir():
-        log.warning("lock directory %s does not exist: no lock file, only the exclusive bind "
-                    "keeps a second service out", path)
+        log.warning(
+            "lock directory %s does not exist: no lock file, only the exclusive bind "
+            "keeps a second service out",
+            path,
+        )
         return None
     return path
 
@@ -56,8 +59,9 @@ class InstanceLock:
             holder = _read(self.path) or "another process"
             os.close(self._fd)
             self._fd = None
-            raise InstanceError(f"vehicle {vehicle_id!r} is already controlled by {holder} "
-                                f"(lock {self.path}); stop it first") from None
+            raise InstanceError(
+                f"vehicle {vehicle_id!r} is already controlled by {holder} (lock {self.path}); stop it first"
+            ) from None
         self.record(endpoint)
 
     def record(self, endpoint: str) -> None:

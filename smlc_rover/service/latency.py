@@ -45,5 +45,9 @@ class LatencyHistogram:
 
     def summary(self) -> dict[str, float]:
         """steps, p50_us, p99_us, max_us."""
-        return {"steps": self.count, "p50_us": self.percentile(50), "p99_us": self.percentile(99),
-                "max_us": self.max_us}
+        return {
+            "steps": self.count,
+            "p50_us": self.percentile(50),
+            "p99_us": self.percentile(99),
+            "max_us": self.max_us,
+        }

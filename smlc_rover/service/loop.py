@@ -70,8 +70,13 @@ def requested_rates(config: ServiceConfig) -> dict[int, float]:
 class ControlService:
     """One vehicle's controller service; `run()` returns the process exit code."""
 
-    def __init__(self, config: ServiceConfig, clock: ServiceClock | None = None,
-                 notifier: SdNotifier | None = None, zenoh_config: Any = None) -> None:
+    def __init__(
+        self,
+        config: ServiceConfig,
+        clock: ServiceClock | None = None,
+        notifier: SdNotifier | None = None,
+        zenoh_config: Any = None,
+    ) -> None:
         """clock: by default the vehicle's with control.trigger "lockstep", else the
         companion's monotonic clock; zenoh_config (a zenoh.Config) overrides
         config.telemetry.zenoh_config."""
@@ -85,13 +90,20 @@ class ControlService:
         """Set once the link is open and telemetry has started (or failed to): the loop runs."""
         self.latency = LatencyHistogram()
         """Poll-to-throttle latency of the steps that sent a throttle."""
-        self.acc = AdaptiveCruise(config.controller, config.cruise, config.spacing,
-                                  config.actuator.u_max, config.control.slew_rate)
+        self.acc = AdaptiveCruise(
+            config.controller, config.cruise, config.spacing, config.actuator.u_max, config.control.slew_rate
+        )
         self.vehicle = VehicleState(
-            config.estimator, (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
-            config.lead.source == "range", config.failsafe.state_timeout,
-            config.failsafe.ego_gate, config.failsafe.lead_gate, config.spacing.standstill,
-            autopilot=config.autopilot, alignment=config.alignment)
+            config.estimator,
+            (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
+            config.lead.source == "range",
+            config.failsafe.state_timeout,
+            config.failsafe.ego_gate,
+            config.failsafe.lead_gate,
+            config.spacing.standstill,
+            autopilot=config.autopilot,
+            alignment=config.alignment,
+        )
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
         self._instance: InstanceLock | None = None
         self.state = State.WAITING
@@ -106,8 +118,9 @@ class ControlService:
         self._fingerprint = config.learning_fingerprint()
         self._status: dict[str, Any] = {"state": self.state.value}
         self._params: dict[str, Any] = {}
-        self.checkpoints = Checkpointer(config.checkpoint.path, self._fingerprint,
-                                        self.acc.controllers, self.counters)
+        self.checkpoints = Checkpointer(
+            config.checkpoint.path, self._fingerprint, self.acc.controllers, self.counters
+        )
         if config.checkpoint.warm_start:
             self.checkpoints.warm_start()
 
@@ -132,8 +145,7 @@ class ControlService:
         lock_dir = lock_directory(cfg.instance.lock_dir, cfg.checkpoint.path)
         try:
             if lock_dir is not None:
-                self._instance = InstanceLock(lock_dir, cfg.telemetry.vehicle_id,
-                                              cfg.mavlink.endpoint)
+                self._instance = InstanceLock(lock_dir, cfg.telemetry.vehicle_id, cfg.mavlink.endpoint)
             self._link = VehicleLink.open(cfg.mavlink, clock=self.clock)
             bound = self._link.local_address
             listening = cfg.mavlink.parsed_endpoint.kind in ("udpin", "tcpin")
@@ -142,8 +154,9 @@ class ControlService:
         except (InstanceError, LinkError) as exc:
             holder = None
             if isinstance(exc, LinkError) and "already bound" in str(exc):
-                holder = ((holder_of(lock_dir, cfg.mavlink.endpoint) if lock_dir else None)
-                          or port_holder(cfg.mavlink.parsed_endpoint.number))
+                holder = (holder_of(lock_dir, cfg.mavlink.endpoint) if lock_dir else None) or port_holder(
+                    cfg.mavlink.parsed_endpoint.number
+                )
             log.error("cannot start: %s%s", exc, f" (held by {holder})" if holder else "")
             if self._instance is not None:
                 self._instance.release()
@@ -153,11 +166,17 @@ class ControlService:
         self.started.set()
         bound = self._link.local_address
         if self.lockstep:
-            log.warning("control.trigger = lockstep: the loop runs on the vehicle's clock and "
-                        "steps only on new positions; for a lockstep SITL, never a vehicle")
-        log.info("smlc-rover %s: link %s%s, waiting for vehicle %d", __version__,
-                 cfg.mavlink.endpoint, f" (bound {bound[0]}:{bound[1]})" if bound else "",
-                 cfg.mavlink.vehicle_system)
+            log.warning(
+                "control.trigger = lockstep: the loop runs on the vehicle's clock and "
+                "steps only on new positions; for a lockstep SITL, never a vehicle"
+            )
+        log.info(
+            "smlc-rover %s: link %s%s, waiting for vehicle %d",
+            __version__,
+            cfg.mavlink.endpoint,
+            f" (bound {bound[0]}:{bound[1]})" if bound else "",
+            cfg.mavlink.vehicle_system,
+        )
         code = 0
         try:
             self._loop()
@@ -183,17 +202,21 @@ class ControlService:
         t = self.config.telemetry
         try:
             history = PublisherHistory(t.sample_cache, t.event_cache, t.heartbeat_s)
-            self._telemetry = Telemetry(t.prefix, t.vehicle_id, zenoh_config=self.zenoh_config,
-                                        status=lambda: self._status, params=lambda: self._params,
-                                        history=history)
+            self._telemetry = Telemetry(
+                t.prefix,
+                t.vehicle_id,
+                zenoh_config=self.zenoh_config,
+                status=lambda: self._status,
+                params=lambda: self._params,
+                history=history,
+            )
             started = self._telemetry.start()
         except Exception as exc:  # Telemetry.start never raises; this guards the constructor
             log.warning("telemetry unavailable (%s): controlling without it", exc)
             self._telemetry = None
             return
         if not started:
-            log.warning("telemetry unavailable (%s): controlling without it",
-                        self._telemetry.error)
+            log.warning("telemetry unavailable (%s): controlling without it", self._telemetry.error)
 
     def _shutdown(self) -> None:
         """Throttle 0 and release if we were driving, save, tell systemd, close everything."""
@@ -212,9 +235,12 @@ class ControlService:
             self._instance.release()
         self.notifier.close()
         summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
-        log.info("stopped; step latency %s",  # valid JSON: NaN (no step) as null
-                 json.dumps({k: None if isinstance(v, float) and math.isnan(v) else v
-                             for k, v in summary.items()}))
+        log.info(
+            "stopped; step latency %s",  # valid JSON: NaN (no step) as null
+            json.dumps(
+                {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in summary.items()}
+            ),
+        )
 
     # ---- the loop --------------------------------------------------------------------
 
@@ -270,8 +296,10 @@ class ControlService:
             self._rate_watch.position(now)
         elif not self.lockstep and self._rate_watch.due(now):
             self.counters["rates_rerequested"] += 1  # in the status, not an event:
-            log.info("vehicle position stream went quiet (another ground station may "
-                     "have changed its rates): requesting them again")  # jitter repeats it
+            log.info(
+                "vehicle position stream went quiet (another ground station may "
+                "have changed its rates): requesting them again"
+            )  # jitter repeats it
             self._request_rates(now)
 
     def _request_rates(self, now: float) -> None:
@@ -286,8 +314,11 @@ class ControlService:
             self.counters["intervals_accepted"] += 1
         else:
             self.counters["intervals_refused"] += 1
-            log.info("vehicle refused or ignored the rate of message %d (result %s)",
-                     result.message_id, result.result)
+            log.info(
+                "vehicle refused or ignored the rate of message %d (result %s)",
+                result.message_id,
+                result.result,
+            )
 
     def _step(self, received_perf: float, now: float) -> None:
         """One control step: estimate, decide the state, act, publish.
@@ -302,10 +333,16 @@ class ControlService:
             self.counters["estimator_errors"] += 1
             log.error("estimator error: %s", exc)
             snap = self.vehicle.snapshot(now)
-        decision = self._throttle_delivery(self.recovery.hold(self.state, decide(
-            snap, self.config.failsafe, self.config.control.enabled, self.config.mavlink)), now)
+        decision = self._throttle_delivery(
+            self.recovery.hold(
+                self.state,
+                decide(snap, self.config.failsafe, self.config.control.enabled, self.config.mavlink),
+            ),
+            now,
+        )
         if decision.reason.startswith("implausible") or (
-                decision.state is State.FAILSAFE and self.state is not State.FAILSAFE):
+            decision.state is State.FAILSAFE and self.state is not State.FAILSAFE
+        ):
             self.vehicle.forget_all()  # ACTIVE resumes only on estimates from fresh data
         previous = self.state
         self._transition(decision)
@@ -341,7 +378,7 @@ class ControlService:
         if throttle is not None:  # a step that sent a throttle: what the latency is about
             self.latency.add(latency_us)
         if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
-            self._publish(snap, acc_step, throttle, latency_us)   # new state has no sample
+            self._publish(snap, acc_step, throttle, latency_us)  # new state has no sample
 
     def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
         """FAILSAFE while the throttle has not gone out for failsafe.delivery_timeout."""
@@ -380,21 +417,34 @@ class ControlService:
             if self._link is not None:  # again after every reconnect: rates are not stored
                 self._request_rates(self.clock())
         if self._telemetry is not None:
-            self._telemetry.publish_event({
-                "kind": "transition", "from_state": previous.value,
-                "to_state": decision.state.value, "reason": decision.reason,
-                "time": self.vehicle.ego.last_time, "wall_time": time.time()})
+            self._telemetry.publish_event(
+                {
+                    "kind": "transition",
+                    "from_state": previous.value,
+                    "to_state": decision.state.value,
+                    "reason": decision.reason,
+                    "time": self.vehicle.ego.last_time,
+                    "wall_time": time.time(),
+                }
+            )
 
     def _event(self, level: str, message: str) -> None:
         """A log line, also published as a telemetry event."""
         log.log(logging.WARNING if level == "warning" else logging.INFO, message)
         if self._telemetry is not None:
-            self._telemetry.publish_event({"kind": "log", "level": level, "message": message,
-                                           "time": self.vehicle.ego.last_time,
-                                           "wall_time": time.time()})
+            self._telemetry.publish_event(
+                {
+                    "kind": "log",
+                    "level": level,
+                    "message": message,
+                    "time": self.vehicle.ego.last_time,
+                    "wall_time": time.time(),
+                }
+            )
 
-    def _publish(self, snap: Snapshot, acc_step: AccStep | None, throttle: float | None,
-                 latency_us: float) -> None:
+    def _publish(
+        self, snap: Snapshot, acc_step: AccStep | None, throttle: float | None, latency_us: float
+    ) -> None:
         """Refresh the status/params answers and publish this step's sample (decimated)."""
         self.counters["samples"] += 1
         n = self.counters["samples"]
@@ -403,32 +453,51 @@ class ControlService:
             self._params = self.learned_states()
         if self._telemetry is None or snap.time is None or n % self.config.telemetry.decimation:
             return
-        self._telemetry.publish_sample(sample_fields(snap, acc_step, throttle, self.state,
-                                                     self.acc.regime, latency_us))
+        self._telemetry.publish_sample(
+            sample_fields(snap, acc_step, throttle, self.state, self.acc.regime, latency_us)
+        )
 
     def _status_body(self) -> dict[str, Any]:
         """What the status queryable answers: state, counters, version, config summary."""
         link_counters = self._link.counters if self._link is not None else None
         cfg = self.config
         return {
-            "state": self.state.value, "regime": self.acc.regime, "version": __version__,
+            "state": self.state.value,
+            "regime": self.acc.regime,
+            "version": __version__,
             "counters": dict(self.counters),
-            "link": {"received": sum(link_counters.received.values()),
-                     "foreign": link_counters.foreign_total,
-                     "bad_data": link_counters.bad_data,
-                     "signing_rejected": link_counters.signing_rejected,
-                     "strangers": link_counters.strangers,
-                     "invalid_samples": link_counters.invalid_samples} if link_counters else {},
-            "config": {"endpoint": cfg.mavlink.endpoint, "controller": cfg.controller.kind,
-                       "rate_hz": cfg.control.rate_hz, "trigger": cfg.control.trigger,
-                       "headway": cfg.spacing.headway, "standstill": cfg.spacing.standstill,
-                       "set_speed": cfg.cruise.set_speed, "lead_source": cfg.lead.source,
-                       "fingerprint": self._fingerprint},
+            "link": {
+                "received": sum(link_counters.received.values()),
+                "foreign": link_counters.foreign_total,
+                "bad_data": link_counters.bad_data,
+                "signing_rejected": link_counters.signing_rejected,
+                "strangers": link_counters.strangers,
+                "invalid_samples": link_counters.invalid_samples,
+            }
+            if link_counters
+            else {},
+            "config": {
+                "endpoint": cfg.mavlink.endpoint,
+                "controller": cfg.controller.kind,
+                "rate_hz": cfg.control.rate_hz,
+                "trigger": cfg.control.trigger,
+                "headway": cfg.spacing.headway,
+                "standstill": cfg.spacing.standstill,
+                "set_speed": cfg.cruise.set_speed,
+                "lead_source": cfg.lead.source,
+                "fingerprint": self._fingerprint,
+            },
         }
 
 
-def sample_fields(snap: Snapshot, acc_step: AccStep | None, throttle: float | None,
-                  state: State, regime: str, latency_us: float) -> dict[str, Any]:
+def sample_fields(
+    snap: Snapshot,
+    acc_step: AccStep | None,
+    throttle: float | None,
+    state: State,
+    regime: str,
+    latency_us: float,
+) -> dict[str, Any]:
     """One telemetry sample (schema v1) from a control step; None marks what is unknown."""
     ego, lead = snap.ego, snap.lead
     out = acc_step.output if acc_step is not None else None
@@ -444,7 +513,9 @@ def sample_fields(snap: Snapshot, acc_step: AccStep | None, throttle: float | No
         "ego_speed": ego.speed if ego else None,
         "ego_accel": ego.accel if ego else None,
         "gap": lead.position - ego.position if lead and ego else None,
-        "e": errors[0], "e_dot": errors[1], "e_ddot": errors[2],
+        "e": errors[0],
+        "e_dot": errors[1],
+        "e_ddot": errors[2],
         "s": out.s if out else None,
         "u": out.u if out else None,
         "u_c": out.u_c if out else None,

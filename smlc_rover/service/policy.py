@@ -44,8 +44,10 @@ class DeliveryWatch:
         if late is None:
             return None
         self._late_at = now
-        return Decision(State.FAILSAFE, f"throttle not delivered for {late:.2f} s "
-                        f"(failsafe.delivery_timeout {self.timeout:g} s)")
+        return Decision(
+            State.FAILSAFE,
+            f"throttle not delivered for {late:.2f} s (failsafe.delivery_timeout {self.timeout:g} s)",
+        )
 
     def feeds_watchdog(self, now: float, interval: float) -> bool:
         """False within `interval` of an overdue step."""
@@ -85,12 +87,19 @@ class LeadLoss:
         if not fresh and present:
             self.speed_limit = max(0.0, snap.ego.speed) if snap.ego is not None else 0.0
             self._lost_at = snap.time
-            return LeadUpdate(lead, lost=True, event=(
-                "warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most"))
-        if (not fresh and self._lost_at is not None and snap.time is not None
-                and failsafe.blind_cruise > 0 and self.speed_limit > 0
-                and snap.time - self._lost_at > failsafe.blind_cruise):
+            return LeadUpdate(
+                lead,
+                lost=True,
+                event=("warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most"),
+            )
+        if (
+            not fresh
+            and self._lost_at is not None
+            and snap.time is not None
+            and failsafe.blind_cruise > 0
+            and self.speed_limit > 0
+            and snap.time - self._lost_at > failsafe.blind_cruise
+        ):
             self.speed_limit = 0.0
-            return LeadUpdate(lead, event=(
-                "warning", f"lead lost for {failsafe.blind_cruise:g} s: stopping"))
+            return LeadUpdate(lead, event=("warning", f"lead lost for {failsafe.blind_cruise:g} s: stopping"))
         return LeadUpdate(lead)

@@ -72,4 +72,3 @@ class StepSchedule:
             return self.period
         dt = vehicle_time - last
         return dt if 0 < dt <= 1.0 else None
-

@@ -72,8 +72,11 @@ class SdNotifier:
         except OSError as exc:
             if not self._warned:
                 self._warned = True
-                log.warning("sd_notify to NOTIFY_SOCKET=%r failed (further failures are silent):"
-                            " %s", self._target, exc)
+                log.warning(
+                    "sd_notify to NOTIFY_SOCKET=%r failed (further failures are silent): %s",
+                    self._target,
+                    exc,
+                )
             return False
         return True
 

@@ -37,8 +37,7 @@ class Decision:
     reason: str
 
 
-def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
-           limits: MavlinkSettings) -> Decision:
+def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool, limits: MavlinkSettings) -> Decision:
     """The state the service must be in, given what it knows now.
 
     `limits` (max_speed, max_accel, max_position) bound the estimate as well as the samples:
@@ -59,31 +58,34 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool,
     if snapshot.invalid is not None:
         return Decision(State.FAILSAFE, f"invalid state: {snapshot.invalid}")
     if snapshot.estimate_problem is not None:
-        return Decision(State.FAILSAFE, f"autopilot estimate unhealthy: "
-                        f"{snapshot.estimate_problem}")
+        return Decision(State.FAILSAFE, f"autopilot estimate unhealthy: {snapshot.estimate_problem}")
     ego = snapshot.ego
-    if (ego is None and math.isinf(snapshot.ego_age)
-            and snapshot.heard_for <= failsafe.state_timeout):
+    if ego is None and math.isinf(snapshot.ego_age) and snapshot.heard_for <= failsafe.state_timeout:
         # The heartbeat came first (the usual order): no state yet is not a stale state.
         return Decision(State.STANDBY, "no vehicle state yet")
     if ego is None or snapshot.ego_age > failsafe.state_timeout:
         return Decision(State.FAILSAFE, f"state stale for {snapshot.ego_age:.2f} s")
-    if not (abs(ego.speed) <= limits.max_speed and abs(ego.accel) <= limits.max_accel
-            and abs(ego.position) <= limits.max_position):
-        return Decision(State.FAILSAFE, f"implausible estimate: speed {ego.speed:.3g} m/s, "
-                        f"accel {ego.accel:.3g} m/s^2, position {ego.position:.3g} m")
+    if not (
+        abs(ego.speed) <= limits.max_speed
+        and abs(ego.accel) <= limits.max_accel
+        and abs(ego.position) <= limits.max_position
+    ):
+        return Decision(
+            State.FAILSAFE,
+            f"implausible estimate: speed {ego.speed:.3g} m/s, "
+            f"accel {ego.accel:.3g} m/s^2, position {ego.position:.3g} m",
+        )
     lead = snapshot.lead
     if lead is not None and snapshot.lead_age <= failsafe.lead_timeout:
         gap = lead.position - ego.position
-        if not (abs(lead.speed) <= limits.max_speed
-                and failsafe.min_gap <= gap <= limits.max_position):
-            return Decision(State.FAILSAFE, f"implausible lead estimate: speed "
-                            f"{lead.speed:.3g} m/s, gap {gap:.3g} m")
+        if not (abs(lead.speed) <= limits.max_speed and failsafe.min_gap <= gap <= limits.max_position):
+            return Decision(
+                State.FAILSAFE, f"implausible lead estimate: speed {lead.speed:.3g} m/s, gap {gap:.3g} m"
+            )
     return Decision(State.ACTIVE, "state fresh and valid")
 
 
-def throttle_late(sending: bool, sent_at: float | None, now: float,
-                  timeout: float) -> float | None:
+def throttle_late(sending: bool, sent_at: float | None, now: float, timeout: float) -> float | None:
     """Seconds since the throttle last went out, when that exceeds `timeout` while sending
     (the link cannot deliver it at the control rate); None when it is on time."""
     if not sending or sent_at is None or now - sent_at <= timeout:

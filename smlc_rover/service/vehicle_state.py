@@ -39,8 +39,10 @@ EGO_MESSAGES = frozenset({"LOCAL_POSITION_NED", "HIGHRES_IMU", "SCALED_IMU", "AT
 
 def _merge(pending: tuple[float, float, float], new: Measurement) -> tuple[float, float, float]:
     """Newest finite value of each channel."""
-    return tuple(n if math.isfinite(n) else p  # type: ignore[return-value]
-                 for p, n in zip(pending, (new.position, new.speed, new.accel)))
+    return tuple(
+        n if math.isfinite(n) else p  # type: ignore[return-value]
+        for p, n in zip(pending, (new.position, new.speed, new.accel))
+    )
 
 
 class _Track:
@@ -52,8 +54,13 @@ class _Track:
     with clocks of different resolution, e.g. ms and us).
     """
 
-    def __init__(self, filter_config: FilterConfig, required: tuple[int, ...],
-                 gate: JumpGate | None = None, offset_window: float = 2.0) -> None:
+    def __init__(
+        self,
+        filter_config: FilterConfig,
+        required: tuple[int, ...],
+        gate: JumpGate | None = None,
+        offset_window: float = 2.0,
+    ) -> None:
         """gate = the position and speed jumps beyond the prediction that reject a sample;
         offset_window = how long the sender's clock offset is judged over (alignment)."""
         self.filter = KinematicFilter(filter_config)
@@ -104,8 +111,7 @@ class _Track:
             pending, pending_time = self.pending, self.pending_time
             self.reset()
             self.pending, self.pending_time = pending, pending_time
-        if not self.filter.initialised and not all(
-                math.isfinite(self.pending[i]) for i in self.required):
+        if not self.filter.initialised and not all(math.isfinite(self.pending[i]) for i in self.required):
             return False  # keep the channels seen so far until the required ones arrive
         dt = 0.0 if self.last_time is None else self.pending_time - self.last_time
         if self.last_time is None or dt > 0:
@@ -155,11 +161,18 @@ class VehicleState:
     message of that type, and clears at once with a valid sample of that type.
     """
 
-    def __init__(self, estimator: EstimatorConfig, vehicle: tuple[int, int], lead_from_range: bool,
-                 fault_hold: float, ego_gate: JumpGate,
-                 lead_gate: JumpGate | None = None, standstill: float = 0.0,
-                 autopilot: AutopilotConfig | None = None,
-                 alignment: AlignmentConfig | None = None) -> None:
+    def __init__(
+        self,
+        estimator: EstimatorConfig,
+        vehicle: tuple[int, int],
+        lead_from_range: bool,
+        fault_hold: float,
+        ego_gate: JumpGate,
+        lead_gate: JumpGate | None = None,
+        standstill: float = 0.0,
+        autopilot: AutopilotConfig | None = None,
+        alignment: AlignmentConfig | None = None,
+    ) -> None:
         """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
         ego_gate (lead_gate) = the position and speed jumps that make an ego (lead) sample
         inconsistent; a lead whose first estimate lies within `standstill` m of the ego
@@ -189,8 +202,7 @@ class VehicleState:
         """Take one decoded event from the link."""
         if isinstance(event, VehicleStatus):
             # A camera or gimbal on the vehicle's system id must not arm or disarm us.
-            if (event.system_id, event.component_id) == (self.vehicle_system,
-                                                         self.vehicle_component):
+            if (event.system_id, event.component_id) == (self.vehicle_system, self.vehicle_component):
                 self.status, self.status_at = event, now
                 if self.first_status_at is None:
                     self.first_status_at = now
@@ -208,12 +220,18 @@ class VehicleState:
         elif isinstance(event, RangeSample) and self.lead_from_range:
             # The nearest reading of the period: a sensor that flickers between the lead and
             # the background must not make the lead look farther than it is.
-            if self._range is not None and event.distance is not None and (
-                    self._range[1] is not None and self._range[1] < event.distance):
+            if (
+                self._range is not None
+                and event.distance is not None
+                and (self._range[1] is not None and self._range[1] < event.distance)
+            ):
                 return
             self._range = (event.time, event.distance, now)
-        elif (isinstance(event, Invalid) and event.system_id == self.vehicle_system
-              and event.message in EGO_MESSAGES):
+        elif (
+            isinstance(event, Invalid)
+            and event.system_id == self.vehicle_system
+            and event.message in EGO_MESSAGES
+        ):
             self.faults[event.message] = (event.reason, now)
 
     def snapshot(self, now: float) -> Snapshot:
@@ -226,19 +244,25 @@ class VehicleState:
         had_lead = self.lead.estimate is not None
         self.lead.update()
         self._check_appearance(had_lead)
-        invalid = next((reason for reason, at in self.faults.values()
-                        if now - at <= self.fault_hold), None)
+        invalid = next((reason for reason, at in self.faults.values() if now - at <= self.fault_hold), None)
         if self.lead_inside is not None:
-            invalid = (f"lead appeared {self.lead_inside:.2f} m ahead, inside the standstill "
-                       f"distance ({self.standstill:g} m)")
+            invalid = (
+                f"lead appeared {self.lead_inside:.2f} m ahead, inside the standstill "
+                f"distance ({self.standstill:g} m)"
+            )
         for name, track in (("ego", self.ego), ("lead", self.lead)):
             if track.suspicion >= SUSPICION_LIMIT:
                 invalid = f"{name} samples inconsistent with the estimate (jumps beyond the gate)"
                 self.forget_all()  # if an estimate itself is the odd one out, restart both
         return Snapshot(
-            self.ego.last_time, self._aligned(self.ego, now, self.alignment.ego_delay),
-            self._aligned(self.lead, now, self.alignment.lead_delay), self.ego.age(now),
-            self.lead.age(now), invalid, backwards, self.status,
+            self.ego.last_time,
+            self._aligned(self.ego, now, self.alignment.ego_delay),
+            self._aligned(self.lead, now, self.alignment.lead_delay),
+            self.ego.age(now),
+            self.lead.age(now),
+            invalid,
+            backwards,
+            self.status,
             math.inf if self.status_at is None else now - self.status_at,
             estimate_problem(self.autopilot, self.status, self.ekf, now),
             math.inf if self.first_status_at is None else now - self.first_status_at,
@@ -249,8 +273,7 @@ class VehicleState:
         cfg = self.alignment
         if not cfg.enabled:
             return track.estimate
-        return aligned(track.estimate, track.last_time, track.clock.value, now, delay,
-                       cfg.max_horizon)
+        return aligned(track.estimate, track.last_time, track.clock.value, now, delay, cfg.max_horizon)
 
     def _check_appearance(self, had_lead: bool) -> None:
         """Flag a new lead inside the standstill distance; clear it once the lead is beyond."""

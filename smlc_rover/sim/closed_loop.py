@@ -19,8 +19,26 @@ from smlc_rover.world.plant import LongitudinalVehicle, Plant, Scenario2Plant
 from smlc_rover.world.scenarios import Scenario, get_scenario
 
 COLUMNS = (
-    "t", "lead_x", "lead_v", "lead_a", "ego_x", "ego_v", "ego_a", "gap",
-    "e_true", "e", "e_dot", "e_ddot", "s", "u", "u_c", "u_n", "throttle", "k", "alpha", "q",
+    "t",
+    "lead_x",
+    "lead_v",
+    "lead_a",
+    "ego_x",
+    "ego_v",
+    "ego_a",
+    "gap",
+    "e_true",
+    "e",
+    "e_dot",
+    "e_ddot",
+    "s",
+    "u",
+    "u_c",
+    "u_n",
+    "throttle",
+    "k",
+    "alpha",
+    "q",
     "saturated",
 )
 
@@ -74,20 +92,35 @@ def simulate(
         t = i * dt
         x = plant.state
         lx, lv, la = lead.state(t)
-        ego = ego_filter.update(
-            _measure(noise, "ego_", x[0], x[1], x[2] if measures_accel else math.nan), dt
-        )
+        ego = ego_filter.update(_measure(noise, "ego_", x[0], x[1], x[2] if measures_accel else math.nan), dt)
         lead_est = lead_filter.update(_measure(noise, "lead_", lx, lv, math.nan), dt)
         errors = spacing.errors(lead_est, ego)
         out = controller.step(errors, dt)
         u_applied = out.throttle * u_max
         gap = lx - x[0]
-        rows.append((
-            t, lx, lv, la, x[0], x[1], x[2] if measures_accel else 0.0, gap,
-            spacing.error(gap, x[1]), *errors, out.s,
-            out.u, out.u_c, out.u_n, out.throttle,
-            _or_nan(out.k), _or_nan(out.alpha), _or_nan(out.q), float(out.saturated),
-        ))
+        rows.append(
+            (
+                t,
+                lx,
+                lv,
+                la,
+                x[0],
+                x[1],
+                x[2] if measures_accel else 0.0,
+                gap,
+                spacing.error(gap, x[1]),
+                *errors,
+                out.s,
+                out.u,
+                out.u_c,
+                out.u_n,
+                out.throttle,
+                _or_nan(out.k),
+                _or_nan(out.alpha),
+                _or_nan(out.q),
+                float(out.saturated),
+            )
+        )
         plant.advance(u_applied, t, dt, disturbance, config.plant_substeps)
     table = np.array(rows, dtype=float).reshape(steps, len(COLUMNS))
     columns = {name: table[:, j] for j, name in enumerate(COLUMNS)}

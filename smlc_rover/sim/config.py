@@ -53,8 +53,6 @@ class RunConfig:
 _SCENARIO2_LAW = {"order": 2, "lam": 2.0, "gamma_k": 1.0}
 
 
-
-
 def scenario_defaults(scenario: Scenario) -> dict[str, Any]:
     """The paper's settings for a scenario, as overrides of the embedded defaults."""
     preset: dict[str, Any] = {

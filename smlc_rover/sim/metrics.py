@@ -64,18 +64,22 @@ def compute_metrics(cols: Mapping[str, np.ndarray], duration: float, wall_s: flo
     return metrics
 
 
-def null_reasons(metrics: Mapping[str, object], cols: Mapping[str, np.ndarray], e: np.ndarray,
-                 late: np.ndarray) -> dict[str, str]:
+def null_reasons(
+    metrics: Mapping[str, object], cols: Mapping[str, np.ndarray], e: np.ndarray, late: np.ndarray
+) -> dict[str, str]:
     """Why each figure that JSON would print as null is missing (empty when none is)."""
+
     def missing(value: object) -> bool:
         return value is None or (isinstance(value, float) and not math.isfinite(value))
 
     diverged = "the run diverged: its states left the finite range"
     by_source = {
-        "rms_error": (e, "spacing error"), "rms_error_late": (e[late], "spacing error"),
-        "max_abs_error_late": (e[late], "spacing error"), "min_gap_m": (cols["gap"], "gap"),
-        "collided": (cols["gap"], "gap"), "max_abs_jerk": (cols.get("ego_jerk", np.zeros(0)),
-                                                           "ego jerk"),
+        "rms_error": (e, "spacing error"),
+        "rms_error_late": (e[late], "spacing error"),
+        "max_abs_error_late": (e[late], "spacing error"),
+        "min_gap_m": (cols["gap"], "gap"),
+        "collided": (cols["gap"], "gap"),
+        "max_abs_jerk": (cols.get("ego_jerk", np.zeros(0)), "ego jerk"),
         "uc_share_late": (cols["u"][late], "command"),
     }
     for name in ("k", "alpha", "q"):

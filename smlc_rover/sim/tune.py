@@ -23,8 +23,13 @@ REFINE_FACTORS = (1.5, 1.2, 1.05)
 def pid_cost(kp: float, ki: float, kd: float) -> float:
     """rms spacing error of the PID with these gains on nominal paper-acc."""
     config = build_run_config(
-        "paper-acc", ["controller.kind=pid", f"controller.pid.kp={kp}",
-                      f"controller.pid.ki={ki}", f"controller.pid.kd={kd}"]
+        "paper-acc",
+        [
+            "controller.kind=pid",
+            f"controller.pid.kp={kp}",
+            f"controller.pid.ki={ki}",
+            f"controller.pid.kd={kd}",
+        ],
     )
     record = simulate(config)
     cost = compute_metrics(record.columns, config.duration, record.wall_s)["rms_error"]
@@ -49,5 +54,4 @@ def tune_pid() -> dict[str, float]:
                     trial_cost = pid_cost(*trial)
                     if trial_cost < cost:
                         gains, cost, improved = trial, trial_cost, True
-    return {"kp": round(gains[0], 3), "ki": round(gains[1], 3), "kd": round(gains[2], 3),
-            "rms_error": cost}
+    return {"kp": round(gains[0], 3), "ki": round(gains[1], 3), "kd": round(gains[2], 3), "rms_error": cost}

@@ -19,29 +19,37 @@ import zenoh.ext as zext
 from smlc_rover.telemetry.history import PublisherHistory
 
 
-def declare_publisher(session: zenoh.Session, key: str, cache: int, history: PublisherHistory,
-                      priority: zenoh.Priority) -> zext.AdvancedPublisher:
+def declare_publisher(
+    session: zenoh.Session, key: str, cache: int, history: PublisherHistory, priority: zenoh.Priority
+) -> zext.AdvancedPublisher:
     """An advanced JSON publisher on `key` that drops rather than waits, caching `cache` payloads."""
     return zext.declare_advanced_publisher(
-        session, key, encoding=zenoh.Encoding.APPLICATION_JSON,
-        congestion_control=zenoh.CongestionControl.DROP, priority=priority,
+        session,
+        key,
+        encoding=zenoh.Encoding.APPLICATION_JSON,
+        congestion_control=zenoh.CongestionControl.DROP,
+        priority=priority,
         cache=zext.CacheConfig(cache),
-        sample_miss_detection=zext.MissDetectionConfig(heartbeat=history.heartbeat_s,
-                                                       sporadic_heartbeat=None),
-        publisher_detection=True)
+        sample_miss_detection=zext.MissDetectionConfig(
+            heartbeat=history.heartbeat_s, sporadic_heartbeat=None
+        ),
+        publisher_detection=True,
+    )
 
 
-def declare_subscriber(session: zenoh.Session, key: str, count: int, recovery: bool,
-                       on_sample: Callable[[zenoh.Sample], None],
-                       on_miss: Callable[[zext.Miss], None]
-                       ) -> tuple[zext.AdvancedSubscriber[None], zext.SampleMissListener[None]]:
+def declare_subscriber(
+    session: zenoh.Session,
+    key: str,
+    count: int,
+    recovery: bool,
+    on_sample: Callable[[zenoh.Sample], None],
+    on_miss: Callable[[zext.Miss], None],
+) -> tuple[zext.AdvancedSubscriber[None], zext.SampleMissListener[None]]:
     """An advanced subscriber on `key` asking each publisher for `count` cached payloads (none
     with 0), recovering misses if `recovery`, and its miss listener."""
-    history = (zext.HistoryConfig(detect_late_publishers=True, max_samples=count) if count > 0
-               else None)
+    history = zext.HistoryConfig(detect_late_publishers=True, max_samples=count) if count > 0 else None
     heal = zext.RecoveryConfig(periodic_queries=None, heartbeat=True) if recovery else None
-    subscriber = zext.declare_advanced_subscriber(session, key, on_sample, history=history,
-                                                  recovery=heal)
+    subscriber = zext.declare_advanced_subscriber(session, key, on_sample, history=history, recovery=heal)
     return subscriber, subscriber.sample_miss_listener(on_miss)
 
 

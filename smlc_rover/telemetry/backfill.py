@@ -40,8 +40,9 @@ class _Fetch:
 class Backfill:
     """Holds each new publisher's live samples while the start of its run is fetched."""
 
-    def __init__(self, session: zenoh.Session, lock: threading.Condition, release: Release,
-                 timeout: float = 2.0) -> None:
+    def __init__(
+        self, session: zenoh.Session, lock: threading.Condition, release: Release, timeout: float = 2.0
+    ) -> None:
         """`release` delivers items under `lock`, which the caller of `admit` also holds."""
         self._session = session
         self._lock = lock
@@ -50,8 +51,7 @@ class Backfill:
         self._seen: set[str] = set()
         self._held: dict[str, list[Any]] = {}  # publisher id -> its items, while fetching
         self._jobs: queue.SimpleQueue[_Fetch | None] = queue.SimpleQueue()
-        self._worker = threading.Thread(target=self._run, name="telemetry-backfill",
-                                        daemon=True)
+        self._worker = threading.Thread(target=self._run, name="telemetry-backfill", daemon=True)
         self._worker.start()
 
     def admit(self, sample: zenoh.Sample, stream: str, item: Any, decode: Decode) -> bool:
@@ -74,8 +74,7 @@ class Backfill:
             return True
         self._held[source] = [item]
         publisher = info.source_id
-        selector = (f"{sample.key_expr}/@adv/*/{publisher.zid}/{publisher.eid}/**"
-                    f"?_sn=0..{info.source_sn - 1}")
+        selector = f"{sample.key_expr}/@adv/*/{publisher.zid}/{publisher.eid}/**?_sn=0..{info.source_sn - 1}"
         self._jobs.put(_Fetch(source, selector, info.source_sn, stream, decode))
         return False
 
@@ -90,14 +89,21 @@ class Backfill:
         """The decoded samples the publisher's cache still holds before `job.first`, in order."""
         found: dict[int, Any] = {}
         try:
-            replies = self._session.get(job.selector, timeout=self._timeout,
-                                        accept_replies=zenoh.ReplyKeyExpr.ANY,
-                                        consolidation=zenoh.ConsolidationMode.NONE)
+            replies = self._session.get(
+                job.selector,
+                timeout=self._timeout,
+                accept_replies=zenoh.ReplyKeyExpr.ANY,
+                consolidation=zenoh.ConsolidationMode.NONE,
+            )
             for reply in replies:
                 sample = reply.ok
                 info = None if sample is None else sample.source_info
-                if (sample is None or info is None or str(info.source_id) != job.source
-                        or not 0 <= info.source_sn < job.first):
+                if (
+                    sample is None
+                    or info is None
+                    or str(info.source_id) != job.source
+                    or not 0 <= info.source_sn < job.first
+                ):
                     continue
                 item = job.decode(sample)
                 if item is not None:

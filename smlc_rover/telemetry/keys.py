@@ -34,8 +34,7 @@ def _check_chunks(text: str, what: str) -> list[str]:
         if bad:
             shown = " ".join(repr(c) for c in bad)
             raise KeyExprError(
-                f"{what} {text!r} contains {shown}: wildcards (* $ ? #) and whitespace"
-                " are not allowed"
+                f"{what} {text!r} contains {shown}: wildcards (* $ ? #) and whitespace are not allowed"
             )
         if chunk.startswith("@"):
             raise KeyExprError(f"{what} {text!r}: chunks starting with '@' are reserved by Zenoh")

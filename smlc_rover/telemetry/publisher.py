@@ -45,11 +45,19 @@ _SAMPLE, _EVENT, _STATUS, _PARAMS = "sample", "event", "status", "params"
 class Telemetry:
     """Publishes one vehicle's telemetry over Zenoh without ever blocking the caller."""
 
-    def __init__(self, prefix: str = DEFAULT_PREFIX, vehicle: str = "rover1", *,
-                 zenoh_config: ConfigSource = None, status: Provider | None = None,
-                 params: Provider | None = None, queue_size: int = 256,
-                 poll_interval: float = 0.005, close_timeout: float = 1.0,
-                 history: PublisherHistory | None = None) -> None:
+    def __init__(
+        self,
+        prefix: str = DEFAULT_PREFIX,
+        vehicle: str = "rover1",
+        *,
+        zenoh_config: ConfigSource = None,
+        status: Provider | None = None,
+        params: Provider | None = None,
+        queue_size: int = 256,
+        poll_interval: float = 0.005,
+        close_timeout: float = 1.0,
+        history: PublisherHistory | None = None,
+    ) -> None:
         """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet. `history`
         says what the caches keep for late joiners (default PublisherHistory())."""
         if queue_size < 1:
@@ -95,12 +103,10 @@ class Telemetry:
             self._declare(self._session)
         except Exception as exc:  # any cause (file, port in use, ...) must not stop the service
             self.error = f"{type(exc).__name__}: {exc}"
-            log.warning("Zenoh telemetry is disabled (the vehicle is still controlled): %s",
-                        self.error)
+            log.warning("Zenoh telemetry is disabled (the vehicle is still controlled): %s", self.error)
             self._close_zenoh()
             return False
-        self._worker = threading.Thread(target=self._run, name=f"telemetry-{self.keys.vehicle}",
-                                        daemon=True)
+        self._worker = threading.Thread(target=self._run, name=f"telemetry-{self.keys.vehicle}", daemon=True)
         self._worker.start()
         self.available = True
         log.info("Zenoh telemetry on %s/*", self.keys.base)
@@ -112,8 +118,9 @@ class Telemetry:
         keep = self._declared.append  # as we go, so a failure half-way still undeclares the rest
         h = self.history
         for kind, key, cache, priority in (
-                (_SAMPLE, self.keys.telemetry, h.sample_cache, zenoh.Priority.DATA),
-                (_EVENT, self.keys.event, h.event_cache, zenoh.Priority.DATA_HIGH)):
+            (_SAMPLE, self.keys.telemetry, h.sample_cache, zenoh.Priority.DATA),
+            (_EVENT, self.keys.event, h.event_cache, zenoh.Priority.DATA_HIGH),
+        ):
             self._publishers[kind] = declare_publisher(session, key, cache, h, priority)
             keep(self._publishers[kind])
             self._probes[kind] = session.declare_publisher(key)
@@ -129,8 +136,10 @@ class Telemetry:
         """Whether subscribers match both the sample and the event key now (a rig waits on it)."""
         probes = dict(self._probes)
         # zenoh's stub types matching_status as bool; it is a MatchingStatus.
-        return bool(probes) and all(p.matching_status.matching  # type: ignore[attr-defined]
-                                    for p in probes.values())
+        return bool(probes) and all(
+            p.matching_status.matching  # type: ignore[attr-defined]
+            for p in probes.values()
+        )
 
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
         """Track whether any subscriber matches the sample key (`matched`; the loop may read it)."""
@@ -138,9 +147,11 @@ class Telemetry:
 
     def _enqueuer(self, kind: str) -> Callable[[zenoh.Query], None]:
         """A queryable callback that hands the query to the worker and returns at once."""
+
         def on_query(query: zenoh.Query) -> None:
             if not self._offer((kind, query)):
                 self._warn_once(f"{kind} query", f"{kind} query dropped: telemetry queue is full")
+
         return on_query
 
     def _offer(self, item: tuple[str, Any]) -> bool:
@@ -176,9 +187,14 @@ class Telemetry:
     def stats(self) -> dict[str, int]:
         """Counters of this publisher: published, dropped (queue full), failures, queued now, and
         the samples and events stamped (each stream's next seq)."""
-        return {"published": self.published, "dropped": self.dropped,
-                "failures": self.failures, "queued": len(self._pending),
-                "samples": self._stamped[_SAMPLE], "events": self._stamped[_EVENT]}
+        return {
+            "published": self.published,
+            "dropped": self.dropped,
+            "failures": self.failures,
+            "queued": len(self._pending),
+            "samples": self._stamped[_SAMPLE],
+            "events": self._stamped[_EVENT],
+        }
 
     def _run(self) -> None:
         """Worker: drain the deque every poll_interval until stopped, then flush what is left."""
@@ -249,8 +265,7 @@ class Telemetry:
         closer.start()
         closer.join(max(0.0, deadline - time.monotonic()))
         if closer.is_alive():
-            log.warning("Zenoh session did not close within %.1f s; leaving it to exit",
-                        self._close_timeout)
+            log.warning("Zenoh session did not close within %.1f s; leaving it to exit", self._close_timeout)
 
     def _close_zenoh(self) -> None:
         """Undeclare the token, queryables and publishers, then close the session (best effort)."""

@@ -46,8 +46,12 @@ _ERR_UNIT = "m or m/s"
 _U_UNIT = "N"
 
 _SCHEMA = Field("schema", "string", "", "payload schema version", choices=KNOWN_VERSIONS)
-_SEQ = Field("seq", "integer", "", "per-stream counter from 0, +1 per payload; a gap is loss, "
-             "a decrease is a service restart")
+_SEQ = Field(
+    "seq",
+    "integer",
+    "",
+    "per-stream counter from 0, +1 per payload; a gap is loss, a decrease is a service restart",
+)
 _VEHICLE = Field("vehicle", "string", "", "vehicle id, the same as the key's vehicle chunk")
 
 SAMPLE_FIELDS: tuple[Field, ...] = (
@@ -56,8 +60,7 @@ SAMPLE_FIELDS: tuple[Field, ...] = (
     _VEHICLE,
     Field("time", "number", "s", "vehicle timestamp of the state this step used"),
     Field("state", "string", "", "service state", choices=STATES),
-    Field("regime", "string", "", "control regime (follow = spacing, cruise = speed)",
-          choices=REGIMES),
+    Field("regime", "string", "", "control regime (follow = spacing, cruise = speed)", choices=REGIMES),
     _num("lead_position", "m", "lead vehicle position along the track"),
     _num("lead_speed", "m/s", "lead vehicle speed"),
     _num("lead_accel", "m/s^2", "lead vehicle acceleration"),
@@ -73,8 +76,7 @@ SAMPLE_FIELDS: tuple[Field, ...] = (
     _num("u_c", _U_UNIT, "sliding-mode part k sgn(s) (eq. 2)"),
     _num("u_n", _U_UNIT, "type-2 neuro-fuzzy part (eqs. 10-11)"),
     _num("throttle", "", "saturated command sent, in [-1, 1]; null when none is sent"),
-    Field("saturated", "boolean", "", "true when u exceeded the actuator full scale",
-          nullable=True),
+    Field("saturated", "boolean", "", "true when u exceeded the actuator full scale", nullable=True),
     _num("k", _U_UNIT, "sliding-mode gain (eq. 3); null for controllers without it"),
     _num("alpha", "", "learning rate of the fuzzy network (eq. 23); null without it"),
     _num("q", "", "lower/upper blending weight in [0, 1] (eqs. 10, 22); null without it"),
@@ -92,8 +94,7 @@ EVENT_FIELDS: tuple[Field, ...] = (
 
 EVENT_KIND_FIELDS: dict[str, tuple[Field, ...]] = {
     "transition": (
-        Field("from_state", "string", "", "state left; null at start", nullable=True,
-              choices=STATES),
+        Field("from_state", "string", "", "state left; null at start", nullable=True, choices=STATES),
         Field("to_state", "string", "", "state entered", choices=STATES),
         Field("reason", "string", "", "why, e.g. 'state stale for 0.21 s'"),
     ),
@@ -178,8 +179,9 @@ def _check_field(data: Mapping[str, Any], field: Field, where: str) -> None:
         raise SchemaError(f"{where}: field {field.name!r} is {value!r}, not one of {options}")
 
 
-def _validate(payload: bytes | str | Mapping[str, Any], fields: Sequence[Field],
-              where: str) -> dict[str, Any]:
+def _validate(
+    payload: bytes | str | Mapping[str, Any], fields: Sequence[Field], where: str
+) -> dict[str, Any]:
     """Parse `payload`, check its version and every field in `fields`, and return it."""
     data = _parse(payload)
     _check_version(data)
@@ -225,13 +227,16 @@ def markdown_table(fields: Sequence[Field] = SAMPLE_FIELDS) -> str:
     return "\n".join(rows) + "\n"
 
 
-def json_schema(fields: Sequence[Field] = SAMPLE_FIELDS, title: str = "smlc telemetry sample"
-                ) -> dict[str, Any]:
+def json_schema(
+    fields: Sequence[Field] = SAMPLE_FIELDS, title: str = "smlc telemetry sample"
+) -> dict[str, Any]:
     """A JSON Schema (draft 2020-12) of the fields, for recorders such as MCAP JSON channels."""
     properties: dict[str, Any] = {}
     for f in fields:
-        prop: dict[str, Any] = {"type": [f.type, "null"] if f.nullable else f.type,
-                                "description": f.description}
+        prop: dict[str, Any] = {
+            "type": [f.type, "null"] if f.nullable else f.type,
+            "description": f.description,
+        }
         if f.choices:
             prop["enum"] = [*f.choices, None] if f.nullable else list(f.choices)
         properties[f.name] = prop

@@ -52,9 +52,15 @@ class QueryFailed(RuntimeError):
 class TelemetrySubscriber:
     """Collects one vehicle's (or every vehicle's, with `*`) telemetry and tracks liveliness."""
 
-    def __init__(self, zenoh_config: ConfigSource = None, vehicle: str = WILDCARD_VEHICLE,
-                 prefix: str = DEFAULT_PREFIX, *, max_items: int = 100_000,
-                 history: SubscriberHistory | None = None) -> None:
+    def __init__(
+        self,
+        zenoh_config: ConfigSource = None,
+        vehicle: str = WILDCARD_VEHICLE,
+        prefix: str = DEFAULT_PREFIX,
+        *,
+        max_items: int = 100_000,
+        history: SubscriberHistory | None = None,
+    ) -> None:
         """Open a session (default: a peer connecting to the service on loopback) and subscribe."""
         self.keys = subscription_keys(prefix, vehicle)
         self.history = history or SubscriberHistory()
@@ -72,14 +78,22 @@ class TelemetrySubscriber:
         self._backfill = Backfill(self._session, self._cond, self._release)
         try:
             for stream, key, store, decode, count in (
-                    (SAMPLES, self.keys.telemetry, self._samples, decode_sample,
-                     self.history.samples),
-                    (EVENTS, self.keys.event, self._events, decode_event, self.history.events)):
+                (SAMPLES, self.keys.telemetry, self._samples, decode_sample, self.history.samples),
+                (EVENTS, self.keys.event, self._events, decode_event, self.history.events),
+            ):
                 self._subscribers += declare_subscriber(
-                    self._session, key, count, self.history.recovery,
-                    self._collector(stream, store, decode, backfill=count > 0), self._on_miss)
-            self._subscribers.append(self._session.liveliness().declare_subscriber(
-                self.keys.alive, self._on_liveliness, history=True))
+                    self._session,
+                    key,
+                    count,
+                    self.history.recovery,
+                    self._collector(stream, store, decode, backfill=count > 0),
+                    self._on_miss,
+                )
+            self._subscribers.append(
+                self._session.liveliness().declare_subscriber(
+                    self.keys.alive, self._on_liveliness, history=True
+                )
+            )
         except Exception:
             self.close()
             raise
@@ -90,12 +104,14 @@ class TelemetrySubscriber:
     def __exit__(self, *_exc: object) -> None:
         self.close()
 
-    def _collector(self, stream: str, store: deque[dict[str, Any]], decode: Decoder,
-                   backfill: bool) -> Callable[[zenoh.Sample], None]:
+    def _collector(
+        self, stream: str, store: deque[dict[str, Any]], decode: Decoder, backfill: bool
+    ) -> Callable[[zenoh.Sample], None]:
         """A subscriber callback that decodes into `store` (with `backfill`, through the
         backfill, which may hold a new publisher's samples until the start of its run is
         fetched); it files the sender under its vehicle and `stream`, so its misses can be
         named."""
+
         def decoded(sample: zenoh.Sample) -> dict[str, Any] | None:
             return self._decode(sample, decode)
 
@@ -110,6 +126,7 @@ class TelemetrySubscriber:
                 if not backfill or self._backfill.admit(sample, stream, item, decoded):
                     store.append(item)
                     self._cond.notify_all()
+
         return on_sample
 
     def _decode(self, sample: zenoh.Sample, decode: Decoder) -> dict[str, Any] | None:

@@ -26,8 +26,9 @@ class ZenohConfigError(ValueError):
     """A Zenoh config file or value is unusable; the message names the file."""
 
 
-def peer_config_dict(listen: Sequence[str] = (DEFAULT_ENDPOINT,),
-                     connect: Sequence[str] = ()) -> dict[str, Any]:
+def peer_config_dict(
+    listen: Sequence[str] = (DEFAULT_ENDPOINT,), connect: Sequence[str] = ()
+) -> dict[str, Any]:
     """The settings of a peer with explicit endpoints and multicast scouting off."""
     connect_section: dict[str, Any] = {"endpoints": list(connect)}
     if connect:
@@ -40,8 +41,7 @@ def peer_config_dict(listen: Sequence[str] = (DEFAULT_ENDPOINT,),
     }
 
 
-def peer_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,),
-                connect: Sequence[str] = ()) -> zenoh.Config:
+def peer_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,), connect: Sequence[str] = ()) -> zenoh.Config:
     """A zenoh.Config for `peer_config_dict(listen, connect)`; the service's default."""
     return zenoh.Config.from_json5(json.dumps(peer_config_dict(listen, connect)))
 

@@ -39,9 +39,7 @@ def rk4_step(f: Derivative, x: State, u: float, d: float, h: float) -> State:
     k3 = f([xi + half * ki for xi, ki in zip(x, k2)], u, d)
     k4 = f([xi + h * ki for xi, ki in zip(x, k3)], u, d)
     sixth = h / 6.0
-    return tuple(
-        [xi + sixth * (a + 2.0 * (b + c) + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)]
-    )
+    return tuple([xi + sixth * (a + 2.0 * (b + c) + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)])
 
 
 class Plant:
@@ -88,12 +86,7 @@ class LongitudinalVehicle(Plant):
         p = self.params
         _, v, a = x
         ka_m = p.drag / p.mass
-        jerk = (
-            -2.0 * ka_m * abs(v) * a
-            - (a + ka_m * v * abs(v)) / p.tau
-            + u / (p.mass * p.tau)
-            + d
-        )
+        jerk = -2.0 * ka_m * abs(v) * a - (a + ka_m * v * abs(v)) / p.tau + u / (p.mass * p.tau) + d
         return (v, a, jerk)
 
 

@@ -143,8 +143,7 @@ class PeriodicLead:
     first one shifted by n times the cycle's distance: state(t) is exact at any t.
     """
 
-    def __init__(self, segments: tuple[tuple[float, float], ...], x0: float = 0.0,
-                 v0: float = 0.0) -> None:
+    def __init__(self, segments: tuple[tuple[float, float], ...], x0: float = 0.0, v0: float = 0.0) -> None:
         if not segments or any(length <= 0 for length, _ in segments):
             raise ValueError("a periodic lead needs segments of positive length")
         if abs(sum(dv for _, dv in segments)) > 1e-12:
@@ -176,12 +175,12 @@ class PeriodicLead:
 
 
 SOAK_CYCLE: tuple[tuple[float, float], ...] = (
-    (6.0, 1.2),    # accelerate 0 -> 1.2 m/s (peak 0.4 m/s^2)
-    (30.0, 0.0),   # cruise at 1.2 m/s
-    (4.0, 0.6),    # accelerate 1.2 -> 1.8 m/s (peak 0.3 m/s^2)
-    (20.0, 0.0),   # cruise at 1.8 m/s
-    (4.0, -1.8),   # brake 1.8 -> 0 m/s (peak -0.9 m/s^2)
-    (26.0, 0.0),   # wait at a standstill
+    (6.0, 1.2),  # accelerate 0 -> 1.2 m/s (peak 0.4 m/s^2)
+    (30.0, 0.0),  # cruise at 1.2 m/s
+    (4.0, 0.6),  # accelerate 1.2 -> 1.8 m/s (peak 0.3 m/s^2)
+    (20.0, 0.0),  # cruise at 1.8 m/s
+    (4.0, -1.8),  # brake 1.8 -> 0 m/s (peak -0.9 m/s^2)
+    (26.0, 0.0),  # wait at a standstill
 )
 """The soak's 90 s drive cycle: 85.2 m, a mean of 0.95 m/s (81.8 km in 24 h). Its top speed
 stays below the service's cruise.set_speed (2 m/s), which caps a follower."""
@@ -240,37 +239,66 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "paper-acc",
             "Paper Scenario 1: ramp-then-accelerate lead, eq. 46; h = 0, d0 = 0",
-            "vehicle", 60.0, (0.0, 0.0, 0.0), 0.0, 0.0, PaperLead, paper=True,
+            "vehicle",
+            60.0,
+            (0.0, 0.0, 0.0),
+            0.0,
+            0.0,
+            PaperLead,
+            paper=True,
         ),
         Scenario(
             "paper-noise",
             "Paper Scenario 2: regulation of x1' = x2, x2' = -2x1 - x2 + e^x1 + u, 50 dB noise",
-            "scenario2", 30.0, (1.0, -1.0), 0.0, 0.0, ConstantLead, snr_db=50.0,
-            disturbance=False, paper=True,
+            "scenario2",
+            30.0,
+            (1.0, -1.0),
+            0.0,
+            0.0,
+            ConstantLead,
+            snr_db=50.0,
+            disturbance=False,
+            paper=True,
         ),
         Scenario(
             "stop-and-go",
             "Lead repeats 0 -> 2 m/s -> 0 every 40 s with smooth +-0.5 m/s^2 pulses",
-            "vehicle", 90.0, (0.0, 0.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL,
+            "vehicle",
+            90.0,
+            (0.0, 0.0, 0.0),
+            REALISTIC_HEADWAY,
+            REALISTIC_STANDSTILL,
             lambda: integrate_acceleration(stop_and_go_accel, REALISTIC_STANDSTILL, 0.0, 90.0),
         ),
         Scenario(
             "lead-braking",
             "Lead at 2 m/s brakes at -3 m/s^2 to a standstill at 10 s",
-            "vehicle", 30.0, (0.0, 2.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL,
+            "vehicle",
+            30.0,
+            (0.0, 2.0, 0.0),
+            REALISTIC_HEADWAY,
+            REALISTIC_STANDSTILL,
             lambda: integrate_acceleration(lead_braking_accel, _EQUILIBRIUM_GAP, 2.0, 30.0),
         ),
         Scenario(
             "cut-in",
             "A slower car cuts in at 20 s and the gap halves at once",
-            "vehicle", 60.0, (0.0, 2.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL,
+            "vehicle",
+            60.0,
+            (0.0, 2.0, 0.0),
+            REALISTIC_HEADWAY,
+            REALISTIC_STANDSTILL,
             lambda: CutInLead(_EQUILIBRIUM_GAP),
         ),
         Scenario(
             "soak",
             "Lead repeats a 90 s cycle for ever: 0 -> 1.2 m/s, cruise, 1.8 m/s, cruise, brake "
             "to a stop, wait; for runs of any length (smlc-rover soak)",
-            "vehicle", 3600.0, (0.0, 0.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL,
+            "vehicle",
+            3600.0,
+            (0.0, 0.0, 0.0),
+            REALISTIC_HEADWAY,
+            REALISTIC_STANDSTILL,
             lambda: PeriodicLead(SOAK_CYCLE, REALISTIC_STANDSTILL),
         ),
     )
@@ -284,8 +312,14 @@ def csv_scenario(path: str | Path) -> Scenario:
     """
     table = load_lead_csv(path)
     return Scenario(
-        f"csv:{Path(path).name}", f"Lead from {path}", "vehicle", float(table.duration),
-        (0.0, 0.0, 0.0), REALISTIC_HEADWAY, REALISTIC_STANDSTILL, lambda: table,
+        f"csv:{Path(path).name}",
+        f"Lead from {path}",
+        "vehicle",
+        float(table.duration),
+        (0.0, 0.0, 0.0),
+        REALISTIC_HEADWAY,
+        REALISTIC_STANDSTILL,
+        lambda: table,
     )
 
 
@@ -294,6 +328,4 @@ def get_scenario(name: str) -> Scenario:
     try:
         return SCENARIOS[name]
     except KeyError:
-        raise ConfigError(
-            f"scenario {name!r} is unknown (known: {', '.join(SCENARIOS)})"
-        ) from None
+        raise ConfigError(f"scenario {name!r} is unknown (known: {', '.join(SCENARIOS)})") from None

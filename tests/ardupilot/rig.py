@@ -54,8 +54,10 @@ EKF_STATUS_REPORT = mavutil.mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT
 LOCAL_POSITION = mavutil.mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 
 needs_ardurover = pytest.mark.skipif(
-    not ARDUROVER, reason="ARDUROVER is not set (the path of an ArduPilot Rover SITL binary, "
-    "`./waf configure --board sitl && ./waf rover`); .ci/run sets it when the firmware is there")
+    not ARDUROVER,
+    reason="ARDUROVER is not set (the path of an ArduPilot Rover SITL binary, "
+    "`./waf configure --board sitl && ./waf rover`); .ci/run sets it when the firmware is there",
+)
 
 
 @dataclass
@@ -93,7 +95,8 @@ class Rig:
                 return True
             for name, proc in self.procs.items():
                 assert proc.poll() is None or name in self.ended, (
-                    f"{name} exited with {proc.returncode}: {self.log(name)[-2000:]}")
+                    f"{name} exited with {proc.returncode}: {self.log(name)[-2000:]}"
+                )
             time.sleep(0.05)
         return condition()
 
@@ -113,9 +116,14 @@ class Rig:
 
 def _spawn(rig: Rig, name: str, argv: list[str], cwd: Path | None = None) -> None:
     out = open(rig.workdir / f"{name}.log", "w")  # noqa: SIM115 (closed with the process)
-    rig.procs[name] = subprocess.Popen(argv, cwd=cwd or ROOT, stdout=out, stderr=subprocess.STDOUT,
-                                       stdin=subprocess.DEVNULL,
-                                       env={**os.environ, "MAVLINK20": "1"})
+    rig.procs[name] = subprocess.Popen(
+        argv,
+        cwd=cwd or ROOT,
+        stdout=out,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        env={**os.environ, "MAVLINK20": "1"},
+    )
 
 
 def _subscribe(session: zenoh.Session, rec: Recorder) -> list[Any]:
@@ -131,22 +139,26 @@ def _subscribe(session: zenoh.Session, rec: Recorder) -> list[Any]:
     def truth(s: zenoh.Sample) -> None:
         rec.truth.append(json.loads(s.payload.to_bytes()))
 
-    return [session.declare_subscriber(keys.telemetry, sample),
-            session.declare_subscriber(keys.event, event),
-            session.declare_subscriber(truth_key("smlc", VEHICLE_ID), truth)]
+    return [
+        session.declare_subscriber(keys.telemetry, sample),
+        session.declare_subscriber(keys.event, event),
+        session.declare_subscriber(truth_key("smlc", VEHICLE_ID), truth),
+    ]
 
 
 def _watch_health(port: int, rec: Recorder, stop: threading.Event, arm: bool = False) -> None:
     """A ground station on the vehicle's GCS port: EKF_STATUS_REPORT flags and heartbeat
     state; with `arm`, it also arms the vehicle as a pilot would (our SITL boots disarmed)."""
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
-                                      source_component=190)  # a pilot: the GCS id
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{port}", source_system=255, source_component=190
+    )  # a pilot: the GCS id
     status, flags = -1, 0
     requested = False
     try:
         while not stop.is_set():
-            msg = conn.recv_match(type=["HEARTBEAT", "EKF_STATUS_REPORT", "LOCAL_POSITION_NED"],
-                                  blocking=True, timeout=0.2)
+            msg = conn.recv_match(
+                type=["HEARTBEAT", "EKF_STATUS_REPORT", "LOCAL_POSITION_NED"], blocking=True, timeout=0.2
+            )
             if msg is None or msg.get_srcSystem() != 1:
                 continue
             if msg.get_type() == "HEARTBEAT":
@@ -155,12 +167,23 @@ def _watch_health(port: int, rec: Recorder, stop: threading.Event, arm: bool = F
                 status = msg.system_status
                 if arm and not msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
                     conn.mav.command_long_send(
-                        1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+                        1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+                    )
                 if not requested:
                     for message, interval_us in ((EKF_STATUS_REPORT, 1e5), (LOCAL_POSITION, 2e4)):
                         conn.mav.command_long_send(
-                            1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                            message, interval_us, 0, 0, 0, 0, 0)
+                            1,
+                            1,
+                            mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                            0,
+                            message,
+                            interval_us,
+                            0,
+                            0,
+                            0,
+                            0,
+                            0,
+                        )
                     requested = True
             elif msg.get_type() == "LOCAL_POSITION_NED":
                 rec.positions.append((time.time(), msg.time_boot_ms * 1e-3, msg.x, msg.vx))
@@ -186,78 +209,153 @@ def _record(rig: Rig) -> tuple[str, Path]:
 def _watch(rig: Rig, gcs_port: int, arm: bool) -> None:
     """The ground station of `_watch_health` in a thread, stopped by stop_rig."""
     stop = threading.Event()
-    threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop, arm),
-                     daemon=True).start()
+    threading.Thread(target=_watch_health, args=(gcs_port, rig.rec, stop, arm), daemon=True).start()
     rig.stop_watch = stop  # type: ignore[attr-defined]
 
 
 def _truth_args(listen: str) -> list[str]:
     """smlc-sitl's options that publish the truth to the test's peer."""
-    return ["--set", "truth.enabled=true", "--set", f"truth.vehicle_id={VEHICLE_ID}",
-            "--set", f'truth.connect=["{listen}"]']
+    return [
+        "--set",
+        "truth.enabled=true",
+        "--set",
+        f"truth.vehicle_id={VEHICLE_ID}",
+        "--set",
+        f'truth.connect=["{listen}"]',
+    ]
 
 
 def _spawn_service(rig: Rig, svc_port: int, zconf: Path, service_args: tuple[str, ...]) -> None:
     """`smlc-rover run` with the ArduPilot config on `svc_port`, telemetry to the test."""
-    _spawn(rig, "service", [
-        str(BIN / "smlc-rover"), "run", "--config", "config/rover-ardupilot.toml",
-        "--set", f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
-        "--set", f'telemetry.zenoh_config="{zconf}"', *service_args])
+    _spawn(
+        rig,
+        "service",
+        [
+            str(BIN / "smlc-rover"),
+            "run",
+            "--config",
+            "config/rover-ardupilot.toml",
+            "--set",
+            f'mavlink.endpoint="udpin:127.0.0.1:{svc_port}"',
+            "--set",
+            f'telemetry.zenoh_config="{zconf}"',
+            *service_args,
+        ],
+    )
 
 
-def start_rig(rig: Rig, duration: float, mavproxy: bool = False,
-              sitl_args: tuple[str, ...] = (), service_args: tuple[str, ...] = ()) -> None:
+def start_rig(
+    rig: Rig,
+    duration: float,
+    mavproxy: bool = False,
+    sitl_args: tuple[str, ...] = (),
+    service_args: tuple[str, ...] = (),
+) -> None:
     """Start the processes of one run; ArduPilot boots, the service drives when it may."""
     assert ARDUROVER and Path(ARDUROVER).is_file(), f"ARDUROVER={ARDUROVER!r} is not a file"
     json_port, lead_port, gcs_port, svc_port = (free_port() for _ in range(4))
     listen, zconf = _record(rig)
-    _spawn(rig, "sitl", [
-        str(BIN / "smlc-sitl"), "--ardupilot-json", "--port", str(json_port),
-        "--scenario", rig.scenario, "--duration", str(duration),
-        "--mavlink", f"udpin:127.0.0.1:{lead_port}", *_truth_args(listen),
-        "--set", "ardupilot.start_timeout=0",  # EKF3 took 20-41 s here: wait for the service
-        *sitl_args])
+    _spawn(
+        rig,
+        "sitl",
+        [
+            str(BIN / "smlc-sitl"),
+            "--ardupilot-json",
+            "--port",
+            str(json_port),
+            "--scenario",
+            rig.scenario,
+            "--duration",
+            str(duration),
+            "--mavlink",
+            f"udpin:127.0.0.1:{lead_port}",
+            *_truth_args(listen),
+            "--set",
+            "ardupilot.start_timeout=0",  # EKF3 took 20-41 s here: wait for the service
+            *sitl_args,
+        ],
+    )
     apdir = rig.workdir / "ardurover"
     apdir.mkdir()
     serial0 = gcs_port if not mavproxy else free_port()
-    ports = ["--serial0", f"udpclient:127.0.0.1:{serial0}",
-             "--serial2", f"udpclient:127.0.0.1:{lead_port}"]
+    ports = ["--serial0", f"udpclient:127.0.0.1:{serial0}", "--serial2", f"udpclient:127.0.0.1:{lead_port}"]
     # With MAVProxy in between, SERIAL1 goes to a port nobody reads: left to its default it
     # listens on TCP 5762, which a second ardurover on the machine cannot bind.
     ports += ["--serial1", f"udpclient:127.0.0.1:{free_port() if mavproxy else svc_port}"]
-    _spawn(rig, "ardurover", [
-        ARDUROVER, "-w", "--model", "JSON:127.0.0.1", "--sim-port-out", str(json_port),
-        "--speedup", str(SPEEDUP), "--defaults", str(ROOT / "config" / "ardupilot-rover.parm"),
-        "--home", home_argument(HomeConfig()), *ports], cwd=apdir)
+    _spawn(
+        rig,
+        "ardurover",
+        [
+            ARDUROVER,
+            "-w",
+            "--model",
+            "JSON:127.0.0.1",
+            "--sim-port-out",
+            str(json_port),
+            "--speedup",
+            str(SPEEDUP),
+            "--defaults",
+            str(ROOT / "config" / "ardupilot-rover.parm"),
+            "--home",
+            home_argument(HomeConfig()),
+            *ports,
+        ],
+        cwd=apdir,
+    )
     if mavproxy:
         mavproxy_py = shutil.which("mavproxy.py") or str(BIN / "mavproxy.py")
-        _spawn(rig, "mavproxy", [
-            mavproxy_py, f"--master=udpin:127.0.0.1:{serial0}", "--non-interactive",
-            f"--out=udp:127.0.0.1:{svc_port}", f"--out=udp:127.0.0.1:{gcs_port}",
-            "--target-system", "1"], cwd=apdir)
+        _spawn(
+            rig,
+            "mavproxy",
+            [
+                mavproxy_py,
+                f"--master=udpin:127.0.0.1:{serial0}",
+                "--non-interactive",
+                f"--out=udp:127.0.0.1:{svc_port}",
+                f"--out=udp:127.0.0.1:{gcs_port}",
+                "--target-system",
+                "1",
+            ],
+            cwd=apdir,
+        )
     _spawn_service(rig, svc_port, zconf, service_args)
     _watch(rig, gcs_port, arm=False)
 
 
-def start_sitl_rig(rig: Rig, duration: float, sitl_args: tuple[str, ...] = (),
-                   service_args: tuple[str, ...] = ()) -> None:
+def start_sitl_rig(
+    rig: Rig, duration: float, sitl_args: tuple[str, ...] = (), service_args: tuple[str, ...] = ()
+) -> None:
     """Our own SITL as the vehicle instead of ArduPilot (real time, as ArduPilot runs),
     the service with the ArduPilot config, the same recorder: for the autopilot profile."""
     gcs_port, svc_port = free_port(), free_port()
     listen, zconf = _record(rig)
     _watch(rig, gcs_port, arm=True)
     _spawn_service(rig, svc_port, zconf, service_args)
-    _spawn(rig, "sitl", [
-        str(BIN / "smlc-sitl"), "--scenario", rig.scenario, "--duration", str(duration),
-        "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--mavlink", f"udpout:127.0.0.1:{svc_port}",
-        *_truth_args(listen), *sitl_args])
+    _spawn(
+        rig,
+        "sitl",
+        [
+            str(BIN / "smlc-sitl"),
+            "--scenario",
+            rig.scenario,
+            "--duration",
+            str(duration),
+            "--mavlink",
+            f"udpout:127.0.0.1:{gcs_port}",
+            "--mavlink",
+            f"udpout:127.0.0.1:{svc_port}",
+            *_truth_args(listen),
+            *sitl_args,
+        ],
+    )
 
 
 def run_to_the_end(rig: Rig, duration: float, timeout: float) -> None:
     """Wait until the truth reaches `duration` s of scenario time, then stop every process."""
     try:
         assert rig.wait(lambda: rig.truth_time() >= duration - 0.05, timeout=timeout), (
-            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
+            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}"
+        )
     finally:
         stop_rig(rig)
 

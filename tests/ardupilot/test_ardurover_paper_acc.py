@@ -23,7 +23,8 @@ def run(tmp_path_factory) -> tuple[Rig, RunFigures, float | None]:
     start_rig(rig, duration=KILL_AT + 3.0)
     try:
         assert rig.wait(lambda: rig.truth_time() >= KILL_AT, timeout=200), (
-            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}")
+            f"scenario at {rig.truth_time()} s; service log:\n{rig.log('service')[-3000:]}"
+        )
         killed = time.time()
         rig.kill("service")
         assert rig.wait(lambda: rig.truth_time() >= KILL_AT + 2.5, timeout=30)
@@ -42,7 +43,8 @@ def test_no_active_step_before_the_ekf_is_healthy(run) -> None:
     healthy = first_healthy_wall(rig.rec, EKF_HEALTHY, HEALTHY_STATES)
     assert healthy is not None and figs.first_active_wall is not None
     assert figs.first_active_wall >= healthy - 0.05, (
-        f"ACTIVE {healthy - figs.first_active_wall:.2f} s before the EKF was healthy")
+        f"ACTIVE {healthy - figs.first_active_wall:.2f} s before the EKF was healthy"
+    )
     driven = [r["wall_time"] for r in rig.rec.truth if r["throttle"] != 0.0]
     assert driven and min(driven) >= healthy
 
@@ -66,9 +68,11 @@ def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None
     assert figs.true_rms <= 0.15, figs.line()
 
 
-@pytest.mark.xfail(reason="issue 10 reached in two runs of six: true rms 0.015-0.065 m "
-                   "(goal 0.02; transients of the learned part u_n when q leaves its bound), "
-                   "u_c share 0.12-0.17 (goal 0.15); see docs/ardupilot.md")
+@pytest.mark.xfail(
+    reason="issue 10 reached in two runs of six: true rms 0.015-0.065 m "
+    "(goal 0.02; transients of the learned part u_n when q leaves its bound), "
+    "u_c share 0.12-0.17 (goal 0.15); see docs/ardupilot.md"
+)
 def test_the_spacing_meets_issue_10(run) -> None:
     _, figs, _ = run
     assert figs.true_rms <= 0.02, figs.line()

@@ -17,8 +17,10 @@ from truth_metrics import RunFigures, figures
 
 _BESIDE = Path(sys.executable).with_name("mavproxy.py")
 HAVE_MAVPROXY = shutil.which("mavproxy.py") is not None or _BESIDE.exists()
-pytestmark = [needs_ardurover,
-              pytest.mark.skipif(not HAVE_MAVPROXY, reason="MAVProxy (the gcs extra) missing")]
+pytestmark = [
+    needs_ardurover,
+    pytest.mark.skipif(not HAVE_MAVPROXY, reason="MAVProxy (the gcs extra) missing"),
+]
 
 DURATION = 50.0  # one stop-and-go cycle (40 s) and the next start
 SINCE = 10.0  # s of scenario time: after the start from rest
@@ -28,16 +30,35 @@ SINCE = 10.0  # s of scenario time: after the start from rest
 def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
     """One stop-and-go run (headway 1 s, standstill 1 m) with MAVProxy attached."""
     rig = Rig("stop-and-go", workdir=tmp_path_factory.mktemp("stop-and-go"))
-    start_rig(rig, duration=DURATION, mavproxy=True, service_args=(
-        "--set", "spacing.headway=1.0", "--set", "spacing.standstill=1.0",
-        "--set", "failsafe.min_gap=0.0", "--set", "cruise.cap_follow=true",
-        "--set", "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
-        "--set", "controller.smlc.order=2", "--set", "controller.smlc.alpha0=10.0",
-        # Against ArduPilot's noise (docs/ardupilot.md, "stop-and-go"): the switching gain at
-        # the paper's k(0) = 1, not the ideal demo's 5 (k sgn(s) turned its noise into
-        # chatter), and a lead position trusted to 5 cm (ArduPilot forwards the lead's
-        # messages with jitter: it moved 0 or 4-8 cm in some 10 ms steps instead of 2).
-        "--set", "controller.smlc.k0=1.0", "--set", "estimator.lead.position_std=0.05"))
+    start_rig(
+        rig,
+        duration=DURATION,
+        mavproxy=True,
+        service_args=(
+            "--set",
+            "spacing.headway=1.0",
+            "--set",
+            "spacing.standstill=1.0",
+            "--set",
+            "failsafe.min_gap=0.0",
+            "--set",
+            "cruise.cap_follow=true",
+            "--set",
+            "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
+            "--set",
+            "controller.smlc.order=2",
+            "--set",
+            "controller.smlc.alpha0=10.0",
+            # Against ArduPilot's noise (docs/ardupilot.md, "stop-and-go"): the switching gain at
+            # the paper's k(0) = 1, not the ideal demo's 5 (k sgn(s) turned its noise into
+            # chatter), and a lead position trusted to 5 cm (ArduPilot forwards the lead's
+            # messages with jitter: it moved 0 or 4-8 cm in some 10 ms steps instead of 2).
+            "--set",
+            "controller.smlc.k0=1.0",
+            "--set",
+            "estimator.lead.position_std=0.05",
+        ),
+    )
     run_to_the_end(rig, DURATION, timeout=200)
     figs = figures(rig.rec, headway=1.0, standstill=1.0, since=SINCE)
     print(f"stop-and-go under ardurover + MAVProxy: {figs.line()}")
@@ -46,10 +67,11 @@ def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
 
 def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
     rig, figs = run
-    transitions = [(e["from_state"], e["to_state"], e["reason"]) for e in rig.rec.events
-                   if e.get("kind") == "transition"]
+    transitions = [
+        (e["from_state"], e["to_state"], e["reason"]) for e in rig.rec.events if e.get("kind") == "transition"
+    ]
     first = next(i for i, tr in enumerate(transitions) if tr[1] == "ACTIVE")
-    left = [tr for tr in transitions[first + 1:] if tr[2] != "service stopping"]
+    left = [tr for tr in transitions[first + 1 :] if tr[2] != "service stopping"]
     assert not left, f"left ACTIVE: {left}"
     assert figs.active_samples > 3000
 
@@ -63,8 +85,10 @@ def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
     assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.026
 
 
-@pytest.mark.xfail(reason="issue 10 reached in two runs of three: true rms 0.027-0.034 m (goal "
-                   "0.05), mean |dthrottle| 0.0027, 0.0032, 0.0085 (goal 0.005); docs/ardupilot.md")
+@pytest.mark.xfail(
+    reason="issue 10 reached in two runs of three: true rms 0.027-0.034 m (goal "
+    "0.05), mean |dthrottle| 0.0027, 0.0032, 0.0085 (goal 0.005); docs/ardupilot.md"
+)
 def test_stop_and_go_meets_issue_10(run) -> None:
     """The goal: true rms <= 0.05 m and no chatter."""
     _, figs = run

@@ -18,7 +18,7 @@ SINCE = 20.0
 def run(tmp_path_factory) -> RunFigures:
     """paper-acc in real time with the autopilot profile; the ArduPilot service config."""
     rig = Rig("paper-acc", workdir=tmp_path_factory.mktemp("profile"))
-    start_sitl_rig(rig, DURATION, ('--set', 'profile.kind="autopilot"'))
+    start_sitl_rig(rig, DURATION, ("--set", 'profile.kind="autopilot"'))
     run_to_the_end(rig, DURATION, timeout=120)
     figs = figures(rig.rec, headway=0.0, standstill=0.0, since=SINCE)
     print(f"paper-acc, our SITL with the autopilot profile: {figs.line()}")

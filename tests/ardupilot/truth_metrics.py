@@ -33,8 +33,9 @@ class RunFigures:
 
     def line(self) -> str:
         """The figures as one log line."""
-        return ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                         for k, v in self.__dict__.items())
+        return ", ".join(
+            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in self.__dict__.items()
+        )
 
 
 def _rms(x: np.ndarray) -> float:
@@ -49,29 +50,32 @@ def figures(rec: Recorder, headway: float, standstill: float, since: float) -> R
     e_true = np.array([r["gap"] - standstill - headway * r["ego_speed"] for r in truth])
     gap = np.array([r["gap"] for r in truth])
     late = t >= since
-    active = [(w, s) for w, s in rec.samples
-              if s["state"] == "ACTIVE" and s.get("e") is not None and s.get("gap") is not None]
+    active = [
+        (w, s)
+        for w, s in rec.samples
+        if s["state"] == "ACTIVE" and s.get("e") is not None and s.get("gap") is not None
+    ]
     arrival = np.array([w for w, _ in active])
     in_truth = (arrival >= wall[0]) & (arrival <= wall[-1]) if len(truth) else arrival < 0
     at = np.interp(arrival, wall, t) if len(truth) else arrival
     keep = in_truth & (at >= since)
-    believed = np.array([s["gap"] - standstill - headway * s["ego_speed"]
-                         for _, s in active])[keep]
+    believed = np.array([s["gap"] - standstill - headway * s["ego_speed"] for _, s in active])[keep]
     true_then = np.interp(arrival[keep], wall, e_true) if len(truth) else believed
     uc = np.abs([s["u_c"] for _, s in active])[keep]
     un = np.abs([s["u_n"] for _, s in active])[keep]
     throttle = np.array([s["throttle"] for _, s in active])[keep]
-    firsts = [e["wall_time"] for e in rec.events
-              if e.get("kind") == "transition" and e.get("to_state") == "ACTIVE"]
+    firsts = [
+        e["wall_time"] for e in rec.events if e.get("kind") == "transition" and e.get("to_state") == "ACTIVE"
+    ]
     share = float(uc.mean() / (uc.mean() + un.mean())) if len(uc) else float("nan")
     return RunFigures(
-        true_rms=_rms(e_true[late]), believed_rms=_rms(believed),
+        true_rms=_rms(e_true[late]),
+        believed_rms=_rms(believed),
         belief_vs_truth_rms=_rms(believed - true_then),
         true_mean=float(e_true[late].mean()) if late.any() else float("nan"),
         min_gap=float(gap[t > 0].min()) if (t > 0).any() else float("nan"),
         uc_share=share,
-        mean_abs_dthrottle=float(np.mean(np.abs(np.diff(throttle)))) if len(throttle) > 1
-        else float("nan"),
+        mean_abs_dthrottle=float(np.mean(np.abs(np.diff(throttle)))) if len(throttle) > 1 else float("nan"),
         active_samples=int(keep.sum()),
         first_active_wall=min(firsts) if firsts else None,
     )

@@ -21,8 +21,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "telemetry"))
 from process_helpers import Cli  # noqa: E402
 from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample  # noqa: E402
 
-__all__ = ["PREFIX", "VEHICLE", "Cli", "Publisher", "consumer_config_file", "free_endpoint", "full_sample",
-           "samples_from_columns", "stamped", "wait_for", "zenoh_config_file"]
+__all__ = [
+    "PREFIX",
+    "VEHICLE",
+    "Cli",
+    "Publisher",
+    "consumer_config_file",
+    "free_endpoint",
+    "full_sample",
+    "samples_from_columns",
+    "stamped",
+    "wait_for",
+    "zenoh_config_file",
+]
 
 
 def zenoh_config_file(path: Path, config: dict[str, Any]) -> Path:
@@ -33,8 +44,7 @@ def zenoh_config_file(path: Path, config: dict[str, Any]) -> Path:
 
 def consumer_config_file(directory: Path, endpoint: str) -> Path:
     """A Zenoh JSON5 file for a consumer that connects to `endpoint` only (no listener, no scouting)."""
-    return zenoh_config_file(directory / "consumer.json5",
-                             peer_config_dict(listen=(), connect=(endpoint,)))
+    return zenoh_config_file(directory / "consumer.json5", peer_config_dict(listen=(), connect=(endpoint,)))
 
 
 def stamped(body: dict[str, Any], seq: int, vehicle: str = VEHICLE) -> dict[str, Any]:
@@ -57,8 +67,15 @@ class Publisher:
     `stop()` (or the end of the `with` block), numbered from step `first`. With `step_s`, a
     sample's `time` (the vehicle's clock) is step * step_s; otherwise full_sample's."""
 
-    def __init__(self, telemetry: Telemetry, limit: int = 20_000, *, step_s: float | None = None,
-                 first: int = 0, period: float = 0.002) -> None:
+    def __init__(
+        self,
+        telemetry: Telemetry,
+        limit: int = 20_000,
+        *,
+        step_s: float | None = None,
+        first: int = 0,
+        period: float = 0.002,
+    ) -> None:
         self.telemetry = telemetry
         self.step_s = step_s
         self.period = period

@@ -15,8 +15,9 @@ CURRENT = "foxglove.sdk.v1"  # what foxglove-sdk's server speaks
 MESSAGE_DATA = 1  # binary opcode: uint32 subscription id, uint64 log time, payload
 
 
-def until(ws: ClientConnection, done: Callable[[list], bool], timeout: float = 10.0,
-          frames: list | None = None) -> list:
+def until(
+    ws: ClientConnection, done: Callable[[list], bool], timeout: float = 10.0, frames: list | None = None
+) -> list:
     """Every frame received (JSON ops as dicts, binary as bytes) until `done(frames)` holds,
     appended to `frames` if given."""
     frames = [] if frames is None else frames
@@ -31,14 +32,21 @@ def until(ws: ClientConnection, done: Callable[[list], bool], timeout: float = 1
 
 def advertised(frames: list) -> dict[str, dict]:
     """The channels advertised so far, by topic."""
-    return {ch["topic"]: ch for f in frames if isinstance(f, dict) and f["op"] == "advertise"
-            for ch in f["channels"]}
+    return {
+        ch["topic"]: ch
+        for f in frames
+        if isinstance(f, dict) and f["op"] == "advertise"
+        for ch in f["channels"]
+    }
 
 
 def messages(frames: list) -> list[tuple[int, int, int, bytes]]:
     """(opcode, subscription id, log time, payload) of the binary message-data frames."""
-    return [(*struct.unpack_from("<BIQ", f), f[13:]) for f in frames
-            if isinstance(f, bytes) and f[0] == MESSAGE_DATA]
+    return [
+        (*struct.unpack_from("<BIQ", f), f[13:])
+        for f in frames
+        if isinstance(f, bytes) and f[0] == MESSAGE_DATA
+    ]
 
 
 class FoxgloveClient:
@@ -60,8 +68,16 @@ class FoxgloveClient:
         first = len(self.topics)
         new = {first + i: topic for i, topic in enumerate(topics)}
         self.topics.update(new)
-        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": i, "channelId": channels[topic]["id"]} for i, topic in new.items()]}))
+        self.ws.send(
+            json.dumps(
+                {
+                    "op": "subscribe",
+                    "subscriptions": [
+                        {"id": i, "channelId": channels[topic]["id"]} for i, topic in new.items()
+                    ],
+                }
+            )
+        )
 
     def advertised(self) -> dict[str, dict]:
         """The channels advertised to this client so far, by topic."""
@@ -72,9 +88,12 @@ class FoxgloveClient:
         message `after_status`, if given)."""
         frames = self.frames
         if after_status is not None:
-            at = [i for i, f in enumerate(frames) if isinstance(f, dict)
-                  and f.get("op") == "status" and f["message"] == after_status]
-            frames = frames[at[-1] + 1:] if at else []
+            at = [
+                i
+                for i, f in enumerate(frames)
+                if isinstance(f, dict) and f.get("op") == "status" and f["message"] == after_status
+            ]
+            frames = frames[at[-1] + 1 :] if at else []
         return [json.loads(m[3]) for m in messages(frames) if self.topics.get(m[1]) == topic]
 
     def statuses(self) -> list[str]:
@@ -83,4 +102,3 @@ class FoxgloveClient:
 
     def close(self) -> None:
         self._stack.close()
-

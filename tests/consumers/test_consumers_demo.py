@@ -23,16 +23,31 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
     # The recorder is the Zenoh router the demo's service and its own subscriber connect to as
     # clients, so both receive every sample and the demo's count checks the recording.
     endpoint = free_endpoint()
-    router = zenoh_config_file(tmp_path / "router.json5",
-                               {"mode": "router", "listen": {"endpoints": [endpoint]}, **NO_SCOUTING})
-    client = zenoh_config_file(tmp_path / "client.json5",
-                               {"mode": "client", "connect": {"endpoints": [endpoint]}, **NO_SCOUTING})
+    router = zenoh_config_file(
+        tmp_path / "router.json5", {"mode": "router", "listen": {"endpoints": [endpoint]}, **NO_SCOUTING}
+    )
+    client = zenoh_config_file(
+        tmp_path / "client.json5", {"mode": "client", "connect": {"endpoints": [endpoint]}, **NO_SCOUTING}
+    )
     out = tmp_path / "demo.mcap"
     with Cli("record", "--out", out, "--zenoh-config", router, "--vehicle", DEMO_VEHICLE) as recorder:
         recorder.wait_line(lambda line: line.startswith("recording"), timeout=30)
-        demo = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "demo", "--duration", "5",
-                               "--json", "--zenoh-config", str(client)],
-                              capture_output=True, text=True, timeout=180)
+        demo = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "smlc_rover.cli",
+                "demo",
+                "--duration",
+                "5",
+                "--json",
+                "--zenoh-config",
+                str(client),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
         recorder.proc.send_signal(signal.SIGTERM)
         status, lines, stderr = recorder.finish(timeout=15)
     assert demo.returncode == 0, demo.stderr
@@ -61,6 +76,9 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
     drawn = dict(line.strip().split(": ", 1) for line in report[1:])
     assert list(drawn) == [p.title for p in PANELS], report  # every panel: an SMLC run
     assert drawn["(a) position [m]"] == f"lead {received}, ego {received}"
-    for title, label in (("(f) controller gain k", "k"), ("(g) learning rate α", "α"),
-                         ("(h) parameter q", "q")):
+    for title, label in (
+        ("(f) controller gain k", "k"),
+        ("(g) learning rate α", "α"),
+        ("(h) parameter q", "q"),
+    ):
         assert f"{label} (follow) 501" in drawn[title], report  # the ACTIVE steps, following

@@ -48,8 +48,7 @@ def ready(client: FoxgloveClient) -> bool:
     return ONLINE in client.statuses() and {e["seq"] for e in client.received(EVENTS_TOPIC)} == {0, 1, 2}
 
 
-def test_both_subprotocols_before_and_after_the_vehicle_get_status_events_and_every_sample(
-        endpoint, bridge):
+def test_both_subprotocols_before_and_after_the_vehicle_get_status_events_and_every_sample(endpoint, bridge):
     early = {proto: FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
     clients = dict(early)
     tel = None
@@ -86,21 +85,27 @@ def test_both_subprotocols_before_and_after_the_vehicle_get_status_events_and_ev
         assert seqs == list(range(first, 150)), name
         by_seq = {e["seq"]: e for e in client.received(EVENTS_TOPIC)}  # a repeat has its seq
         assert [(e["kind"], e.get("to_state"), e.get("message")) for _, e in sorted(by_seq.items())] == [
-            (e["kind"], e.get("to_state"), e.get("message")) for e in START_UP], name
+            (e["kind"], e.get("to_state"), e.get("message")) for e in START_UP
+        ], name
         assert client.statuses()[0] == ONLINE, name
 
 
 def test_the_front_names_the_subprotocol_each_side_expects():
-    head = (b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n"
-            b"Sec-WebSocket-Key: k\r\n\r\n")
+    head = (
+        b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n"
+        b"Sec-WebSocket-Key: k\r\n\r\n"
+    )
     request, classic = translate_request(head)
-    assert classic and request == (b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Key: k\r\n"
-                                   b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n")
+    assert classic and request == (
+        b"GET / HTTP/1.1\r\nHost: x\r\nSec-WebSocket-Key: k\r\n"
+        b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+    )
     both = head.replace(b"foxglove.websocket.v1", b"foxglove.websocket.v1, foxglove.sdk.v1")
     assert translate_request(both) == (both, False)  # a client that speaks the SDK's is left alone
     answer = b"HTTP/1.1 101 Switching Protocols\r\nsec-websocket-protocol: foxglove.sdk.v1\r\n\r\n"
-    assert translate_response(answer) == (b"HTTP/1.1 101 Switching Protocols\r\n"
-                                          b"Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n")
+    assert translate_response(answer) == (
+        b"HTTP/1.1 101 Switching Protocols\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n"
+    )
 
 
 def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(endpoint, bridge):
@@ -121,8 +126,14 @@ def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(en
         tel = start_run(endpoint)  # the restart: same endpoint, a new run from seq 0
         drive(tel, 0, 40)  # at once: published before the bridge's feed is back
         for client in clients.values():
-            client.wait(lambda c: len(c.received(STATE)) == 70 and c.statuses()[-1:] == [ONLINE]
-                        and len(c.received(EVENTS_TOPIC, OFFLINE)) == 3, timeout=20)
+            client.wait(
+                lambda c: (
+                    len(c.received(STATE)) == 70
+                    and c.statuses()[-1:] == [ONLINE]
+                    and len(c.received(EVENTS_TOPIC, OFFLINE)) == 3
+                ),
+                timeout=20,
+            )
     finally:
         for client in clients.values():
             client.close()
@@ -131,7 +142,8 @@ def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(en
         assert [s["seq"] for s in client.received(STATE)] == [*range(30), *range(40)], proto
         new_run = client.received(EVENTS_TOPIC, OFFLINE)
         assert [(e["seq"], e["kind"], e.get("to_state"), e.get("message")) for e in new_run] == [
-            (i, e["kind"], e.get("to_state"), e.get("message")) for i, e in enumerate(START_UP)]
+            (i, e["kind"], e.get("to_state"), e.get("message")) for i, e in enumerate(START_UP)
+        ]
 
 
 def test_a_client_is_told_how_many_samples_the_bridge_s_dropped_link_lost(endpoint):

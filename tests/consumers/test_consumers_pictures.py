@@ -40,12 +40,36 @@ def regime_run(duration: float = 60.0) -> list[dict]:
         params = learned[regime]
         for i, slope in enumerate(rate[regime]):
             params[i] += slope * STEP_S
-        samples.append(stamped({
-            "time": t, "state": "ACTIVE", "regime": regime, "lead_position": 5.0 + 2.0 * t,
-            "lead_speed": 2.0, "lead_accel": 0.0, "ego_position": 2.0 * t, "ego_speed": 2.0,
-            "ego_accel": 0.0, "gap": 5.0, "e": 0.1 * np.sin(t), "e_dot": 0.0, "e_ddot": 0.0,
-            "s": 0.0, "u": 1.0, "u_c": 0.2, "u_n": 0.8, "throttle": 0.1, "saturated": False,
-            "k": params[0], "alpha": params[1], "q": params[2], "step_latency_us": 50.0}, step))
+        samples.append(
+            stamped(
+                {
+                    "time": t,
+                    "state": "ACTIVE",
+                    "regime": regime,
+                    "lead_position": 5.0 + 2.0 * t,
+                    "lead_speed": 2.0,
+                    "lead_accel": 0.0,
+                    "ego_position": 2.0 * t,
+                    "ego_speed": 2.0,
+                    "ego_accel": 0.0,
+                    "gap": 5.0,
+                    "e": 0.1 * np.sin(t),
+                    "e_dot": 0.0,
+                    "e_ddot": 0.0,
+                    "s": 0.0,
+                    "u": 1.0,
+                    "u_c": 0.2,
+                    "u_n": 0.8,
+                    "throttle": 0.1,
+                    "saturated": False,
+                    "k": params[0],
+                    "alpha": params[1],
+                    "q": params[2],
+                    "step_latency_us": 50.0,
+                },
+                step,
+            )
+        )
     return samples
 
 
@@ -74,10 +98,12 @@ def test_learning_panels_draw_the_regime_in_charge_solid_and_the_idle_one_faint(
     cruise_steps = int(np.sum([(t >= a) & (t < b) for a, b in CRUISE]))
     for panel, spec in zip(drawn[5:], PANELS[5:]):  # k, alpha, q: solid per regime, faint idle
         label = spec.series[0][1]
-        assert panel.lines == {f"{label} (follow)": len(t) - cruise_steps,
-                               f"{label} (follow, idle)": cruise_steps - 1000,  # before 1st follow
-                               f"{label} (cruise)": cruise_steps,
-                               f"{label} (cruise, idle)": len(t) - cruise_steps}, panel
+        assert panel.lines == {
+            f"{label} (follow)": len(t) - cruise_steps,
+            f"{label} (follow, idle)": cruise_steps - 1000,  # before 1st follow
+            f"{label} (cruise)": cruise_steps,
+            f"{label} (cruise, idle)": len(t) - cruise_steps,
+        }, panel
     assert {d.shaded for d in drawn} == {2}
     assert cruise_spans(t, cols["cruise"]) == [(0.0, 10.0), (30.0, 35.0)]
     image = picture(out)
@@ -92,8 +118,22 @@ def test_the_idle_value_is_held_from_the_last_sample_in_charge():
 
 def test_a_baseline_run_leaves_out_the_panels_it_has_no_data_for(tmp_path, capsys):
     csv = tmp_path / "pid.csv"
-    assert main(["simulate", "--scenario", "paper-acc", "--controller", "pid", "--duration", "20",
-                 "--csv", str(csv)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "paper-acc",
+                "--controller",
+                "pid",
+                "--duration",
+                "20",
+                "--csv",
+                str(csv),
+            ]
+        )
+        == 0
+    )
     out = tmp_path / "pid.png"
     data = load_plot_data(csv)
     drawn = plot_run(data.columns, out, "paper-acc: pid")
@@ -106,10 +146,13 @@ def test_a_baseline_run_leaves_out_the_panels_it_has_no_data_for(tmp_path, capsy
     assert main(["plot", str(csv), "--out", str(cli)]) == 0
     assert capsys.readouterr().out.splitlines() == [
         f"wrote {cli} (2000 steps)",
-        "  (a) position [m]: lead 2000, ego 2000", "  (b) speed [m/s]: lead 2000, ego 2000",
-        "  (c) acceleration [m/s²]: lead 2000, ego 2000", "  (d) spacing error e [m]: e 2000",
+        "  (a) position [m]: lead 2000, ego 2000",
+        "  (b) speed [m/s]: lead 2000, ego 2000",
+        "  (c) acceleration [m/s²]: lead 2000, ego 2000",
+        "  (d) spacing error e [m]: e 2000",
         "  (e) control signals: u 2000, u_c 2000, u_n 2000",
-        "  left out (no data): (f) controller gain k, (g) learning rate α, (h) parameter q"]
+        "  left out (no data): (f) controller gain k, (g) learning rate α, (h) parameter q",
+    ]
     assert rows_of(picture(cli)) == 3  # the command's own figure: 5 panels in 3 rows
 
 
@@ -125,10 +168,13 @@ def test_a_lead_csv_is_plotted_as_the_trajectory_it_is(tmp_path, capsys):
     out = tmp_path / "lead.png"
     assert main(["plot", str(lead), "--out", str(out)]) == 0
     assert capsys.readouterr().out.splitlines() == [
-        f"wrote {out} (201 steps)", "  (a) position [m]: lead 201", "  (b) speed [m/s]: lead 201",
+        f"wrote {out} (201 steps)",
+        "  (a) position [m]: lead 201",
+        "  (b) speed [m/s]: lead 201",
         "  (c) acceleration [m/s²]: lead 201",
         "  left out (no data): (d) spacing error e [m], (e) control signals, "
-        "(f) controller gain k, (g) learning rate α, (h) parameter q"]
+        "(f) controller gain k, (g) learning rate α, (h) parameter q",
+    ]
     assert rows_of(picture(out)) == 2  # the command's own figure
     drawn = plot_run(data.columns, out, data.title)
     assert titles(drawn) == [p.title for p in PANELS[:3]]
@@ -145,7 +191,8 @@ def test_a_file_with_nothing_to_draw_is_an_error_not_an_empty_figure(tmp_path, c
 
 
 def test_a_live_regime_run_recorded_then_plotted_by_the_command_draws_each_regime(
-        tmp_path, endpoint, telemetry, capsys):
+    tmp_path, endpoint, telemetry, capsys
+):
     # The run goes out over real Zenoh as the service sends it, is recorded by `record`'s
     # recorder, and `smlc-rover plot` draws the recording.
     feed = LiveFeed(consumer_config([endpoint]), VEHICLE, PREFIX)
@@ -160,12 +207,15 @@ def test_a_live_regime_run_recorded_then_plotted_by_the_command_draws_each_regim
         # a burst far beyond the service's 100 Hz outruns the recorder, and the publisher
         # drops rather than waits (counted as lost in transit, not what this test is about).
         for start in range(0, len(run), 100):
-            for sample in run[start:start + 100]:
-                assert telemetry.publish_sample({k: v for k, v in sample.items()
-                                                 if k not in ("schema", "seq", "vehicle")})
+            for sample in run[start : start + 100]:
+                assert telemetry.publish_sample(
+                    {k: v for k, v in sample.items() if k not in ("schema", "seq", "vehicle")}
+                )
             sent = start + 100
             assert wait_for(lambda: recorder.totals()[0] >= sent, timeout=20), (  # noqa: B023
-                recorder.totals(), dict(recorder.lost))
+                recorder.totals(),
+                dict(recorder.lost),
+            )
         assert recorder.totals() == (len(run), 0) and not recorder.lost
     finally:
         stop.set()
@@ -176,14 +226,16 @@ def test_a_live_regime_run_recorded_then_plotted_by_the_command_draws_each_regim
     per_regime = "{0} (follow) 4500, {0} (follow, idle) 500, {0} (cruise) 1500, {0} (cruise, idle) 4500"
     assert capsys.readouterr().out.splitlines() == [
         f"wrote {out} (6000 steps)",
-        "  (a) position [m]: lead 6000, ego 6000", "  (b) speed [m/s]: lead 6000, ego 6000",
+        "  (a) position [m]: lead 6000, ego 6000",
+        "  (b) speed [m/s]: lead 6000, ego 6000",
         "  (c) acceleration [m/s²]: lead 6000, ego 6000",
         f"  (d) spacing error e [m]: e {follow}",  # a speed error in cruise: left out
         "  (e) control signals: u 6000, u_c 6000, u_n 6000",
         "  (f) controller gain k: " + per_regime.format("k"),  # idle follow: none before 10 s
         "  (g) learning rate α: " + per_regime.format("α"),
         "  (h) parameter q: " + per_regime.format("q"),
-        "  shaded: 2 span(s) with the cruise regime in charge"]
+        "  shaded: 2 span(s) with the cruise regime in charge",
+    ]
     assert follow + cruise == len(run)
     image = picture(out)
     assert rows_of(image) == 4

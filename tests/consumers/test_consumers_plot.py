@@ -71,8 +71,9 @@ def test_plot_refuses_an_unknown_schema_version(tmp_path, capsys):
         writer.start()
         schema = writer.register_schema(SAMPLE_SCHEMA_NAME, "jsonschema", b"{}")
         channel = writer.register_channel("smlc/rover1/v1/telemetry", "json", schema)
-        writer.add_message(channel, log_time=1, publish_time=1,
-                           data=encode(stamped(full_sample(), 0) | {"schema": "v9"}))
+        writer.add_message(
+            channel, log_time=1, publish_time=1, data=encode(stamped(full_sample(), 0) | {"schema": "v9"})
+        )
         writer.finish()
     assert main(["plot", str(path), "--out", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err
@@ -90,8 +91,9 @@ def test_plot_asks_which_vehicle_and_plots_the_last_run(tmp_path, capsys):
     assert "no telemetry of vehicle 'c' (recorded: a, b)" in capsys.readouterr().err
     data = load_plot_data(path, "a")
     assert data.columns["t"].tolist() == [full_sample(i)["time"] for i in (0, 1)]
-    assert data.notes == (f"{path}: a restarted during the recording; plotting its last run "
-                          "(2 of 5 samples)",)
+    assert data.notes == (
+        f"{path}: a restarted during the recording; plotting its last run (2 of 5 samples)",
+    )
 
 
 def test_plot_names_what_is_wrong_with_its_input(tmp_path, capsys):
@@ -101,8 +103,12 @@ def test_plot_names_what_is_wrong_with_its_input(tmp_path, capsys):
     no_t.write_text("x,y\n1,2\n")
     broken = tmp_path / "broken.mcap"
     broken.write_bytes(b"\x89MCAP0\r\n garbage")
-    cases = {text: "expected a .mcap recording or a .csv", tmp_path / "none.csv": "no such file",
-             no_t: "no 't' column", broken: "not a readable MCAP file"}
+    cases = {
+        text: "expected a .mcap recording or a .csv",
+        tmp_path / "none.csv": "no such file",
+        no_t: "no 't' column",
+        broken: "not a readable MCAP file",
+    }
     for path, message in cases.items():
         assert main(["plot", str(path), "--out", str(tmp_path / "x.png")]) == 2, path
         assert message in capsys.readouterr().err
@@ -118,8 +124,9 @@ def test_cruise_samples_keep_the_speed_error_out_of_the_spacing_panel():
 
 
 def test_a_recording_cut_short_still_plots_its_complete_chunks(tmp_path, capsys):
-    whole = write_recording(tmp_path / "whole.mcap",
-                            [stamped(full_sample(i), i) for i in range(2000)])  # several chunks
+    whole = write_recording(
+        tmp_path / "whole.mcap", [stamped(full_sample(i), i) for i in range(2000)]
+    )  # several chunks
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(whole.read_bytes()[: whole.stat().st_size * 3 // 4])  # power lost mid-write
     data = load_plot_data(cut)

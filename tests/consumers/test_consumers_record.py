@@ -36,8 +36,10 @@ def read_mcap(path: Path) -> tuple[list[tuple[str, str, str, str, bytes, int, in
     message, the schemas by name, and the metadata records."""
     with path.open("rb") as fh:
         reader = make_reader(fh)
-        messages = [(ch.topic, ch.message_encoding, sc.name, sc.encoding, m.data, m.log_time,
-                     m.sequence) for sc, ch, m in reader.iter_messages()]
+        messages = [
+            (ch.topic, ch.message_encoding, sc.name, sc.encoding, m.data, m.log_time, m.sequence)
+            for sc, ch, m in reader.iter_messages()
+        ]
         schemas = {s.name: s for s in reader.get_summary().schemas.values()}
         metadata = [(m.name, m.metadata) for m in reader.iter_metadata()]
     return messages, schemas, metadata
@@ -45,8 +47,10 @@ def read_mcap(path: Path) -> tuple[list[tuple[str, str, str, str, bytes, int, in
 
 def test_sigterm_mid_run_keeps_every_received_sample(tmp_path, telemetry, zconf):
     out = tmp_path / "run.mcap"
-    with Cli("record", "--out", out, "--zenoh-config", zconf, "--prefix", PREFIX) as cli, \
-            Publisher(telemetry) as publisher:
+    with (
+        Cli("record", "--out", out, "--zenoh-config", zconf, "--prefix", PREFIX) as cli,
+        Publisher(telemetry) as publisher,
+    ):
         cli.wait_line(lambda line: line.startswith("recording"), timeout=30)
         assert wait_for(lambda: telemetry.matched, timeout=10)
         publisher.start()
@@ -62,8 +66,9 @@ def test_sigterm_mid_run_keeps_every_received_sample(tmp_path, telemetry, zconf)
 
     messages, schemas, metadata = read_mcap(out)
     assert len(messages) == written
-    assert {m[:4] for m in messages} == {(f"{PREFIX}/{VEHICLE}/v1/telemetry", "json",
-                                          "smlc.telemetry.sample.v1", "jsonschema")}
+    assert {m[:4] for m in messages} == {
+        (f"{PREFIX}/{VEHICLE}/v1/telemetry", "json", "smlc.telemetry.sample.v1", "jsonschema")
+    }
     received = [decode_sample(m[4]) for m in messages]
     assert [s["seq"] for s in received] == list(range(written))  # nothing received is missing
     assert [m[6] for m in messages] == list(range(written))
@@ -90,14 +95,23 @@ def test_channels_per_key_loss_restarts_and_refusals(tmp_path, endpoint, telemet
         assert wait_for(lambda: telemetry.matched and raw.matching_status.matching, timeout=10)
         for step in range(20):
             telemetry.publish_sample(full_sample(step))
-        telemetry.publish_event({"kind": "transition", "time": 0.2, "from_state": "STANDBY",
-                                 "to_state": "ACTIVE", "reason": "armed in MANUAL"})
+        telemetry.publish_event(
+            {
+                "kind": "transition",
+                "time": 0.2,
+                "from_state": "STANDBY",
+                "to_state": "ACTIVE",
+                "reason": "armed in MANUAL",
+            }
+        )
         for seq in (0, 1, 2, 5, 6, 0, 1):  # 3 and 4 lost, then a restart
             raw.put(encode(stamped(full_sample(seq), seq, vehicle="rover9")))
         raw.put(encode(stamped(full_sample(), 7, vehicle="rover9") | {"schema": "v9"}))
         rover9 = f"{PREFIX}/rover9/v1/telemetry"
-        assert wait_for(lambda: recorder.totals() == (27, 2) and feed.refused == 1
-                        and recorder.totals("event")[0] == 1, timeout=10), recorder.counts
+        assert wait_for(
+            lambda: recorder.totals() == (27, 2) and feed.refused == 1 and recorder.totals("event")[0] == 1,
+            timeout=10,
+        ), recorder.counts
     finally:
         stop.set()
         worker.join(10)
@@ -111,8 +125,7 @@ def test_channels_per_key_loss_restarts_and_refusals(tmp_path, endpoint, telemet
     by_topic: dict[str, list] = {}
     for message in messages:
         by_topic.setdefault(message[0], []).append(message)
-    assert set(by_topic) == {f"{PREFIX}/{VEHICLE}/v1/telemetry", f"{PREFIX}/{VEHICLE}/v1/event",
-                             rover9}
+    assert set(by_topic) == {f"{PREFIX}/{VEHICLE}/v1/telemetry", f"{PREFIX}/{VEHICLE}/v1/event", rover9}
     assert [decode_sample(m[4])["seq"] for m in by_topic[rover9]] == [0, 1, 2, 5, 6, 0, 1]
     (event,) = by_topic[f"{PREFIX}/{VEHICLE}/v1/event"]
     assert event[1:4] == ("json", "smlc.telemetry.event.v1", "jsonschema")
@@ -121,8 +134,7 @@ def test_channels_per_key_loss_restarts_and_refusals(tmp_path, endpoint, telemet
     assert {"kind", "to_state", "reason", "level", "message"} <= set(event_schema["properties"])
     assert "to_state" not in event_schema["required"]
     counts = dict(metadata)[METADATA_NAME]
-    assert (counts[f"{rover9}:missed"], counts[f"{rover9}:restarts"], counts["refused"]) == (
-        "2", "1", "1")
+    assert (counts[f"{rover9}:missed"], counts[f"{rover9}:restarts"], counts["refused"]) == ("2", "1", "1")
     report = summary_lines(recorder, feed.refused)
     assert f"  {rover9}: 7 written, 2 missed (seq gaps), 1 restarts" in report
     assert report[-1].startswith("wrote 27 samples and 1 events")
@@ -146,8 +158,7 @@ def test_record_stops_after_duration_and_names_a_bad_config(tmp_path, zconf):
 def test_losses_in_transit_are_counted_per_channel_and_kept_in_the_file(tmp_path):
     recorder = McapRecorder(tmp_path / "lost.mcap", PREFIX)
     samples = [stamped(full_sample(seq), seq) for seq in (*range(5), *range(85, 90))]
-    recorder.write(Batch(time.time_ns(), samples, [], frozenset({VEHICLE}),
-                         ((VEHICLE, "telemetry", 80),)))
+    recorder.write(Batch(time.time_ns(), samples, [], frozenset({VEHICLE}), ((VEHICLE, "telemetry", 80),)))
     recorder.close()
     topic = f"{PREFIX}/{VEHICLE}/v1/telemetry"
     assert summary_lines(recorder, 0)[0] == f"  {topic}: 10 written, 80 missed (seq gaps), 80 lost in transit"
@@ -174,7 +185,9 @@ def test_a_dropped_link_is_filled_from_the_cache_and_the_rest_reported_lost(tmp_
         drive(tel, 50, 100)
         link.mend()
         assert wait_for(lambda: recorder.totals() == (70, 80), timeout=15), (
-            recorder.totals(), dict(recorder.lost))
+            recorder.totals(),
+            dict(recorder.lost),
+        )
         drive(tel, 150, 10)
         assert wait_for(lambda: recorder.totals() == (80, 80), timeout=10), recorder.totals()
     finally:
@@ -184,7 +197,8 @@ def test_a_dropped_link_is_filled_from_the_cache_and_the_rest_reported_lost(tmp_
         tel.close()
     topic = f"{PREFIX}/{VEHICLE}/v1/telemetry"
     assert summary_lines(recorder, feed.refused)[1] == (
-        f"  {topic}: 80 written, 80 missed (seq gaps), 80 lost in transit")
+        f"  {topic}: 80 written, 80 missed (seq gaps), 80 lost in transit"
+    )
     messages, _, metadata = read_mcap(recorder.path)
     seqs = [decode_sample(m[4])["seq"] for m in messages if m[0] == topic]
     assert seqs == [*range(50), *range(130, 160)]

@@ -38,12 +38,21 @@ STEP_S = 0.002  # the test vehicle's clock advances 2 ms a sample: it publishes 
 
 
 def test_plain_lines_follow_a_vehicle_coming_and_going(telemetry, zconf):
-    with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--interval", "0.2") as cli, \
-            Publisher(telemetry, step_s=STEP_S) as publisher:
+    with (
+        Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--interval", "0.2") as cli,
+        Publisher(telemetry, step_s=STEP_S) as publisher,
+    ):
         cli.wait_line(lambda line: line == f"{VEHICLE} online", timeout=30)
         assert wait_for(lambda: telemetry.matched, timeout=10)
-        telemetry.publish_event({"kind": "transition", "time": 0.0, "from_state": "STANDBY",
-                                 "to_state": "ACTIVE", "reason": "armed in MANUAL"})
+        telemetry.publish_event(
+            {
+                "kind": "transition",
+                "time": 0.0,
+                "from_state": "STANDBY",
+                "to_state": "ACTIVE",
+                "reason": "armed in MANUAL",
+            }
+        )
         publisher.start()
         cli.wait_line(lambda line: line == f"{VEHICLE} STANDBY -> ACTIVE: armed in MANUAL", 10)
         first = cli.wait_line(lambda line: line.startswith(f"{VEHICLE} FAILSAFE cruise t="), 10)
@@ -61,15 +70,20 @@ def test_plain_lines_follow_a_vehicle_coming_and_going(telemetry, zconf):
     assert shown["e"] == f"{sent['e']:+.4f}" and shown["throttle"] == f"{sent['throttle']:+.3f}"
     assert (shown["u_c"], shown["u_n"]) == (f"{sent['u_c']:+.3f}", f"{sent['u_n']:+.3f}")
     assert (shown["k"], shown["alpha"], shown["q"]) == (
-        f"{sent['k']:.3f}", f"{sent['alpha']:.3f}", f"{sent['q']:.3f}")
+        f"{sent['k']:.3f}",
+        f"{sent['alpha']:.3f}",
+        f"{sent['q']:.3f}",
+    )
     assert shown["latency_us"] == f"{sent['step_latency_us']:.0f}" and shown["missed"] == "0"
     assert shown["rate"] == "500.0/s"  # every sample, 500 per second of the vehicle's clock
     assert line.endswith(" online") and float(values(first)["t"]) < float(shown["t"])
 
 
 def test_once_exits_after_the_first_values_or_fails_without_any(telemetry, zconf):
-    with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--once", "--interval",
-             "0.1") as cli, Publisher(telemetry, step_s=STEP_S) as publisher:
+    with (
+        Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--once", "--interval", "0.1") as cli,
+        Publisher(telemetry, step_s=STEP_S) as publisher,
+    ):
         assert wait_for(lambda: telemetry.matched, timeout=30)
         publisher.start()
         status, lines, stderr = cli.finish(timeout=10)
@@ -78,8 +92,7 @@ def test_once_exits_after_the_first_values_or_fails_without_any(telemetry, zconf
     assert len(shown) == 1, lines
     assert shown[0]["rate"] == "500.0/s"
 
-    with Cli("watch", "--zenoh-config", zconf, "--prefix", "nobody", "--once", "--duration",
-             "0.5") as cli:
+    with Cli("watch", "--zenoh-config", zconf, "--prefix", "nobody", "--once", "--duration", "0.5") as cli:
         status, lines, stderr = cli.finish(timeout=30)
     assert status == 1 and lines == [] and "no telemetry received" in stderr
 
@@ -90,8 +103,7 @@ def test_once_joining_late_shows_the_vehicles_rate_not_its_history_burst(telemet
     drive(telemetry, 0, 600)
     with Publisher(telemetry, step_s=0.01, first=600, period=0.01) as live:
         live.start()
-        with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--once",
-                 "--interval", "0.1") as cli:
+        with Cli("watch", "--zenoh-config", zconf, "--prefix", PREFIX, "--once", "--interval", "0.1") as cli:
             status, lines, stderr = cli.finish(timeout=30)
     assert status == 0, stderr
     shown = [values(line) for line in lines if line.startswith(f"{VEHICLE} FAILSAFE cruise t=")]
@@ -154,8 +166,9 @@ def test_dashboard_counts_gaps_and_rate_and_draws_the_screen():
     assert board.rates_known(int(0.55 * SECOND))
     assert values(board.plain_lines(int(0.55 * SECOND))[0])["rate"] == "100.0/s"
     gap = at_100_hz(range(1002, 1100))  # 1000 and 1001 lost
-    event = stamped({"kind": "log", "level": "warning", "message": "lead lost", "time": 1.0,
-                     "wall_time": 0.0}, 0, "r1")
+    event = stamped(
+        {"kind": "log", "level": "warning", "message": "lead lost", "time": 1.0, "wall_time": 0.0}, 0, "r1"
+    )
     lost = batch(1.0, gap, {"r1"}, [event])
     lost = Batch(lost.received_ns, lost.samples, lost.events, lost.alive, (("r1", "telemetry", 2),))
     assert board.update(lost) == ["r1 lost 2 samples in transit", "r1 warning: lead lost"]
@@ -163,7 +176,11 @@ def test_dashboard_counts_gaps_and_rate_and_draws_the_screen():
     shown = values(line)
     # The last 2 s of vehicle time (8.99-10.99 s) hold 199 samples of 201 sent: 99/s received.
     assert (shown["missed"], shown["lost"], shown["rate"], shown["gap"]) == (
-        "2", "2", "99.0/s", f"{full_sample(1099)['gap']:.3f}")
+        "2",
+        "2",
+        "99.0/s",
+        f"{full_sample(1099)['gap']:.3f}",
+    )
     sample = full_sample(1099)
     assert shown["u_n_share"] == f"{abs(sample['u_n']) / (abs(sample['u_c']) + abs(sample['u_n'])):.0%}"
     screen = board.screen(int(1.0 * SECOND))
@@ -174,7 +191,8 @@ def test_dashboard_counts_gaps_and_rate_and_draws_the_screen():
     assert spark == "".join(sorted(spark)) and (spark[0], spark[-1]) == (BARS[0], BARS[-1])
     assert board.update(batch(3.5, [], set())) == ["r1 offline"]  # and nothing for 2.5 s: 0/s
     assert board.plain_lines(int(3.5 * SECOND))[0].endswith(
-        f"rate=0.0/s latency_us={sample['step_latency_us']:.0f} missed=2 lost=2 offline")
+        f"rate=0.0/s latency_us={sample['step_latency_us']:.0f} missed=2 lost=2 offline"
+    )
     restart = at_100_hz(range(3))
     assert board.update(batch(4.0, restart, {"r1"})) == ["r1 online", "r1 new run (seq went back)"]
     # The new run is counted alone: 0.02 s of it tells no rate yet, 0.29 s does.
@@ -200,11 +218,13 @@ def test_the_rate_is_the_vehicles_whatever_the_arrivals():
 
 def test_watch_reports_refusals_and_redraws_on_a_terminal():
     err, out = io.StringIO(), io.StringIO()
-    plain = Watch(Dashboard("x"), out, screen=False, interval=1.0, once=False,
-                  stop=threading.Event(), err=err)
+    plain = Watch(
+        Dashboard("x"), out, screen=False, interval=1.0, once=False, stop=threading.Event(), err=err
+    )
     plain.refused("smlc/r1/v1/telemetry: unknown telemetry schema 'v9' (known: v1)")
-    assert err.getvalue() == ("smlc-rover watch: refused smlc/r1/v1/telemetry: unknown telemetry "
-                              "schema 'v9' (known: v1)\n")
+    assert err.getvalue() == (
+        "smlc-rover watch: refused smlc/r1/v1/telemetry: unknown telemetry schema 'v9' (known: v1)\n"
+    )
     stop = threading.Event()
     with Watch(Dashboard("smlc/*/v1"), out, screen=True, interval=1.0, once=True, stop=stop) as tty:
         tty.refused("a reason")

@@ -11,8 +11,9 @@ U_MAX, DT = 18.0, 0.01
 
 
 def acc(slew_rate: float = 0.0, **cruise) -> AdaptiveCruise:
-    return AdaptiveCruise(headway_controller(), CruiseConfig(**cruise), SpacingPolicy(1.0, 1.0),
-                          U_MAX, slew_rate)
+    return AdaptiveCruise(
+        headway_controller(), CruiseConfig(**cruise), SpacingPolicy(1.0, 1.0), U_MAX, slew_rate
+    )
 
 
 def test_without_a_lead_cruise_drives_toward_the_set_speed():

@@ -19,16 +19,20 @@ from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coeffi
 from smlc_rover.core.types import Kinematics, Measurement, saturate
 
 
-@pytest.mark.parametrize("order, lam, expected", [
-    (2, 2.0, (2.0, 1.0)),                 # s = e' + lambda e
-    (3, 1.0, (1.0, 2.0, 1.0)),            # s = e'' + 2 e' + e (paper Scenario 1)
-    (4, 0.5, (0.125, 0.75, 1.5, 1.0)),    # (d/dt + 1/2)^3
-])
+@pytest.mark.parametrize(
+    "order, lam, expected",
+    [
+        (2, 2.0, (2.0, 1.0)),  # s = e' + lambda e
+        (3, 1.0, (1.0, 2.0, 1.0)),  # s = e'' + 2 e' + e (paper Scenario 1)
+        (4, 0.5, (0.125, 0.75, 1.5, 1.0)),  # (d/dt + 1/2)^3
+    ],
+)
 def test_surface_is_the_binomial_expansion_of_eq_12(order, lam, expected):
     assert surface_coefficients(order, lam) == pytest.approx(expected)
     derivatives = [random.Random(order).uniform(-1, 1) for _ in range(order)]
     assert sliding_surface(derivatives, expected) == pytest.approx(
-        sum(c * d for c, d in zip(expected, derivatives)))
+        sum(c * d for c, d in zip(expected, derivatives))
+    )
 
 
 def test_surface_needs_enough_derivatives():
@@ -62,8 +66,9 @@ def test_saturation():
 def test_estimator_recovers_acceleration_and_jerk_from_noisy_samples():
     """A lead with a sinusoidal acceleration: x, v measured with noise; a, jerk estimated."""
     rng = random.Random(0)
-    filt = KinematicFilter(FilterConfig(order=4, process_psd=0.1, position_std=0.02,
-                                        speed_std=0.02, accel_std=1.0))
+    filt = KinematicFilter(
+        FilterConfig(order=4, process_psd=0.1, position_std=0.02, speed_std=0.02, accel_std=1.0)
+    )
     dt, errors = 0.01, []
     for k in range(3000):
         t = k * dt

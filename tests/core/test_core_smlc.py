@@ -39,8 +39,10 @@ def test_q_in_unit_interval_widths_in_bounds_and_everything_finite(seed):
         assert 0.0 <= net.q <= 1.0
         assert all(cfg.sigma_min <= s <= cfg.sigma_max for s in net.sigmas)
         assert all(math.isfinite(v) for v in (*net.centres, *net.f, out.u, out.u_n, out.u_c))
-        assert not learned or all(abs(x - c) <= cfg.centre_offset_max + 1e-9
-                   for x, c in zip([errors[0]] * 6 + [errors[1]] * 6, net.centres))
+        assert not learned or all(
+            abs(x - c) <= cfg.centre_offset_max + 1e-9
+            for x, c in zip([errors[0]] * 6 + [errors[1]] * 6, net.centres)
+        )
         assert -1.0 <= out.throttle <= 1.0
         assert ctl.state.k <= cfg.k_max and ctl.state.alpha <= cfg.alpha_max
 
@@ -104,13 +106,16 @@ def test_state_round_trips_through_plain_json():
     assert restored.step(probe, 0.01) == ctl.step(probe, 0.01)
 
 
-@pytest.mark.parametrize("mutate, message", [
-    (lambda d: d.pop("k"), "missing"),
-    (lambda d: d.update(q=1.5), "q outside"),
-    (lambda d: d.update(f=[[0.0] * 3] * 2), "3x3"),
-    (lambda d: d["sigmas"][0][0].__setitem__(0, -1.0), "non-positive"),
-    (lambda d: d.update(alpha=float("nan")), "non-finite"),
-])
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d.pop("k"), "missing"),
+        (lambda d: d.update(q=1.5), "q outside"),
+        (lambda d: d.update(f=[[0.0] * 3] * 2), "3x3"),
+        (lambda d: d["sigmas"][0][0].__setitem__(0, -1.0), "non-positive"),
+        (lambda d: d.update(alpha=float("nan")), "non-finite"),
+    ],
+)
 def test_bad_state_is_refused_with_a_reason(mutate, message):
     data = SMLCState.initial(SMLCConfig()).to_dict()
     mutate(data)
@@ -136,17 +141,20 @@ def test_non_finite_or_short_error_signals_are_rejected(bad):
         SMLC(SMLCConfig(), U_MAX).step(bad, 0.01)
 
 
-@pytest.mark.parametrize("data, key", [
-    ({"lam": 0.0}, "smlc.lam"),
-    ({"q0": 2.0}, "smlc.q0"),
-    ({"e_sigma_upper": 0.1}, "smlc.e_sigma_upper"),
-    ({"de_centres": [1.0, 0.0, -1.0]}, "smlc.de_centres"),
-    ({"e_centres": [0.0, 1.0]}, "smlc.e_centres"),
-    ({"k_max": 0.5}, "smlc.k_max"),
-    ({"order": 1}, "smlc.order"),
-    ({"gamma_k": "fast"}, "smlc.gamma_k"),
-    ({"unknown": 1}, "smlc.unknown"),
-])
+@pytest.mark.parametrize(
+    "data, key",
+    [
+        ({"lam": 0.0}, "smlc.lam"),
+        ({"q0": 2.0}, "smlc.q0"),
+        ({"e_sigma_upper": 0.1}, "smlc.e_sigma_upper"),
+        ({"de_centres": [1.0, 0.0, -1.0]}, "smlc.de_centres"),
+        ({"e_centres": [0.0, 1.0]}, "smlc.e_centres"),
+        ({"k_max": 0.5}, "smlc.k_max"),
+        ({"order": 1}, "smlc.order"),
+        ({"gamma_k": "fast"}, "smlc.gamma_k"),
+        ({"unknown": 1}, "smlc.unknown"),
+    ],
+)
 def test_bad_config_names_the_key(data, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         from_mapping(SMLCConfig, data, "smlc")

@@ -7,8 +7,14 @@ import pytest
 
 from smlc_rover.core import t2nfc
 
-UNCLAMPED = t2nfc.Guards(denominator_floor=1e-300, sigma_min=0.0, sigma_max=math.inf,
-                         centre_offset_max=math.inf, q_min=-math.inf, q_max=math.inf)
+UNCLAMPED = t2nfc.Guards(
+    denominator_floor=1e-300,
+    sigma_min=0.0,
+    sigma_max=math.inf,
+    centre_offset_max=math.inf,
+    q_min=-math.inf,
+    q_max=math.inf,
+)
 
 
 def random_network(rng: random.Random) -> t2nfc.NetworkParams:
@@ -18,8 +24,7 @@ def random_network(rng: random.Random) -> t2nfc.NetworkParams:
         base = sorted(rng.uniform(-2, 2) for _ in range(t2nfc.M))
         for bound in (t2nfc.LOWER, t2nfc.UPPER):
             centres += [c + rng.uniform(-0.1, 0.1) for c in base]
-            sigmas += [rng.uniform(0.5, 1.0) * (1.0 if bound == t2nfc.LOWER else 2.0)
-                       for _ in base]
+            sigmas += [rng.uniform(0.5, 1.0) * (1.0 if bound == t2nfc.LOWER else 2.0) for _ in base]
     f = [rng.uniform(-3, 3) for _ in range(t2nfc.M**2)]
     return t2nfc.NetworkParams(centres, sigmas, f, rng.uniform(0.2, 0.8))
 
@@ -85,11 +90,22 @@ def test_firing_is_the_product_of_gaussian_memberships():
     for bound, got in ((t2nfc.LOWER, w_lower), (t2nfc.UPPER, w_upper)):
         raw = []
         for i in range(t2nfc.M):
-            mu1 = math.exp(-(((e - net.centres[t2nfc.mf_index(0, bound, i)])
-                              / net.sigmas[t2nfc.mf_index(0, bound, i)]) ** 2))
+            mu1 = math.exp(
+                -(
+                    ((e - net.centres[t2nfc.mf_index(0, bound, i)]) / net.sigmas[t2nfc.mf_index(0, bound, i)])
+                    ** 2
+                )
+            )
             for j in range(t2nfc.M):
-                mu2 = math.exp(-(((de - net.centres[t2nfc.mf_index(1, bound, j)])
-                                  / net.sigmas[t2nfc.mf_index(1, bound, j)]) ** 2))
+                mu2 = math.exp(
+                    -(
+                        (
+                            (de - net.centres[t2nfc.mf_index(1, bound, j)])
+                            / net.sigmas[t2nfc.mf_index(1, bound, j)]
+                        )
+                        ** 2
+                    )
+                )
                 raw.append(mu1 * mu2)
         total = sum(raw)
         assert got == pytest.approx([r / total for r in raw], rel=1e-9)
@@ -109,7 +125,6 @@ def test_output_is_the_bmm_blend_of_lower_and_upper():
     assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(0.25 * lower + 0.75 * upper)
 
 
-@pytest.mark.parametrize("x, expected", [(0.0, 1e-3), (5e-4, 1e-3), (-5e-4, -1e-3),
-                                         (0.2, 0.2), (-0.2, -0.2)])
+@pytest.mark.parametrize("x, expected", [(0.0, 1e-3), (5e-4, 1e-3), (-5e-4, -1e-3), (0.2, 0.2), (-0.2, -0.2)])
 def test_floor_keeps_the_sign_of_small_denominators(x, expected):
     assert t2nfc.floor_magnitude(x, 1e-3) == expected

@@ -12,24 +12,39 @@ from smlc_rover.service.loop import ControlService
 from smlc_rover.settings import ConfigError
 
 
-@pytest.mark.parametrize("key", [
-    "failsafe.state_timeout", "failsafe.heartbeat_timeout", "failsafe.lead_timeout",
-    "failsafe.position_jump", "failsafe.delivery_timeout", "controller.smlc.k_max",
-    "control.slew_rate", "actuator.u_max", "mavlink.max_speed", "cruise.follow_range",
-])
+@pytest.mark.parametrize(
+    "key",
+    [
+        "failsafe.state_timeout",
+        "failsafe.heartbeat_timeout",
+        "failsafe.lead_timeout",
+        "failsafe.position_jump",
+        "failsafe.delivery_timeout",
+        "controller.smlc.k_max",
+        "control.slew_rate",
+        "actuator.u_max",
+        "mavlink.max_speed",
+        "cruise.follow_range",
+    ],
+)
 def test_an_infinite_guard_is_refused_by_name(key):
     with pytest.raises(ConfigError, match=rf"^{key}: must be finite"):
         load_service_config(None, [f"{key}=inf"])
 
 
-@pytest.mark.parametrize("override, message", [
-    ("actuator.u_max=1e-300", r"actuator.u_max: must be finite and in 0.001..1e\+06 N"),
-    ("failsafe.recovery_steps=1e23", "failsafe.recovery_steps: expected an integer"),
-    ("failsafe.recovery_steps=100000000000000000000000",
-     "failsafe.recovery_steps: must be finite and in 1..100000 steps"),
-    ("controller.smlc.alpha_max=1e308", "controller.smlc.alpha_max: must be finite and in"),
-    ("failsafe.delivery_timeout=0.005", "failsafe.delivery_timeout: must be at least two"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("actuator.u_max=1e-300", r"actuator.u_max: must be finite and in 0.001..1e\+06 N"),
+        ("failsafe.recovery_steps=1e23", "failsafe.recovery_steps: expected an integer"),
+        (
+            "failsafe.recovery_steps=100000000000000000000000",
+            "failsafe.recovery_steps: must be finite and in 1..100000 steps",
+        ),
+        ("controller.smlc.alpha_max=1e308", "controller.smlc.alpha_max: must be finite and in"),
+        ("failsafe.delivery_timeout=0.005", "failsafe.delivery_timeout: must be at least two"),
+    ],
+)
 def test_values_beyond_the_physical_range_are_refused_by_name(override, message):
     with pytest.raises(ConfigError, match=message):
         load_service_config(None, [override])
@@ -45,7 +60,9 @@ def test_a_checkpoint_beyond_the_caps_is_refused_with_the_reason(tmp_path, caplo
     save_checkpoint(path, service.config.learning_fingerprint(), states)
     with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
         warm = ControlService(load_service_config(None, overrides))
-    assert "warm start refused: SMLC state outside the configured caps: k = 1e+308 not in " \
+    assert (
+        "warm start refused: SMLC state outside the configured caps: k = 1e+308 not in "
         "0..k_max 20" in caplog.text
+    )
     assert warm.counters["checkpoint_refused"] == 1
     assert warm.acc.controllers["follow"].state.k == initial

@@ -95,10 +95,10 @@ def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_
         second = ControlService(service_config(port, checkpoint, "telemetry.enabled=false"))
         with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
             assert second.run() == 1
-        assert f"already controlled by smlc-rover pid {os.getpid()} on udpin:127.0.0.1:{port}" \
-            in caplog.text
-        other_vehicle = ControlService(service_config(
-            port, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other"))
+        assert f"already controlled by smlc-rover pid {os.getpid()} on udpin:127.0.0.1:{port}" in caplog.text
+        other_vehicle = ControlService(
+            service_config(port, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other")
+        )
         caplog.clear()
         with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
             assert other_vehicle.run() == 1
@@ -115,8 +115,9 @@ def test_a_second_smlc_rover_run_on_the_port_refuses_naming_the_first(tmp_path):
     with Cli("run", "--config", config, watch="stderr") as first:
         line = first.wait_line(lambda text: "waiting for vehicle" in text, timeout=30)
         port = re.search(r"bound 127\.0\.0\.1:(\d+)", line).group(1)
-        with Cli("run", "--config", config, "--set", f'mavlink.endpoint="udpin:127.0.0.1:{port}"',
-                 watch="stderr") as second:
+        with Cli(
+            "run", "--config", config, "--set", f'mavlink.endpoint="udpin:127.0.0.1:{port}"', watch="stderr"
+        ) as second:
             status, lines, _ = second.finish(timeout=30)
         assert status == 1
         error = "\n".join(lines)
@@ -138,16 +139,14 @@ def test_a_configured_autopilot_address_is_the_only_one_ever_answered():
     vehicle_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     vehicle_socket.bind(("127.0.0.1", 0))
     address = f"127.0.0.1:{vehicle_socket.getsockname()[1]}"
-    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
-                                            autopilot_address=address))
+    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0", autopilot_address=address))
     port = link.local_address[1]
     stranger = Peer(port, 1)
     mav = stranger.mav
     try:
         assert link.peer == vehicle_socket.getsockname()  # known before it says anything
         stranger.send(mav.heartbeat_encode(10, 3, 0, 0, 4))  # first, and valid: still no one
-        vehicle_socket.sendto(bytes(mav.heartbeat_encode(10, 3, 0, 0, 4).pack(mav)),
-                              ("127.0.0.1", port))
+        vehicle_socket.sendto(bytes(mav.heartbeat_encode(10, 3, 0, 0, 4).pack(mav)), ("127.0.0.1", port))
         assert wait_for(lambda: link.poll() != [] or link.counters.received, 2.0)
         link.send_throttle(0.3)
         vehicle_socket.settimeout(2.0)
@@ -160,8 +159,9 @@ def test_a_configured_autopilot_address_is_the_only_one_ever_answered():
 
 def test_a_silent_autopilot_is_released_and_a_restarted_one_found_again():
     now = [0.0]
-    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
-                                            peer_release_timeout=5.0), clock=lambda: now[0])
+    link = VehicleLink.open(
+        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
+    )
     port = link.local_address[1]
     first, restarted = Peer(port, 1), Peer(port, 1)
     try:

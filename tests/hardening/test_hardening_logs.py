@@ -26,16 +26,16 @@ def test_a_signing_flood_logs_one_line_and_a_count(tmp_path):
     level = root.level
     root.addHandler(handler)
     root.setLevel(logging.INFO)
-    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
-                                            signing_key_file=str(key)))
+    link = VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0", signing_key_file=str(key)))
     forger = Peer(link.local_address[1], 1)
     forger.conn.setup_signing(bytes(32), sign_outgoing=True)  # the wrong key
     try:
         for batch in range(FRAMES // BATCH):
             for _ in range(BATCH):
                 forger.send(forger.mav.heartbeat_encode(10, 3, 0, 0, 4))
-            assert wait_for(lambda n=(batch + 1) * BATCH: link.poll() == [] and
-                            link.counters.signing_rejected >= n, 5.0)
+            assert wait_for(
+                lambda n=(batch + 1) * BATCH: link.poll() == [] and link.counters.signing_rejected >= n, 5.0
+            )
             if batch == FRAMES // BATCH // 2:
                 now[0] = 11.0  # the interval has passed: the next line carries the count
     finally:
@@ -52,8 +52,9 @@ def test_distinct_lines_pass_and_lines_differing_only_in_numbers_are_one_kind():
     repeat = RepeatFilter(10.0, clock=lambda: 0.0)
 
     def passes(msg: str, *args: object) -> bool:
-        return repeat.filter(logging.LogRecord("smlc_rover.service", logging.WARNING, "loop", 1,
-                                               msg, args, None))
+        return repeat.filter(
+            logging.LogRecord("smlc_rover.service", logging.WARNING, "loop", 1, msg, args, None)
+        )
 
     assert passes("%s -> %s: %s", "WAITING", "STANDBY", "vehicle disarmed")
     assert passes("%s -> %s: %s", "STANDBY", "ACTIVE", "state fresh and valid")

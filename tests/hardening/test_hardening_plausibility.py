@@ -60,8 +60,9 @@ def test_the_speed_limit_caps_reverse_and_reverse_can_be_forbidden():
     from smlc_rover.core.types import Kinematics
 
     def throttles(allow_reverse: bool, speed: float, lead_at: float) -> list[float]:
-        acc = AdaptiveCruise(ControllerConfig(), CruiseConfig(allow_reverse=allow_reverse),
-                             SpacingPolicy(), 18.0, 0.0)
+        acc = AdaptiveCruise(
+            ControllerConfig(), CruiseConfig(allow_reverse=allow_reverse), SpacingPolicy(), 18.0, 0.0
+        )
         ego, lead = Kinematics(0.0, speed, 0.0), Kinematics(lead_at, 0.0, 0.0)
         return [acc.step(ego, lead, 0.01).throttle for _ in range(50)]
 

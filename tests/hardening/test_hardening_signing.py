@@ -20,8 +20,9 @@ def signed_service(tmp_path: Path) -> Iterator[ControlService]:
     """The service on a free loopback port, signing with KEY written as 64 hex digits."""
     key_file = tmp_path / "service.key"
     key_file.write_text(KEY.hex() + "\n")
-    service = ControlService(service_config(0, f"mavlink.signing_key_file={str(key_file)!r}",
-                                            "telemetry.enabled=false"))
+    service = ControlService(
+        service_config(0, f"mavlink.signing_key_file={str(key_file)!r}", "telemetry.enabled=false")
+    )
     thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
     assert service.started.wait(10)
@@ -31,13 +32,13 @@ def signed_service(tmp_path: Path) -> Iterator[ControlService]:
 
 
 @pytest.mark.parametrize("sitl_key, accepted", [(KEY, True), (bytes(32), False)])
-def test_signed_service_and_sitl_talk_only_with_the_same_key(tmp_path, start_sitl,
-                                                             signed_service, sitl_key, accepted):
+def test_signed_service_and_sitl_talk_only_with_the_same_key(
+    tmp_path, start_sitl, signed_service, sitl_key, accepted
+):
     key_file = tmp_path / "sitl.key"
     key_file.write_bytes(sitl_key)  # the same key as 32 raw bytes
     port = signed_service.link.local_address[1]
-    running = start_sitl(f'link.mavlink=["udpout:127.0.0.1:{port}"]',
-                         f"link.signing_key={str(key_file)!r}")
+    running = start_sitl(f'link.mavlink=["udpout:127.0.0.1:{port}"]', f"link.signing_key={str(key_file)!r}")
     link = signed_service.link
     if accepted:  # the vehicle's signed heartbeat, then its signed answers to our rate requests
         assert wait_for(lambda: signed_service.state.value == "STANDBY", 10.0)

@@ -28,11 +28,20 @@ def replies_until_value(conn, name: str, timeout: float = 3.0) -> list:
     raise AssertionError(f"no PARAM_VALUE of {name} within {timeout} s")
 
 
-@pytest.mark.parametrize("name, value", [
-    ("SIM_OUTAGE", 1e38), ("SIM_LEAD_DROP", 1e38), ("SIM_NAN_TIME", 1e9), ("SIM_MASS", 1e38),
-    ("SIM_UMAX", 1e38), ("SIM_TAU", 1e-30), ("SIM_DIST_AMP", 1e38), ("SIM_SNR_DB", -1e38),
-    ("RC_OVERRIDE_TIME", 1e38),
-])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("SIM_OUTAGE", 1e38),
+        ("SIM_LEAD_DROP", 1e38),
+        ("SIM_NAN_TIME", 1e9),
+        ("SIM_MASS", 1e38),
+        ("SIM_UMAX", 1e38),
+        ("SIM_TAU", 1e-30),
+        ("SIM_DIST_AMP", 1e38),
+        ("SIM_SNR_DB", -1e38),
+        ("RC_OVERRIDE_TIME", 1e38),
+    ],
+)
 def test_param_set_beyond_the_range_is_refused_and_changes_nothing(start_sitl, name, value):
     running = start_sitl()
     conn = running.client()
@@ -101,8 +110,7 @@ def test_a_flood_from_2000_ports_neither_stalls_the_sitl_nor_is_answered(start_s
             s.close()
 
 
-def test_after_a_sigkill_of_the_service_the_override_lapses_after_rc_override_time(
-        tmp_path, start_sitl):
+def test_after_a_sigkill_of_the_service_the_override_lapses_after_rc_override_time(tmp_path, start_sitl):
     from process_helpers import Cli
     from sitl_helpers import arm_manual, until
 
@@ -111,8 +119,9 @@ def test_after_a_sigkill_of_the_service_the_override_lapses_after_rc_override_ti
     with Cli("run", "--config", config, watch="stderr") as service:
         line = service.wait_line(lambda text: "waiting for vehicle" in text, timeout=30)
         port = line.rsplit("bound 127.0.0.1:", 1)[1].split(")")[0]
-        running = start_sitl(f'link.mavlink=["udpin:127.0.0.1:0", "udpout:127.0.0.1:{port}"]',
-                             "link.override_timeout=0.5")
+        running = start_sitl(
+            f'link.mavlink=["udpin:127.0.0.1:0", "udpout:127.0.0.1:{port}"]', "link.override_timeout=0.5"
+        )
         ep = running.endpoint
         conn = running.client()
         wait_for(conn, "HEARTBEAT")

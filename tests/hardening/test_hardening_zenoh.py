@@ -28,18 +28,57 @@ pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs o
 
 def make_certificates(directory: Path) -> None:
     """A CA and a router certificate for 127.0.0.1 signed by it."""
+
     def run(*args: str) -> None:
         subprocess.run(["openssl", *args], cwd=directory, check=True, capture_output=True)
 
-    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem",
-        "-days", "2", "-subj", "/CN=smlc-test-ca")
-    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "router.key", "-out", "router.csr",
-        "-subj", "/CN=localhost")
+    run(
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=smlc-test-ca",
+    )
+    run(
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "router.key",
+        "-out",
+        "router.csr",
+        "-subj",
+        "/CN=localhost",
+    )
     (directory / "ext.cnf").write_text(
-        "subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\n"
-        "extendedKeyUsage=serverAuth\n")
-    run("x509", "-req", "-in", "router.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-        "-CAcreateserial", "-out", "router.pem", "-days", "2", "-extfile", "ext.cnf")
+        "subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n"
+    )
+    run(
+        "x509",
+        "-req",
+        "-in",
+        "router.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "router.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+    )
 
 
 def shipped(name: str, **changes: Any) -> zenoh.Config:
@@ -58,8 +97,7 @@ class SecureRouter:
     endpoint: str
     sessions: list[zenoh.Session] = field(default_factory=list)
 
-    def client(self, name: str, user: str | None, password: str | None,
-               ca: bool = True) -> zenoh.Session:
+    def client(self, name: str, user: str | None, password: str | None, ca: bool = True) -> zenoh.Session:
         changes: dict[str, Any] = {"connect/endpoints": [self.endpoint]}
         if ca:
             changes["transport/link/tls/root_ca_certificate"] = str(self.directory / "ca.pem")
@@ -79,12 +117,17 @@ def router(tmp_path: Path) -> Iterator[SecureRouter]:
     make_certificates(tmp_path)
     (tmp_path / "users.txt").write_text("".join(f"{u}:{p}\n" for u, p in USERS.items()))
     endpoint = f"tls/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    session = zenoh.open(shipped(
-        "zenoh-router-secure.json5", **{
-            "listen/endpoints": [endpoint],
-            "transport/link/tls/listen_private_key": str(tmp_path / "router.key"),
-            "transport/link/tls/listen_certificate": str(tmp_path / "router.pem"),
-            "transport/auth/usrpwd/dictionary_file": str(tmp_path / "users.txt")}))
+    session = zenoh.open(
+        shipped(
+            "zenoh-router-secure.json5",
+            **{
+                "listen/endpoints": [endpoint],
+                "transport/link/tls/listen_private_key": str(tmp_path / "router.key"),
+                "transport/link/tls/listen_certificate": str(tmp_path / "router.pem"),
+                "transport/auth/usrpwd/dictionary_file": str(tmp_path / "users.txt"),
+            },
+        )
+    )
     rig = SecureRouter(tmp_path, endpoint, [session])
     yield rig
     for s in reversed(rig.sessions):
@@ -135,14 +178,16 @@ def test_only_the_rover_publishes_and_only_dashboards_read(router: SecureRouter)
 
 def test_an_intruder_cannot_query_the_vehicle(router: SecureRouter) -> None:
     rover = router.client("zenoh-client-secure.json5", "rover1", USERS["rover1"])
-    queryable = rover.declare_queryable("smlc/rover1/v1/status",
-                                        lambda query: query.reply(query.key_expr, "ACTIVE"))
+    queryable = rover.declare_queryable(
+        "smlc/rover1/v1/status", lambda query: query.reply(query.key_expr, "ACTIVE")
+    )
     dashboard = router.client("zenoh-dashboard-secure.json5", "dashboard", USERS["dashboard"])
     intruder = router.client("zenoh-client-secure.json5", "intruder", USERS["intruder"])
     answers: list[str] = []
     for _ in range(50):
-        answers = [r.ok.payload.to_string() for r in dashboard.get("smlc/rover1/v1/status",
-                                                                  timeout=0.5) if r.ok]
+        answers = [
+            r.ok.payload.to_string() for r in dashboard.get("smlc/rover1/v1/status", timeout=0.5) if r.ok
+        ]
         if answers:
             break
     assert answers == ["ACTIVE"]
@@ -151,12 +196,16 @@ def test_an_intruder_cannot_query_the_vehicle(router: SecureRouter) -> None:
     queryable.undeclare()
 
 
-@pytest.mark.parametrize("user, password, ca", [
-    ("rover1", "wrong", True),  # a wrong password
-    (None, None, True),  # no credentials
-    ("rover1", USERS["rover1"], False),  # no CA: the router's certificate is not trusted
-])
-def test_without_valid_credentials_and_ca_a_client_cannot_connect(router: SecureRouter, user,
-                                                                  password, ca) -> None:
+@pytest.mark.parametrize(
+    "user, password, ca",
+    [
+        ("rover1", "wrong", True),  # a wrong password
+        (None, None, True),  # no credentials
+        ("rover1", USERS["rover1"], False),  # no CA: the router's certificate is not trusted
+    ],
+)
+def test_without_valid_credentials_and_ca_a_client_cannot_connect(
+    router: SecureRouter, user, password, ca
+) -> None:
     with pytest.raises(zenoh.ZError, match="Unable to connect"):
         router.client("zenoh-client-secure.json5", user, password, ca=ca)

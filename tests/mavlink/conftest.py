@@ -18,8 +18,10 @@ def make_link() -> Iterator[Callable[..., tuple[VehicleLink, int]]]:
     links: list[VehicleLink] = []
 
     def make(**overrides: Any) -> tuple[VehicleLink, int]:
-        settings = replace(MavlinkSettings(endpoint="udpin:127.0.0.1:0",
-                                           vehicle_system=VEHICLE, lead_system=LEAD), **overrides)
+        settings = replace(
+            MavlinkSettings(endpoint="udpin:127.0.0.1:0", vehicle_system=VEHICLE, lead_system=LEAD),
+            **overrides,
+        )
         link = VehicleLink.open(settings)
         links.append(link)
         address = link.local_address
@@ -47,16 +49,23 @@ def make_peer() -> Iterator[Callable[..., Peer]]:
 
 
 @pytest.fixture
-def connected(make_link: Callable[..., tuple[VehicleLink, int]],
-              make_peer: Callable[..., Peer]) -> Callable[..., tuple[VehicleLink, Peer]]:
+def connected(
+    make_link: Callable[..., tuple[VehicleLink, int]], make_peer: Callable[..., Peer]
+) -> Callable[..., tuple[VehicleLink, Peer]]:
     """A link and a vehicle peer that has said hello (so the link knows where to send)."""
 
     def make(**overrides: Any) -> tuple[VehicleLink, Peer]:
         link, port = make_link(**overrides)
         vehicle = make_peer(port, VEHICLE)
-        vehicle.send(vehicle.mav.heartbeat_encode(
-            mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mavlink.MAV_STATE_STANDBY))
+        vehicle.send(
+            vehicle.mav.heartbeat_encode(
+                mavlink.MAV_TYPE_GROUND_ROVER,
+                mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                0,
+                mavlink.MAV_STATE_STANDBY,
+            )
+        )
         poll_until(link, lambda events: bool(events))
         return link, vehicle
 

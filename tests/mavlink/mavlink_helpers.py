@@ -23,7 +23,8 @@ class Peer:
     def __init__(self, port: int, system: int, component: int = 1) -> None:
         self.port = port
         self.conn = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{port}", source_system=system, source_component=component)
+            f"udpout:127.0.0.1:{port}", source_system=system, source_component=component
+        )
         self.mav = self.conn.mav
 
     def send(self, msg: Any) -> None:
@@ -49,8 +50,7 @@ class Peer:
         self.conn.close()
 
 
-def poll_until(link: VehicleLink, predicate: Callable[[list[Any]], bool],
-               timeout: float = 2.0) -> list[Any]:
+def poll_until(link: VehicleLink, predicate: Callable[[list[Any]], bool], timeout: float = 2.0) -> list[Any]:
     """Poll `link` until the events gathered so far satisfy `predicate` (or time runs out)."""
     events: list[Any] = []
     deadline = time.monotonic() + timeout

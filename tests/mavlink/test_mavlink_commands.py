@@ -20,18 +20,38 @@ from smlc_rover.mavlink.intervals import (
 )
 
 
-@pytest.mark.parametrize(("throttle", "z"), [
-    (0.0, 0), (0.5, 500), (1.0, 1000), (-0.25, -250), (0.0006, 1), (0.0004, 0),
-    (1.7, 1000), (-2.0, -1000), (math.nan, 0), (math.inf, 0), (-math.inf, 0),
-])
+@pytest.mark.parametrize(
+    ("throttle", "z"),
+    [
+        (0.0, 0),
+        (0.5, 500),
+        (1.0, 1000),
+        (-0.25, -250),
+        (0.0006, 1),
+        (0.0004, 0),
+        (1.7, 1000),
+        (-2.0, -1000),
+        (math.nan, 0),
+        (math.inf, 0),
+        (-math.inf, 0),
+    ],
+)
 def test_manual_control_z_rounds_and_clips(throttle: float, z: int) -> None:
     assert manual_control_z(throttle) == z
 
 
-@pytest.mark.parametrize(("throttle", "pwm"), [
-    (0.0, 1500), (1.0, 2000), (-1.0, 1000), (0.25, 1625), (-0.5, 1250), (3.0, 2000),
-    (math.nan, 1500),
-])
+@pytest.mark.parametrize(
+    ("throttle", "pwm"),
+    [
+        (0.0, 1500),
+        (1.0, 2000),
+        (-1.0, 1000),
+        (0.25, 1625),
+        (-0.5, 1250),
+        (3.0, 2000),
+        (math.nan, 1500),
+    ],
+)
 def test_rc_pwm_is_1500_plus_500_throttle_by_default(throttle: float, pwm: int) -> None:
     assert rc_pwm(throttle, 1000, 1500, 2000) == pwm
 

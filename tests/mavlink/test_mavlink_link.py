@@ -37,9 +37,15 @@ def of_type(events: list[Any], kind: type) -> list[Any]:
 
 
 def rover_heartbeat(peer: Peer, base_mode: int = ARMED_MANUAL, mode: int = 0) -> None:
-    peer.send(peer.mav.heartbeat_encode(mavlink.MAV_TYPE_GROUND_ROVER,
-                                        mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode, mode,
-                                        mavlink.MAV_STATE_ACTIVE))
+    peer.send(
+        peer.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_GROUND_ROVER,
+            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode,
+            mode,
+            mavlink.MAV_STATE_ACTIVE,
+        )
+    )
 
 
 def test_heartbeat_identifies_an_onboard_controller_over_mavlink2(connected: Connected) -> None:
@@ -53,14 +59,16 @@ def test_heartbeat_identifies_an_onboard_controller_over_mavlink2(connected: Con
     assert link.counters.sent["HEARTBEAT"] == 1
 
 
-def test_wait_heartbeat_returns_the_vehicle_status(make_link: MakeLink,
-                                                   make_peer: MakePeer) -> None:
+def test_wait_heartbeat_returns_the_vehicle_status(make_link: MakeLink, make_peer: MakePeer) -> None:
     link, port = make_link()
     vehicle, lead = make_peer(port, VEHICLE), make_peer(port, LEAD)
     rover_heartbeat(lead, mode=4)  # the lead's heartbeat is not the vehicle's
     onboard = make_peer(port, VEHICLE, component=191)
-    onboard.send(onboard.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                                              mavlink.MAV_AUTOPILOT_INVALID, 0x80, 0, 4))
+    onboard.send(
+        onboard.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0x80, 0, 4
+        )
+    )
     rover_heartbeat(vehicle, mode=0)
     status = link.wait_heartbeat(10.0)
     assert isinstance(status, VehicleStatus)
@@ -76,8 +84,9 @@ def test_wait_heartbeat_times_out(make_link: MakeLink) -> None:
     assert 0.15 < time.monotonic() - start < 1.0
 
 
-def answer_interval_commands(vehicle: Peer, link: VehicleLink, ignore_first: int = 0,
-                             timeout: float = 3.0) -> tuple[list[Any], list[IntervalResult]]:
+def answer_interval_commands(
+    vehicle: Peer, link: VehicleLink, ignore_first: int = 0, timeout: float = 3.0
+) -> tuple[list[Any], list[IntervalResult]]:
     """Play the autopilot: ack every SET_MESSAGE_INTERVAL (after ignoring the first few)."""
     commands: list[Any] = []
     results: list[IntervalResult] = []
@@ -96,8 +105,11 @@ def answer_interval_commands(vehicle: Peer, link: VehicleLink, ignore_first: int
 
 def test_message_intervals_are_requested_and_acked(connected: Connected) -> None:
     link, vehicle = connected()
-    rates = {mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
-             mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: 20.0}
+    rates = {
+        mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+        mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: 20.0,
+    }
     link.request_intervals(rates)
     commands, results = answer_interval_commands(vehicle, link)
     assert [c.command for c in commands] == [mavlink.MAV_CMD_SET_MESSAGE_INTERVAL] * 3
@@ -128,8 +140,7 @@ def test_interval_request_gives_up_without_blocking(connected: Connected) -> Non
     assert len(vehicle.collect("COMMAND_LONG", count=3, timeout=0.3)) == 2
 
 
-def test_every_supported_message_decodes_over_the_wire(connected: Connected,
-                                                       make_peer: MakePeer) -> None:
+def test_every_supported_message_decodes_over_the_wire(connected: Connected, make_peer: MakePeer) -> None:
     link, vehicle = connected()
     lead = make_peer(vehicle.port, LEAD)
     yaw = math.radians(90.0)
@@ -170,8 +181,10 @@ def test_nan_fields_arrive_as_invalid_samples(connected: Connected) -> None:
     vehicle.send(m.highres_imu_encode(3000, math.inf, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0))
     events = poll_until(link, lambda e: len(of_type(e, Invalid)) >= 2)
     reasons = sorted((i.message, i.reason) for i in of_type(events, Invalid))
-    assert reasons == [("HIGHRES_IMU", "xacc=inf is not finite"),
-                       ("LOCAL_POSITION_NED", "v_north=nan is not finite")]
+    assert reasons == [
+        ("HIGHRES_IMU", "xacc=inf is not finite"),
+        ("LOCAL_POSITION_NED", "v_north=nan is not finite"),
+    ]
     assert not of_type(events, EgoSample)
     assert link.counters.invalid_samples == 2
 
@@ -214,8 +227,7 @@ def valid_frame(peer: Peer, msg: Any) -> bytearray:
     return bytearray(msg.pack(peer.mav))
 
 
-def test_hostile_traffic_is_dropped_and_counted(connected: Connected,
-                                                make_peer: MakePeer) -> None:
+def test_hostile_traffic_is_dropped_and_counted(connected: Connected, make_peer: MakePeer) -> None:
     link, vehicle = connected()
     intruder = make_peer(vehicle.port, 7)
     rng = random.Random(5)
@@ -274,8 +286,9 @@ def test_unknown_message_ids_are_counted_not_decoded(connected: Connected) -> No
 
 def test_tcp_stream_keeps_frames_split_across_reads() -> None:
     port = free_port(socket.SOCK_STREAM)  # a TCP listener cannot report its port
-    settings = MavlinkSettings(endpoint=f"tcpin:127.0.0.1:{port}", vehicle_system=VEHICLE,
-                               track_heading_deg=0.0)
+    settings = MavlinkSettings(
+        endpoint=f"tcpin:127.0.0.1:{port}", vehicle_system=VEHICLE, track_heading_deg=0.0
+    )
     with VehicleLink.open(settings) as link, socket.create_connection(("127.0.0.1", port)) as s:
         mav = mavlink.MAVLink(None, srcSystem=VEHICLE, srcComponent=1)
         frame = mav.local_position_ned_encode(7, 3.5, 0, 0, 0.5, 0, 0).pack(mav)
@@ -284,8 +297,7 @@ def test_tcp_stream_keeps_frames_split_across_reads() -> None:
         assert poll_until(link, lambda e: bool(e), timeout=0.1) == []
         s.sendall(frame[9:])
         events = poll_until(link, lambda e: bool(e))
-        assert [e.measurement.position for e in of_type(events, EgoSample)] == [
-            pytest.approx(3.5)]
+        assert [e.measurement.position for e in of_type(events, EgoSample)] == [pytest.approx(3.5)]
         assert link.counters.bad_data == 0
 
 

@@ -41,15 +41,27 @@ def local_position(t_ms: int, x: float, y: float, vx: float, vy: float) -> Any:
     return M.local_position_ned_encode(t_ms, x, y, 0.0, vx, vy, 0.0)
 
 
-def heartbeat(base_mode: int, custom_mode: int, mav_type: int = mavlink.MAV_TYPE_GROUND_ROVER,
-              autopilot: int = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA) -> Any:
+def heartbeat(
+    base_mode: int,
+    custom_mode: int,
+    mav_type: int = mavlink.MAV_TYPE_GROUND_ROVER,
+    autopilot: int = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+) -> Any:
     return M.heartbeat_encode(mav_type, autopilot, base_mode, custom_mode, mavlink.MAV_STATE_ACTIVE)
 
 
-def distance(t_ms: int, cm: int, low: int = 20, high: int = 4000, orientation: int = 0,
-             sensor_id: int = 0, quality: int = 0) -> Any:
-    return M.distance_sensor_encode(t_ms, low, high, cm, 0, sensor_id, orientation, 255,
-                                    signal_quality=quality)
+def distance(
+    t_ms: int,
+    cm: int,
+    low: int = 20,
+    high: int = 4000,
+    orientation: int = 0,
+    sensor_id: int = 0,
+    quality: int = 0,
+) -> Any:
+    return M.distance_sensor_encode(
+        t_ms, low, high, cm, 0, sensor_id, orientation, 255, signal_quality=quality
+    )
 
 
 def test_heartbeat_armed_manual(feed: Callable[..., Any]) -> None:
@@ -71,11 +83,14 @@ def test_heartbeat_modes_and_disarmed(feed: Callable[..., Any]) -> None:
     assert feed(decoder, heartbeat(0, 0)).mode is None  # custom mode not flagged
 
 
-def test_heartbeat_of_an_onboard_computer_on_the_vehicle_id_is_ignored(
-        feed: Callable[..., Any]) -> None:
+def test_heartbeat_of_an_onboard_computer_on_the_vehicle_id_is_ignored(feed: Callable[..., Any]) -> None:
     decoder = Decoder(SETTINGS)
-    armed_looking = heartbeat(mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0,
-                              mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID)
+    armed_looking = heartbeat(
+        mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+        0,
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+        mavlink.MAV_AUTOPILOT_INVALID,
+    )
     assert feed(decoder, armed_looking) is None
     assert decoder.ignored["heartbeat of a non-autopilot component"] == 1
 
@@ -115,14 +130,18 @@ def test_fixed_track_heading_needs_no_attitude(feed: Callable[..., Any]) -> None
     assert sample.measurement.speed == pytest.approx(1.5, abs=1e-6)
 
 
-@pytest.mark.parametrize(("values", "reason"), [
-    ((1.0, 0.0, math.nan, 0.0), "v_north=nan is not finite"),
-    ((math.inf, 0.0, 1.0, 0.0), "north=inf is not finite"),
-    ((1.0, 0.0, 0.0, 80.0), "|v_east|=80 exceeds"),
-    ((2.0e5, 0.0, 0.0, 0.0), "|north|=200000 exceeds"),
-])
+@pytest.mark.parametrize(
+    ("values", "reason"),
+    [
+        ((1.0, 0.0, math.nan, 0.0), "v_north=nan is not finite"),
+        ((math.inf, 0.0, 1.0, 0.0), "north=inf is not finite"),
+        ((1.0, 0.0, 0.0, 80.0), "|v_east|=80 exceeds"),
+        ((2.0e5, 0.0, 0.0, 0.0), "|north|=200000 exceeds"),
+    ],
+)
 def test_nonfinite_or_out_of_range_position_is_invalid(
-        feed: Callable[..., Any], values: tuple[float, ...], reason: str) -> None:
+    feed: Callable[..., Any], values: tuple[float, ...], reason: str
+) -> None:
     decoder = Decoder(SETTINGS)
     feed(decoder, attitude(0))
     result = feed(decoder, local_position(1, *values))
@@ -184,8 +203,10 @@ def test_distance_sensor_cm_to_m_and_out_of_range_means_no_lead(feed: Callable[.
 
 def test_distance_sensor_orientation_and_id_filters(feed: Callable[..., Any]) -> None:
     decoder = Decoder(replace(SETTINGS, range_sensor_id=2))
-    assert feed(decoder, distance(0, 500, orientation=mavlink.MAV_SENSOR_ROTATION_PITCH_270,
-                                  sensor_id=2)) is None
+    assert (
+        feed(decoder, distance(0, 500, orientation=mavlink.MAV_SENSOR_ROTATION_PITCH_270, sensor_id=2))
+        is None
+    )
     assert feed(decoder, distance(0, 500, sensor_id=1)) is None
     assert feed(decoder, distance(0, 500, sensor_id=2)).distance == pytest.approx(5.0)
     assert decoder.ignored["DISTANCE_SENSOR not facing forward"] == 1
@@ -193,8 +214,7 @@ def test_distance_sensor_orientation_and_id_filters(feed: Callable[..., Any]) ->
     assert isinstance(bad, Invalid) and "min_distance" in bad.reason
 
 
-def test_lead_local_position_on_the_vehicle_heading_and_lead_clock(
-        feed: Callable[..., Any]) -> None:
+def test_lead_local_position_on_the_vehicle_heading_and_lead_clock(feed: Callable[..., Any]) -> None:
     decoder = Decoder(SETTINGS)
     feed(decoder, attitude(1000))
     lead = feed(decoder, local_position(77_000, 20.0, 10.0, 3.0, 1.0), LEAD)
@@ -204,8 +224,7 @@ def test_lead_local_position_on_the_vehicle_heading_and_lead_clock(
     assert lead.measurement.speed == pytest.approx(3.0 * c + 1.0 * s, rel=1e-6)
 
 
-def test_lead_global_position_needs_an_origin_then_lands_in_the_local_frame(
-        feed: Callable[..., Any]) -> None:
+def test_lead_global_position_needs_an_origin_then_lands_in_the_local_frame(feed: Callable[..., Any]) -> None:
     decoder = Decoder(SETTINGS)
     feed(decoder, attitude(0, yaw=0.0))
     lead = M.global_position_int_encode(5000, LAT0 + 1000, LON0 + 2000, 0, 0, 150, -40, 0, 0)
@@ -218,38 +237,41 @@ def test_lead_global_position_needs_an_origin_then_lands_in_the_local_frame(
     assert sample.time == pytest.approx(5.0)
     assert sample.measurement.position == pytest.approx(1000 * LOCATION_SCALING_FACTOR, rel=1e-9)
     assert sample.measurement.speed == pytest.approx(1.5)
-    east_decoder = Decoder(replace(SETTINGS, track_heading_deg=90.0,
-                                   origin_lat_deg=LAT0 * 1e-7, origin_lon_deg=LON0 * 1e-7))
+    east_decoder = Decoder(
+        replace(SETTINGS, track_heading_deg=90.0, origin_lat_deg=LAT0 * 1e-7, origin_lon_deg=LON0 * 1e-7)
+    )
     east = feed(east_decoder, lead, LEAD)
     scale = math.cos(math.radians((LAT0 + 500) * 1e-7))
-    assert east.measurement.position == pytest.approx(2000 * LOCATION_SCALING_FACTOR * scale,
-                                                      rel=1e-9)
+    assert east.measurement.position == pytest.approx(2000 * LOCATION_SCALING_FACTOR * scale, rel=1e-9)
     assert east.measurement.speed == pytest.approx(-0.4)
 
 
 def test_lead_without_fix_is_invalid(feed: Callable[..., Any]) -> None:
-    decoder = Decoder(replace(SETTINGS, track_heading_deg=0.0, origin_lat_deg=47.0,
-                              origin_lon_deg=8.0))
+    decoder = Decoder(replace(SETTINGS, track_heading_deg=0.0, origin_lat_deg=47.0, origin_lon_deg=8.0))
     no_fix = feed(decoder, M.global_position_int_encode(1, 0, 0, 0, 0, 0, 0, 0, 0), LEAD)
     assert isinstance(no_fix, Invalid) and "no position fix" in no_fix.reason
 
 
 def test_follow_target_position_velocity_and_capabilities(feed: Callable[..., Any]) -> None:
-    decoder = Decoder(replace(SETTINGS, track_heading_deg=0.0, origin_lat_deg=LAT0 * 1e-7,
-                              origin_lon_deg=LON0 * 1e-7))
-    full = M.follow_target_encode(9000, 0b011, LAT0 + 500, LON0, 0.0, [2.0, 0.5, 0.0],
-                                  [0, 0, 0], [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0)
+    decoder = Decoder(
+        replace(SETTINGS, track_heading_deg=0.0, origin_lat_deg=LAT0 * 1e-7, origin_lon_deg=LON0 * 1e-7)
+    )
+    full = M.follow_target_encode(
+        9000, 0b011, LAT0 + 500, LON0, 0.0, [2.0, 0.5, 0.0], [0, 0, 0], [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0
+    )
     sample = feed(decoder, full, LEAD)
     assert isinstance(sample, LeadSample) and sample.time == pytest.approx(9.0)
     assert sample.measurement.position == pytest.approx(500 * LOCATION_SCALING_FACTOR, rel=1e-6)
     assert sample.measurement.speed == pytest.approx(2.0)
-    velocity_only = M.follow_target_encode(9010, 0b010, 0, 0, 0.0, [1.0, 0.0, 0.0], [0, 0, 0],
-                                           [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0)
+    velocity_only = M.follow_target_encode(
+        9010, 0b010, 0, 0, 0.0, [1.0, 0.0, 0.0], [0, 0, 0], [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0
+    )
     sample = feed(decoder, velocity_only, LEAD)
     assert math.isnan(sample.measurement.position)
     assert sample.measurement.speed == pytest.approx(1.0)
-    nothing = M.follow_target_encode(9020, 0b1000, 0, 0, 0.0, [0, 0, 0], [0, 0, 0],
-                                     [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0)
+    nothing = M.follow_target_encode(
+        9020, 0b1000, 0, 0, 0.0, [0, 0, 0], [0, 0, 0], [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0
+    )
     assert isinstance(feed(decoder, nothing, LEAD), Invalid)
 
 

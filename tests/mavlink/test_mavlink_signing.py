@@ -13,10 +13,15 @@ KEY = bytes(range(100, 132))
 
 
 def heartbeat(peer: Peer) -> None:
-    peer.send(peer.mav.heartbeat_encode(mavlink.MAV_TYPE_GROUND_ROVER,
-                                        mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4,
-                                        mavlink.MAV_STATE_STANDBY))
+    peer.send(
+        peer.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_GROUND_ROVER,
+            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            4,
+            mavlink.MAV_STATE_STANDBY,
+        )
+    )
 
 
 def statuses(link: VehicleLink, timeout: float = 0.5) -> list[VehicleStatus]:
@@ -24,9 +29,9 @@ def statuses(link: VehicleLink, timeout: float = 0.5) -> list[VehicleStatus]:
     return [e for e in events if isinstance(e, VehicleStatus)]
 
 
-def test_signed_link_signs_and_rejects_unsigned(tmp_path: Path,
-                                                make_link: Callable[..., tuple[VehicleLink, int]],
-                                                make_peer: Callable[..., Peer]) -> None:
+def test_signed_link_signs_and_rejects_unsigned(
+    tmp_path: Path, make_link: Callable[..., tuple[VehicleLink, int]], make_peer: Callable[..., Peer]
+) -> None:
     key_file = tmp_path / "link.key"
     key_file.write_bytes(KEY)
     link, port = make_link(signing_key_file=str(key_file))
@@ -52,7 +57,8 @@ def test_signed_link_signs_and_rejects_unsigned(tmp_path: Path,
 
 
 def test_unsigned_link_accepts_signed_and_unsigned(
-        make_link: Callable[..., tuple[VehicleLink, int]], make_peer: Callable[..., Peer]) -> None:
+    make_link: Callable[..., tuple[VehicleLink, int]], make_peer: Callable[..., Peer]
+) -> None:
     link, port = make_link()
     signed = make_peer(port, VEHICLE)
     signed.conn.setup_signing(KEY, sign_outgoing=True)

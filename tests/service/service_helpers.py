@@ -63,10 +63,12 @@ class ScriptedVehicle:
     commands: list[Command] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}",
-                                                  source_system=1, source_component=1)
-        self.lead = mavutil.mavlink_connection(f"udpout:127.0.0.1:{self.port}",
-                                               source_system=2, source_component=1)
+        self.vehicle = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{self.port}", source_system=1, source_component=1
+        )
+        self.lead = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{self.port}", source_system=2, source_component=1
+        )
         self.plant = LongitudinalVehicle(VehicleParams(), (0.0, 1.5, 0.0))
         self.throttle = 0.0
         self.last_sent_at = math.nan
@@ -104,15 +106,20 @@ class ScriptedVehicle:
         f = self.faults
         if k % 20 == 0:
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
-                mavlink.MAV_MODE_FLAG_SAFETY_ARMED if f.armed else 0)
-            mav.heartbeat_send(mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                               base, f.mode, mavlink.MAV_STATE_ACTIVE)
+                mavlink.MAV_MODE_FLAG_SAFETY_ARMED if f.armed else 0
+            )
+            mav.heartbeat_send(
+                mavlink.MAV_TYPE_GROUND_ROVER,
+                mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                base,
+                f.mode,
+                mavlink.MAV_STATE_ACTIVE,
+            )
         x, v, a = self.plant.state
         mav.attitude_send(ms, 0.0, 0.0, f.yaw, 0.0, 0.0, 0.0)
         mav.highres_imu_send(ms * 1000, a, 0.0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0b111, 0)
         if not f.no_lead:
-            self.lead.mav.local_position_ned_send(ms, 2.5 + 1.5 * t + f.lead_offset, 0.0, 0.0,
-                                                  1.5, 0.0, 0.0)
+            self.lead.mav.local_position_ned_send(ms, 2.5 + 1.5 * t + f.lead_offset, 0.0, 0.0, 1.5, 0.0, 0.0)
         mav.local_position_ned_send(ms, math.nan if f.nan_position else x, 0.0, 0.0, v, 0.0, 0.0)
 
     def _receive(self) -> None:
@@ -143,8 +150,9 @@ def wait_for(condition, timeout: float, step: float = 0.01) -> bool:
 
 def service_config(port: int, *overrides: str) -> ServiceConfig:
     """The service's defaults on a loopback port, with the test's vehicle id."""
-    return load_service_config(None, [f'mavlink.endpoint="udpin:127.0.0.1:{port}"',
-                                      f"telemetry.vehicle_id={VEHICLE_ID}", *overrides])
+    return load_service_config(
+        None, [f'mavlink.endpoint="udpin:127.0.0.1:{port}"', f"telemetry.vehicle_id={VEHICLE_ID}", *overrides]
+    )
 
 
 def bound_port(service: ControlService, timeout: float = 10.0) -> int:
@@ -168,8 +176,7 @@ class Rig:
 def running_service(*overrides: str) -> Iterator[Rig]:
     """The service in a thread against a scripted vehicle, with telemetry on loopback."""
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    service = ControlService(service_config(0, *overrides),
-                             zenoh_config=peer_config(listen=(endpoint,)))
+    service = ControlService(service_config(0, *overrides), zenoh_config=peer_config(listen=(endpoint,)))
     thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
     telemetry = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
@@ -185,5 +192,4 @@ def running_service(*overrides: str) -> Iterator[Rig]:
 
 def transitions(rig: Rig) -> list[tuple[str, str]]:
     """(from, to) of every transition event received so far."""
-    return [(e["from_state"], e["to_state"]) for e in rig.telemetry.events()
-            if e["kind"] == "transition"]
+    return [(e["from_state"], e["to_state"]) for e in rig.telemetry.events() if e["kind"] == "transition"]

@@ -18,15 +18,13 @@ def status(system_status: int) -> VehicleStatus:
 
 
 def test_a_critical_heartbeat_is_unhealthy_whatever_the_ekf_says() -> None:
-    assert estimate_problem(GATED, status(5), (FLAGS, 0.0), 0.1) == (
-        "autopilot system status 5 (MAV_STATE)")
+    assert estimate_problem(GATED, status(5), (FLAGS, 0.0), 0.1) == ("autopilot system status 5 (MAV_STATE)")
     assert estimate_problem(AutopilotConfig(), status(4), None, 0.0) is None
 
 
 def test_the_ekf_needs_every_required_flag_and_a_recent_report() -> None:
     assert estimate_problem(GATED, status(4), None, 0.0) == "no recent EKF_STATUS_REPORT"
-    assert estimate_problem(GATED, status(4), (EKF_ATTITUDE, 0.0), 0.5) == (
-        "EKF flags 0x1 lack 0x10")
+    assert estimate_problem(GATED, status(4), (EKF_ATTITUDE, 0.0), 0.5) == ("EKF flags 0x1 lack 0x10")
     assert estimate_problem(GATED, status(4), (FLAGS | 0x4, 0.0), 0.5) is None
     assert estimate_problem(GATED, status(4), (FLAGS, 0.0), 1.5) == "no recent EKF_STATUS_REPORT"
 
@@ -48,7 +46,17 @@ def test_an_unhealthy_estimate_fails_safe_even_when_fresh() -> None:
     from smlc_rover.service.states import State, decide
     from smlc_rover.service.vehicle_state import Snapshot
 
-    snap = Snapshot(1.0, Kinematics(0.0, 0.0, 0.0), None, 0.0, 0.0, None, False, status(4), 0.0,
-                    estimate_problem="EKF flags 0x1 lack 0x10")
+    snap = Snapshot(
+        1.0,
+        Kinematics(0.0, 0.0, 0.0),
+        None,
+        0.0,
+        0.0,
+        None,
+        False,
+        status(4),
+        0.0,
+        estimate_problem="EKF flags 0x1 lack 0x10",
+    )
     decision = decide(snap, FailsafeConfig(), True, MavlinkSettings())
     assert decision.state is State.FAILSAFE and "0x10" in decision.reason

@@ -12,8 +12,12 @@ from smlc_rover.sim.metrics import compute_metrics
 
 def test_demo_paper_acc_matches_simulate_and_the_paper_figures(tmp_path):
     png = tmp_path / "demo.png"
-    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "demo", "--json",
-                           "--plot", str(png)], capture_output=True, text=True, timeout=180)
+    proc = subprocess.run(
+        [sys.executable, "-m", "smlc_rover.cli", "demo", "--json", "--plot", str(png)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert proc.returncode == 0, proc.stderr
     demo = json.loads(proc.stdout)
     config = build_run_config("paper-acc", [])
@@ -47,16 +51,19 @@ def test_two_lockstep_runs_under_a_cpu_hog_give_the_same_telemetry_sample_for_sa
     assert first.samples[0]["time"] == 0.0 and first.samples[-1]["time"] == 8.0
     assert _without_wall_clock(first.samples) == _without_wall_clock(second.samples)
     assert _without_wall_clock(first.events) == _without_wall_clock(second.events)
+
     def figures(run):  # as JSON, so that NaN equals NaN
-        return json.dumps({k: v for k, v in run.metrics.items()
-                           if k not in ("wall_s", "realtime_factor")}, sort_keys=True)
+        return json.dumps(
+            {k: v for k, v in run.metrics.items() if k not in ("wall_s", "realtime_factor")}, sort_keys=True
+        )
 
     assert figures(first) == figures(second)
 
 
 def test_in_standby_the_service_still_steps_the_lockstep_sitl_and_sends_no_throttle():
-    run = run_rig(demo_service_config("stop-and-go"), "stop-and-go", 2.0, ["--lockstep"],
-                  arm=False)  # the pilot leaves the rover disarmed
+    run = run_rig(
+        demo_service_config("stop-and-go"), "stop-and-go", 2.0, ["--lockstep"], arm=False
+    )  # the pilot leaves the rover disarmed
     assert [round(s["time"] * 100) for s in run.samples] == list(range(201))
     assert {s["state"] for s in run.samples} == {"STANDBY"}
     assert "SYSTEM_TIME" in run.link_sent and run.link_sent["SYSTEM_TIME"] >= 201

@@ -79,13 +79,18 @@ def test_link_outage_sends_zero_within_one_period_of_the_timeout_then_recovers()
         assert wait_for(lambda: rig.vehicle.commands_since(deadline + 5 * PERIOD), 2.0)
         after = rig.vehicle.commands_since(deadline)
         assert after and all(c.z == 0 for c in after)
-        first_zero = next(c for c in rig.vehicle.commands_since(last_state) if c.z == 0
-                          and all(d.z == 0 for d in rig.vehicle.commands_since(c.at)))
+        first_zero = next(
+            c
+            for c in rig.vehicle.commands_since(last_state)
+            if c.z == 0 and all(d.z == 0 for d in rig.vehicle.commands_since(c.at))
+        )
         assert first_zero.at - last_state <= STATE_TIMEOUT + LOADED_SLACK
         rig.vehicle.faults.silent = False
         assert wait_for(lambda: active(rig), 2.0)
-        assert wait_for(lambda: ("ACTIVE", "FAILSAFE") in transitions(rig)
-                        and ("FAILSAFE", "ACTIVE") in transitions(rig), 2.0)
+        assert wait_for(
+            lambda: ("ACTIVE", "FAILSAFE") in transitions(rig) and ("FAILSAFE", "ACTIVE") in transitions(rig),
+            2.0,
+        )
 
 
 def test_nan_state_is_a_failsafe_not_a_crash():
@@ -111,8 +116,9 @@ def test_lead_dropout_falls_back_to_cruise_at_the_current_speed():
         speed_at_loss = rig.vehicle.plant.state[1]  # when the service declared the lead lost
         assert rig.service.state.value == "ACTIVE"
         assert rig.service.speed_limit == pytest.approx(speed_at_loss, abs=0.05)
-        assert wait_for(lambda: any(e.get("message", "").startswith("lead lost")
-                                    for e in rig.telemetry.events()), 2.0)
+        assert wait_for(
+            lambda: any(e.get("message", "").startswith("lead lost") for e in rig.telemetry.events()), 2.0
+        )
         rig.vehicle.faults.no_lead = False
         assert wait_for(lambda: rig.service.acc.regime == "follow", 2.0)
 
@@ -186,15 +192,17 @@ def test_a_lead_lost_for_blind_cruise_seconds_brings_the_rover_to_a_stop():
         assert driving(rig)
         rig.vehicle.faults.no_lead = True
         assert wait_for(lambda: rig.service.speed_limit == 0.0, 5.0)
-        assert wait_for(lambda: any("stopping" in e.get("message", "")
-                                    for e in rig.telemetry.events()), 2.0)
+        assert wait_for(lambda: any("stopping" in e.get("message", "") for e in rig.telemetry.events()), 2.0)
         assert wait_for(lambda: abs(rig.vehicle.plant.state[1]) < 0.05, 20.0)  # it stopped
         assert rig.service.state.value == "ACTIVE"
         rig.vehicle.faults.no_lead = False  # seen again (far ahead now: cruise catches up)
         assert wait_for(lambda: rig.service.speed_limit == math.inf, 3.0)
 
         def lead_events() -> list[str]:
-            return [e["message"] for e in rig.telemetry.events()
-                    if e.get("kind") == "log" and "lead" in e.get("message", "")]
+            return [
+                e["message"]
+                for e in rig.telemetry.events()
+                if e.get("kind") == "log" and "lead" in e.get("message", "")
+            ]
 
         assert wait_for(lambda: lead_events()[-1] == "lead acquired", 3.0), lead_events()

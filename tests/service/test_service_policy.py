@@ -59,16 +59,27 @@ def test_delivery_watch_fails_and_starves_the_watchdog():
     assert watch.overdue(True, 1.0, 1.4) is None
     assert watch.overdue(False, 1.0, 9.0) is None
     late = watch.overdue(True, 1.0, 1.75)
-    assert late == Decision(State.FAILSAFE, "throttle not delivered for 0.75 s "
-                            "(failsafe.delivery_timeout 0.5 s)")
+    assert late == Decision(
+        State.FAILSAFE, "throttle not delivered for 0.75 s (failsafe.delivery_timeout 0.5 s)"
+    )
     assert not watch.feeds_watchdog(2.0, 1.0)
     assert watch.feeds_watchdog(2.75, 1.0)
 
 
 def snapshot(time: float, lead: Kinematics | None, lead_age: float = 0.0) -> Snapshot:
-    return Snapshot(time=time, ego=Kinematics(10.0, 2.0, 0.0), lead=lead, lead_age=lead_age,
-                    ego_age=0.0, status=None, status_age=0.0, heard_for=1.0, invalid=None,
-                    time_backwards=False, estimate_problem=None)
+    return Snapshot(
+        time=time,
+        ego=Kinematics(10.0, 2.0, 0.0),
+        lead=lead,
+        lead_age=lead_age,
+        ego_age=0.0,
+        status=None,
+        status_age=0.0,
+        heard_for=1.0,
+        invalid=None,
+        time_backwards=False,
+        estimate_problem=None,
+    )
 
 
 def test_lead_loss_cruises_at_the_speed_of_the_moment_then_stops():

@@ -22,11 +22,22 @@ WATCHDOG_USEC = 200_000
 
 def write_config(tmp_path, *extra: str, port: int = 0) -> str:
     path = tmp_path / "rover.toml"
-    path.write_text("\n".join([
-        "[mavlink]", f'endpoint = "udpin:127.0.0.1:{port}"', "lead_system = 2",
-        "[telemetry]", "enabled = false",
-        "[checkpoint]", f'path = "{tmp_path / "learned.json"}"', "period_s = 60.0",
-        *extra]) + "\n")
+    path.write_text(
+        "\n".join(
+            [
+                "[mavlink]",
+                f'endpoint = "udpin:127.0.0.1:{port}"',
+                "lead_system = 2",
+                "[telemetry]",
+                "enabled = false",
+                "[checkpoint]",
+                f'path = "{tmp_path / "learned.json"}"',
+                "period_s = 60.0",
+                *extra,
+            ]
+        )
+        + "\n"
+    )
     return str(path)
 
 
@@ -105,9 +116,9 @@ def test_sd_notify_ready_watchdog_stopping(tmp_path):
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     listener.bind(sock_path)
     listener.settimeout(10.0)
-    service, port = start_service(write_config(tmp_path),
-                                  env={"NOTIFY_SOCKET": sock_path,
-                                       "WATCHDOG_USEC": str(WATCHDOG_USEC)})
+    service, port = start_service(
+        write_config(tmp_path), env={"NOTIFY_SOCKET": sock_path, "WATCHDOG_USEC": str(WATCHDOG_USEC)}
+    )
     vehicle = ScriptedVehicle(port).start()
     messages: list[str] = []
 
@@ -127,33 +138,57 @@ def test_sd_notify_ready_watchdog_stopping(tmp_path):
         listener.close()
 
 
-@pytest.mark.parametrize("content, fragment", [
-    ("[control]\nrate_hz = 0\n", "control.rate_hz: must be finite and in 1..1000 Hz"),
-    ("[mavlink]\nendpoint = \"bogus\"\n", "mavlink.endpoint"),
-    ("[telemetry]\nvehicle_id = \"a/*\"\n", "telemetry.vehicle_id"),
-    ("[cruise]\nset_speed = 5.0\nmax_speed = 1.0\n", "cruise.max_speed"),
-    ("[nonsense]\nx = 1\n", "unknown key nonsense"),
-    ("not toml [", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "content, fragment",
+    [
+        ("[control]\nrate_hz = 0\n", "control.rate_hz: must be finite and in 1..1000 Hz"),
+        ('[mavlink]\nendpoint = "bogus"\n', "mavlink.endpoint"),
+        ('[telemetry]\nvehicle_id = "a/*"\n', "telemetry.vehicle_id"),
+        ("[cruise]\nset_speed = 5.0\nmax_speed = 1.0\n", "cruise.max_speed"),
+        ("[nonsense]\nx = 1\n", "unknown key nonsense"),
+        ("not toml [", "not valid TOML"),
+    ],
+)
 def test_bad_config_is_a_clear_error_and_a_non_zero_exit(tmp_path, content, fragment):
     path = tmp_path / "bad.toml"
     path.write_text(content)
-    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config", str(path)],
-                          capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        [sys.executable, "-m", "smlc_rover.cli", "run", "--config", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 2
     assert fragment in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_missing_config_file_is_a_clear_error(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config",
-                           str(tmp_path / "absent.toml")], capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        [sys.executable, "-m", "smlc_rover.cli", "run", "--config", str(tmp_path / "absent.toml")],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 2 and "absent.toml" in proc.stderr
 
 
 def test_print_config_shows_the_effective_configuration(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config",
-                           write_config(tmp_path, port=14999), "--set", "cruise.set_speed=1.25",
-                           "--print-config"], capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "smlc_rover.cli",
+            "run",
+            "--config",
+            write_config(tmp_path, port=14999),
+            "--set",
+            "cruise.set_speed=1.25",
+            "--print-config",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 0, proc.stderr
     config = json.loads(proc.stdout)
     assert config["cruise"]["set_speed"] == 1.25
@@ -164,8 +199,12 @@ def test_print_config_shows_the_effective_configuration(tmp_path):
 def test_a_checkpoint_in_a_missing_directory_is_refused_at_start(tmp_path):
     path = tmp_path / "rover.toml"
     path.write_text(f'[checkpoint]\npath = "{tmp_path / "absent" / "learned.json"}"\n')
-    proc = subprocess.run([sys.executable, "-m", "smlc_rover.cli", "run", "--config", str(path)],
-                          capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        [sys.executable, "-m", "smlc_rover.cli", "run", "--config", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 2
     assert "checkpoint.path" in proc.stderr and "does not exist" in proc.stderr
     assert "Traceback" not in proc.stderr

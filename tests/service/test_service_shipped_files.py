@@ -32,7 +32,8 @@ def test_systemd_analyze_verify_accepts_the_unit(tmp_path):
     assert "/opt/smlc-rover/venv/bin/smlc-rover" in unit and "Type=notify" in unit
     local = tmp_path / "smlc-rover.service"
     local.write_text(unit.replace("/opt/smlc-rover/venv/bin/smlc-rover", str(executable)))
-    proc = subprocess.run(["systemd-analyze", "verify", str(local)], capture_output=True,
-                          text=True, timeout=60)
+    proc = subprocess.run(
+        ["systemd-analyze", "verify", str(local)], capture_output=True, text=True, timeout=60
+    )
     problems = [line for line in (proc.stdout + proc.stderr).splitlines() if "smlc-rover" in line]
     assert proc.returncode == 0 and not problems, proc.stdout + proc.stderr

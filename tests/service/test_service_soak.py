@@ -11,15 +11,39 @@ import numpy as np
 from smlc_rover.rig.soak import SoakLimits, SoakStats, memory_verdict
 from smlc_rover.world.scenarios import SCENARIOS, integrate_acceleration
 
-ROW_KEYS = {"from_s", "to_s", "samples", "k_min", "k_max", "alpha_min", "alpha_max", "q_min",
-            "q_max", "e_true_rms", "e_true_max", "min_true_gap", "min_gap", "collisions",
-            "saturated_share", "failsafe_entries", "missed_periods", "periods_without_sample",
-            "rss_rig_mb", "rss_sitl_mb", "wall_s", "realtime_factor"}
+ROW_KEYS = {
+    "from_s",
+    "to_s",
+    "samples",
+    "k_min",
+    "k_max",
+    "alpha_min",
+    "alpha_max",
+    "q_min",
+    "q_max",
+    "e_true_rms",
+    "e_true_max",
+    "min_true_gap",
+    "min_gap",
+    "collisions",
+    "saturated_share",
+    "failsafe_entries",
+    "missed_periods",
+    "periods_without_sample",
+    "rss_rig_mb",
+    "rss_sitl_mb",
+    "wall_s",
+    "realtime_factor",
+}
 
 
 def _soak(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "smlc_rover.cli", "soak", *args],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "smlc_rover.cli", "soak", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_a_one_minute_soak_reports_every_interval_and_holds_its_bounds():
@@ -56,8 +80,7 @@ def test_a_cap_reached_and_a_memory_bound_broken_fail_the_soak_naming_the_bounds
     proc = _soak("--minutes", "0.2", "--set", "controller.smlc.k_max=5", "--memory-max", "1")
     assert proc.returncode == 1, proc.stderr
     assert "FAILED" in proc.stdout
-    assert "k of the follow regime reached 5: the bound is its cap controller.smlc.k_max = 5" \
-        in proc.stderr
+    assert "k of the follow regime reached 5: the bound is its cap controller.smlc.k_max = 5" in proc.stderr
     assert "alpha_max" not in proc.stderr  # alpha stayed below its caps, as did cruise's k
     assert proc.stderr.count("memory_max_mb = 1 MB") == 2  # the rig's and the SITL's
 
@@ -71,8 +94,7 @@ def test_a_bad_setting_is_a_message_before_anything_starts():
 
 def test_memory_growth_beyond_the_bound_fails_and_within_it_passes():
     stats = SoakStats(duration=120.0, interval=60.0, dt=0.01, headway=1.0, standstill=1.0)
-    for t, rig, sitl in ((1.0, 60.0, 50.0), (59.0, 61.0, 50.0), (61.0, 62.0, 50.5),
-                         (119.0, 70.5, 51.0)):
+    for t, rig, sitl in ((1.0, 60.0, 50.0), (59.0, 61.0, 50.0), (61.0, 62.0, 50.5), (119.0, 70.5, 51.0)):
         stats.latest_time = t
         stats.add_memory(rig, sitl)
     windows = stats.memory_windows()

@@ -16,8 +16,9 @@ MANUAL_ARMED = VehicleStatus(1, 1, True, 0, 4, 10, 3)
 
 
 def state() -> VehicleState:
-    vs = VehicleState(EstimatorConfig(), vehicle=(1, 1), lead_from_range=False, fault_hold=HOLD,
-                      ego_gate=JumpGate(2.0, 5.0))
+    vs = VehicleState(
+        EstimatorConfig(), vehicle=(1, 1), lead_from_range=False, fault_hold=HOLD, ego_gate=JumpGate(2.0, 5.0)
+    )
     vs.ingest(MANUAL_ARMED, 0.0)
     return vs
 
@@ -91,26 +92,37 @@ def test_frozen_timestamps_and_imu_alone_do_not_keep_the_state_fresh():
 
 
 def snap(**changes) -> Snapshot:
-    base = dict(time=1.0, ego=Kinematics(0.0, 1.0, 0.0), lead=None, ego_age=0.01,
-                lead_age=math.inf, invalid=None, time_backwards=False, status=MANUAL_ARMED,
-                status_age=0.1)
+    base = dict(
+        time=1.0,
+        ego=Kinematics(0.0, 1.0, 0.0),
+        lead=None,
+        ego_age=0.01,
+        lead_age=math.inf,
+        invalid=None,
+        time_backwards=False,
+        status=MANUAL_ARMED,
+        status_age=0.1,
+    )
     return Snapshot(**{**base, **changes})
 
 
-@pytest.mark.parametrize("changes, expected, reason", [
-    ({}, State.ACTIVE, "fresh"),
-    ({"status": None}, State.WAITING, "heartbeat"),
-    ({"status_age": 5.0}, State.WAITING, "heartbeat"),
-    ({"status": VehicleStatus(1, 1, False, 0, 3, 10, 3)}, State.STANDBY, "disarmed"),
-    ({"status": VehicleStatus(1, 1, True, 4, 4, 10, 3)}, State.STANDBY, "HOLD"),
-    ({"ego_age": 0.25}, State.FAILSAFE, "stale"),
-    ({"ego": None}, State.FAILSAFE, "stale"),
-    ({"ego": None, "ego_age": math.inf, "heard_for": 0.1}, State.STANDBY, "no vehicle state yet"),
-    ({"ego": None, "ego_age": math.inf, "heard_for": 0.25}, State.FAILSAFE, "stale"),
-    ({"invalid": "x is NaN"}, State.FAILSAFE, "x is NaN"),
-    ({"time_backwards": True}, State.FAILSAFE, "backwards"),
-    ({"ego": Kinematics(0.0, 3223.0, 0.0)}, State.FAILSAFE, "implausible"),
-])
+@pytest.mark.parametrize(
+    "changes, expected, reason",
+    [
+        ({}, State.ACTIVE, "fresh"),
+        ({"status": None}, State.WAITING, "heartbeat"),
+        ({"status_age": 5.0}, State.WAITING, "heartbeat"),
+        ({"status": VehicleStatus(1, 1, False, 0, 3, 10, 3)}, State.STANDBY, "disarmed"),
+        ({"status": VehicleStatus(1, 1, True, 4, 4, 10, 3)}, State.STANDBY, "HOLD"),
+        ({"ego_age": 0.25}, State.FAILSAFE, "stale"),
+        ({"ego": None}, State.FAILSAFE, "stale"),
+        ({"ego": None, "ego_age": math.inf, "heard_for": 0.1}, State.STANDBY, "no vehicle state yet"),
+        ({"ego": None, "ego_age": math.inf, "heard_for": 0.25}, State.FAILSAFE, "stale"),
+        ({"invalid": "x is NaN"}, State.FAILSAFE, "x is NaN"),
+        ({"time_backwards": True}, State.FAILSAFE, "backwards"),
+        ({"ego": Kinematics(0.0, 3223.0, 0.0)}, State.FAILSAFE, "implausible"),
+    ],
+)
 def test_the_state_rule(changes, expected, reason):
     decision = decide(snap(**changes), FailsafeConfig(), True, MavlinkSettings())
     assert decision.state is expected and reason in decision.reason

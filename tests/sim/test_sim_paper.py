@@ -72,11 +72,19 @@ def test_same_seed_same_run_and_other_seed_other_noise():
 def test_metrics_definitions_on_a_known_record():
     t = np.arange(0.0, 3.0, 0.5)
     ones = np.ones_like(t)
-    cols = {"t": t, "e_true": np.array([3.0, -3.0, 1.0, -1.0, 2.0, -2.0]),
-            "u_c": 0.5 * ones, "u_n": 1.5 * ones, "u": 2.0 * ones,
-            "gap": np.array([0.0, 1.0, -0.5, 2.0, 2.0, 2.0]),
-            "k": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.01]), "alpha": ones, "q": 0.5 * ones,
-            "saturated": np.array([1.0, 0, 0, 0, 0, 0]), "ego_jerk": np.array([0, 4.0, 0, 0, 0, 0])}
+    cols = {
+        "t": t,
+        "e_true": np.array([3.0, -3.0, 1.0, -1.0, 2.0, -2.0]),
+        "u_c": 0.5 * ones,
+        "u_n": 1.5 * ones,
+        "u": 2.0 * ones,
+        "gap": np.array([0.0, 1.0, -0.5, 2.0, 2.0, 2.0]),
+        "k": np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.01]),
+        "alpha": ones,
+        "q": 0.5 * ones,
+        "saturated": np.array([1.0, 0, 0, 0, 0, 0]),
+        "ego_jerk": np.array([0, 4.0, 0, 0, 0, 0]),
+    }
     m = compute_metrics(cols, 3.0, 0.5)
     assert m["rms_error_late"] == pytest.approx(math.sqrt((1 + 1 + 4 + 4) / 4))
     assert m["max_abs_error_late"] == 2.0

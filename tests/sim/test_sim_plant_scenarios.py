@@ -74,8 +74,7 @@ def test_noise_meets_the_requested_snr():
     noise = SnrNoise(20.0, seed=1)
     signal = [math.sin(0.01 * i) for i in range(20000)]
     residual = [noise.apply("x", s) - s for s in signal]
-    snr = 10 * math.log10(statistics.fmean(s * s for s in signal)
-                          / statistics.fmean(r * r for r in residual))
+    snr = 10 * math.log10(statistics.fmean(s * s for s in signal) / statistics.fmean(r * r for r in residual))
     assert snr == pytest.approx(20.0, abs=0.5)
     assert SnrNoise(None, seed=1).apply("x", 1.0) == 1.0
 

@@ -57,7 +57,7 @@ def parse_sensors(line: str) -> dict[str, Any]:
         if q < 0:
             assert not required, f"required {section}/{key} missing in {line!r}"
             continue
-        value = line[q + len(key) + 2:]
+        value = line[q + len(key) + 2 :]
         pattern = _SCALAR if count == 1 else _VECTORS[count]
         match = pattern.match(value)
         assert match, f"{section}/{key}: ArduPilot cannot parse {value[:40]!r}"
@@ -92,7 +92,7 @@ class SensorBuffer:
         start = self.data.rfind(b"\0", 0, end)
         if start < 0:
             return None
-        line = bytes(self.data[start + 1:end]).decode("ascii")
+        line = bytes(self.data[start + 1 : end]).decode("ascii")
         del self.data[:end]
         return line
 
@@ -118,8 +118,13 @@ class ArduPilotPeer:
         self.sock.bind(("127.0.0.1", 0))
         self.buffer = SensorBuffer()
 
-    def frame(self, count: int, pwm: dict[int, int] | None = None, rate: int | None = None,
-              channels: int | None = None) -> bytes:
+    def frame(
+        self,
+        count: int,
+        pwm: dict[int, int] | None = None,
+        rate: int | None = None,
+        channels: int | None = None,
+    ) -> bytes:
         """A servo frame: channels 1-4 at 1500 us, the rest 0 (not driven), `pwm` on top."""
         values = [1500] * 4 + [0] * ((channels or self.channels) - 4)
         for channel, value in (pwm or {}).items():
@@ -175,10 +180,16 @@ def start_json() -> Iterator[Callable[..., JsonBackend]]:
     started: list[tuple[JsonBackend, threading.Thread]] = []
 
     def start(*overrides: str) -> JsonBackend:
-        config = load_config(None, [
-            "ardupilot.enabled=true", "ardupilot.port=0", "ardupilot.lead_links=[]",
-            'ardupilot.start="immediately"', *overrides,
-        ])
+        config = load_config(
+            None,
+            [
+                "ardupilot.enabled=true",
+                "ardupilot.port=0",
+                "ardupilot.lead_links=[]",
+                'ardupilot.start="immediately"',
+                *overrides,
+            ],
+        )
         backend = JsonBackend(config)
         thread = threading.Thread(target=backend.run, daemon=True)
         thread.start()

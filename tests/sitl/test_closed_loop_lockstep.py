@@ -40,10 +40,20 @@ class SmlcClient:
         lead = self.lead.update(Measurement(state.lead[0], state.lead[1], math.nan), dt)
         out = self.controller.step(spacing.errors(lead, ego), dt)
         gap = state.lead[0] - state.ego[0]
-        self.rows.append((
-            state.t, spacing.error(gap, state.ego[1]), out.u, out.u_c, out.u_n, gap,
-            out.k, out.alpha, out.q, float(out.saturated),
-        ))
+        self.rows.append(
+            (
+                state.t,
+                spacing.error(gap, state.ego[1]),
+                out.u,
+                out.u_c,
+                out.u_n,
+                gap,
+                out.k,
+                out.alpha,
+                out.q,
+                float(out.saturated),
+            )
+        )
         return out.throttle
 
 
@@ -66,8 +76,12 @@ def test_lockstep_smlc_reaches_the_simulated_paper_acc_metrics(start_sitl) -> No
     rows = np.array(smlc.rows)
     got = compute_metrics({c: rows[:, i] for i, c in enumerate(COLUMNS)}, config.duration, wall)
 
-    print("lockstep", {k: got[k] for k in ("rms_error_late", "uc_share_late", "realtime_factor")},
-          "simulate", {k: expected[k] for k in ("rms_error_late", "uc_share_late")})
+    print(
+        "lockstep",
+        {k: got[k] for k in ("rms_error_late", "uc_share_late", "realtime_factor")},
+        "simulate",
+        {k: expected[k] for k in ("rms_error_late", "uc_share_late")},
+    )
     assert len(rows) == round(config.duration / config.control_period)
     tolerance = max(0.1 * expected["rms_error_late"], 0.002)
     assert abs(got["rms_error_late"] - expected["rms_error_late"]) <= tolerance, (got, expected)

@@ -62,15 +62,20 @@ def test_parm_matches_the_service_and_the_backend(parm) -> None:
     assert 0 < parm["RC_OVERRIDE_TIME"] < service.failsafe.heartbeat_timeout
     assert parm["RCMAP_THROTTLE"] == service.mavlink.rc_throttle_channel
     assert (parm["RC3_MIN"], parm["RC3_TRIM"], parm["RC3_MAX"], parm["RC3_DZ"]) == (
-        service.mavlink.rc_pwm_min, service.mavlink.rc_pwm_trim, service.mavlink.rc_pwm_max, 0)
+        service.mavlink.rc_pwm_min,
+        service.mavlink.rc_pwm_trim,
+        service.mavlink.rc_pwm_max,
+        0,
+    )
     channel = sim.ardupilot.throttle_channel
     assert parm[f"SERVO{channel}_FUNCTION"] == 70, "the backend reads the throttle output"
     assert parm[f"SERVO{channel}_TRIM"] == 1500
     assert (parm["RNGFND1_TYPE"], parm["RNGFND1_ORIENT"]) == (100, 0)
-    assert (parm["RNGFND1_MIN"], parm["RNGFND1_MAX"]) == (
-        sim.sensor.range_min, sim.sensor.range_max)
+    assert (parm["RNGFND1_MIN"], parm["RNGFND1_MAX"]) == (sim.sensor.range_min, sim.sensor.range_max)
     assert (parm["RNGFND1_MIN_CM"], parm["RNGFND1_MAX_CM"]) == (
-        100 * sim.sensor.range_min, 100 * sim.sensor.range_max)
+        100 * sim.sensor.range_min,
+        100 * sim.sensor.range_max,
+    )
     assert parm["SIM_RATE_HZ"] > parm["SCHED_LOOP_RATE"] >= service.control.rate_hz
     assert parm["MOT_SLEWRATE"] == 0 and service.control.slew_rate == 0
     assert parm["INITIAL_MODE"] == 0 and parm["ARMING_REQUIRE"] == 0
@@ -100,8 +105,9 @@ def test_service_config_is_the_demos_paper_acc_against_the_backend() -> None:
 
 
 def _commands(readme: str, program: str) -> list[list[str]]:
-    return [shlex.split(line, comments=True) for line in readme.splitlines()
-            if line.startswith(program + " ")]
+    return [
+        shlex.split(line, comments=True) for line in readme.splitlines() if line.startswith(program + " ")
+    ]
 
 
 def _option(argv: list[str], name: str) -> str:
@@ -110,15 +116,21 @@ def _option(argv: list[str], name: str) -> str:
 
 def _ardurover_commands(doc: str) -> list[list[str]]:
     """The ardurover argv of each `(cd "$dir" && exec "$ARDUROVER" ...)` line."""
-    return [shlex.split(line.split('exec "$ARDUROVER"', 1)[1].rsplit(")", 1)[0])
-            for line in doc.splitlines() if 'exec "$ARDUROVER"' in line]
+    return [
+        shlex.split(line.split('exec "$ARDUROVER"', 1)[1].rsplit(")", 1)[0])
+        for line in doc.splitlines()
+        if 'exec "$ARDUROVER"' in line
+    ]
 
 
 def test_documented_commands_match_the_configs() -> None:
     doc = ARDUPILOT_DOC.read_text()
     ardurover = _ardurover_commands(doc)[0]  # the three commands (the service on SERIAL1)
-    (sim_vehicle,) = [shlex.split(line.split("`sim_vehicle.py", 1)[1].split("`", 1)[0])
-                      for line in doc.splitlines() if "`sim_vehicle.py -v Rover" in line]
+    (sim_vehicle,) = [
+        shlex.split(line.split("`sim_vehicle.py", 1)[1].split("`", 1)[0])
+        for line in doc.splitlines()
+        if "`sim_vehicle.py -v Rover" in line
+    ]
     backend = load_config(None, [])
     service = load_service_config(SERVICE, [])
     location = home_argument(backend.home)
@@ -134,6 +146,8 @@ def test_documented_commands_match_the_configs() -> None:
     assert f"--serial2 udpclient:127.0.0.1:{lead_port}" in sim_vehicle
     runs = [argv for argv in _commands(doc, "smlc-rover") if argv[1] == "run"]
     assert runs and all((ROOT / _option(argv, "--config")).is_file() for argv in runs)
-    assert any(argv[:4] == ["smlc-sitl", "--ardupilot-json", "--scenario", "paper-acc"]
-               for argv in _commands(doc, "smlc-sitl"))
+    assert any(
+        argv[:4] == ["smlc-sitl", "--ardupilot-json", "--scenario", "paper-acc"]
+        for argv in _commands(doc, "smlc-sitl")
+    )
     assert "docs/ardupilot.md" in README.read_text()

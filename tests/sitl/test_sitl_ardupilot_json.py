@@ -162,10 +162,13 @@ def test_malformed_and_foreign_packets_are_ignored_and_counted(start_json, peer)
     ap = peer(backend)
     good = ap.frame(0, FULL)
     heartbeat = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mavlink.MAVLink(None))
-    foreign = [b"", b"\x01", b"\x00\x00" + good[2:], heartbeat, b'{"timestamp":1}\n',
-               b"\xff" * 40]
-    malformed = [good[:-1], good + b"\x00", MAGIC_32.to_bytes(2, "little") + good[2:],
-                 good[:2] + b"\x00\x00" + good[4:]]
+    foreign = [b"", b"\x01", b"\x00\x00" + good[2:], heartbeat, b'{"timestamp":1}\n', b"\xff" * 40]
+    malformed = [
+        good[:-1],
+        good + b"\x00",
+        MAGIC_32.to_bytes(2, "little") + good[2:],
+        good[:2] + b"\x00\x00" + good[4:],
+    ]
     for datagram in foreign + malformed:
         ap.send_raw(datagram)
         assert ap.silent(0.05), f"answered {datagram!r}"
@@ -185,8 +188,7 @@ def test_codec_rejects_with_the_reason() -> None:
 
 
 def test_scenario_waits_for_the_throttle_then_starts_at_t0(start_json, peer) -> None:
-    backend = start_json('ardupilot.start="throttle"', "ardupilot.start_timeout=0",
-                         'scenario="stop-and-go"')
+    backend = start_json('ardupilot.start="throttle"', "ardupilot.start_timeout=0", 'scenario="stop-and-go"')
     ap = peer(backend)
     gap0 = get_scenario("stop-and-go").make_lead().state(0.0)[0]
     held = ap.drive(range(100), NEUTRAL)
@@ -228,8 +230,8 @@ def test_rangefinder_reads_the_gap_and_max_plus_one_when_blind(start_json, peer)
 def test_lead_keeps_its_own_mavlink_system(start_json, peer) -> None:
     backend = start_json('ardupilot.lead_links=["udpin:127.0.0.1:0"]')
     conn = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{backend.endpoint.links[0].local_port}", source_system=255,
-        source_component=190)
+        f"udpout:127.0.0.1:{backend.endpoint.links[0].local_port}", source_system=255, source_component=190
+    )
     try:
         conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         deadline = time.monotonic() + 5  # the backend reads its lead links between frames
@@ -238,8 +240,19 @@ def test_lead_keeps_its_own_mavlink_system(start_json, peer) -> None:
         assert backend.endpoint.links[0].heard
         ap = peer(backend)
         ap.drive(range(120), FULL)
-        conn.mav.command_long_send(2, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                   mavlink.MAVLINK_MSG_ID_FOLLOW_TARGET, 100_000, 0, 0, 0, 0, 0)
+        conn.mav.command_long_send(
+            2,
+            1,
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+            0,
+            mavlink.MAVLINK_MSG_ID_FOLLOW_TARGET,
+            100_000,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
         ap.drive(range(120, 200), FULL)
         seen: dict[tuple[int, str], object] = {}
         while (msg := conn.recv_match(blocking=True, timeout=0.3)) is not None:
@@ -256,8 +269,10 @@ def test_lead_keeps_its_own_mavlink_system(start_json, peer) -> None:
 
 
 def test_cli_options_and_errors(capsys) -> None:
-    assert cli.main(["--ardupilot-json", "--port", "9100", "--mavlink", "udpin:127.0.0.1:1",
-                     "--print-config"]) == 0
+    assert (
+        cli.main(["--ardupilot-json", "--port", "9100", "--mavlink", "udpin:127.0.0.1:1", "--print-config"])
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     assert printed["ardupilot"]["lead_links"] == ["udpin:127.0.0.1:1"]
     assert printed["ardupilot"]["port"] == 9100 and printed["ardupilot"]["enabled"] is True
@@ -267,17 +282,32 @@ def test_cli_options_and_errors(capsys) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
         busy.bind(("127.0.0.1", 0))
         port = busy.getsockname()[1]
-        assert cli.main(["--ardupilot-json", "--port", str(port), "--mavlink",
-                         "udpin:127.0.0.1:0"]) == 2
+        assert cli.main(["--ardupilot-json", "--port", str(port), "--mavlink", "udpin:127.0.0.1:0"]) == 2
     assert f"ardupilot.port: cannot listen on udp 127.0.0.1:{port}" in capsys.readouterr().err
 
 
 def test_command_runs_and_stops_after_the_duration() -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "--ardupilot-json", "--port", "0", "--quiet", "--ready",
-         "--mavlink", "udpin:127.0.0.1:0", "--duration", "0.25",
-         "--set", 'ardupilot.start="immediately"'], stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--ardupilot-json",
+            "--port",
+            "0",
+            "--quiet",
+            "--ready",
+            "--mavlink",
+            "udpin:127.0.0.1:0",
+            "--duration",
+            "0.25",
+            "--set",
+            'ardupilot.start="immediately"',
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     ready = proc.stdout.readline().split()  # READY udpin:127.0.0.1:JSONPORT udpin:...
     assert ready[:1] == ["READY"], proc.stderr.read()
     ap = ArduPilotPeer(int(ready[1].rsplit(":", 1)[1]), rate=RATE)
@@ -322,11 +352,14 @@ def test_the_held_lead_stands_still_at_its_start(start_json, peer) -> None:
 def test_the_lead_keeps_one_clock_across_the_scenarios_start(start_json, peer) -> None:
     """Stamped on physics time, a held lead does not go back in time when the scenario starts
     (a service would take it for a new lead appearing at the standstill distance)."""
-    backend = start_json('ardupilot.lead_links=["udpin:127.0.0.1:0"]',
-                         'ardupilot.start="throttle"', "ardupilot.start_timeout=0")
+    backend = start_json(
+        'ardupilot.lead_links=["udpin:127.0.0.1:0"]',
+        'ardupilot.start="throttle"',
+        "ardupilot.start_timeout=0",
+    )
     conn = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{backend.endpoint.links[0].local_port}", source_system=255,
-        source_component=190)
+        f"udpout:127.0.0.1:{backend.endpoint.links[0].local_port}", source_system=255, source_component=190
+    )
     stamps: list[tuple[int, float]] = []
     try:
         conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -336,7 +369,7 @@ def test_the_lead_keeps_one_clock_across_the_scenarios_start(start_json, peer) -
         ap = peer(backend)
         for count, pwm in enumerate([NEUTRAL] * 100 + [FULL] * 100):
             ap.exchange(count, pwm)
-            while (msg := conn.recv_match(type="LOCAL_POSITION_NED", blocking=False)):
+            while msg := conn.recv_match(type="LOCAL_POSITION_NED", blocking=False):
                 stamps.append((msg.time_boot_ms, msg.x))
     finally:
         conn.close()

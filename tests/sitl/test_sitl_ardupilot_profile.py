@@ -30,8 +30,9 @@ def test_the_ideal_profile_reports_the_world_as_it_measures() -> None:
 
 
 def test_the_autopilot_profile_trails_the_truth_and_reads_its_speed_low() -> None:
-    profile = AutopilotProfile(ProfileConfig(kind="autopilot", estimate_lag=0.06,
-                                             speed_scale=0.99, **QUIET), seed=1)
+    profile = AutopilotProfile(
+        ProfileConfig(kind="autopilot", estimate_lag=0.06, speed_scale=0.99, **QUIET), seed=1
+    )
     history = run(profile, 200)
     for k in range(100, 200):
         sample, reported = history[k]
@@ -42,8 +43,14 @@ def test_the_autopilot_profile_trails_the_truth_and_reads_its_speed_low() -> Non
 
 
 def test_the_noise_is_seeded_and_of_the_configured_size() -> None:
-    config = ProfileConfig(kind="autopilot", estimate_lag=0.0, speed_scale=1.0,
-                           position_noise=0.0, speed_noise=0.01, accel_noise=0.0)
+    config = ProfileConfig(
+        kind="autopilot",
+        estimate_lag=0.0,
+        speed_scale=1.0,
+        position_noise=0.0,
+        speed_noise=0.01,
+        accel_noise=0.0,
+    )
     a = [r.ego_measured[1] - s.ego[1] for s, r in run(AutopilotProfile(config, 3), 2000)]
     b = [r.ego_measured[1] - s.ego[1] for s, r in run(AutopilotProfile(config, 3), 2000)]
     assert a == b

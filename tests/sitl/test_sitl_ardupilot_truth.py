@@ -29,8 +29,12 @@ def test_truth_records_carry_the_true_state_once_per_period(start_json) -> None:
 
     with zenoh.open(peer_config(listen=(endpoint,))) as session:
         sub = session.declare_subscriber(truth_key("smlc", "ap"), on_sample)
-        backend = start_json("truth.enabled=true", 'truth.vehicle_id="ap"',
-                             f'truth.connect=["{endpoint}"]', "truth.period=0.01")
+        backend = start_json(
+            "truth.enabled=true",
+            'truth.vehicle_id="ap"',
+            f'truth.connect=["{endpoint}"]',
+            "truth.period=0.01",
+        )
         ap = ArduPilotPeer(backend.local_port, rate=400)
         try:
             count = 0

@@ -41,9 +41,18 @@ def test_bad_frames_are_counted_and_change_nothing(start_sitl) -> None:
     flagged = bytearray(_frame(conn, full))
     flagged[2] = 0x02  # an incompatibility flag nobody knows
     conn.write(bytes(flagged))
-    assert until(lambda: (
-        ep.counters.bad_crc, ep.counters.truncated, ep.counters.garbage, ep.counters.unknown,
-        ep.counters.malformed) == (1, 1, 1, 1, 1))
+    assert until(
+        lambda: (
+            (
+                ep.counters.bad_crc,
+                ep.counters.truncated,
+                ep.counters.garbage,
+                ep.counters.unknown,
+                ep.counters.malformed,
+            )
+            == (1, 1, 1, 1, 1)
+        )
+    )
     stranger = running.client(sysid=42)
     stranger.mav.command_long_send(1, 1, ARM, 0, 0, 0, 0, 0, 0, 0, 0)
     stranger.mav.manual_control_send(1, 0, 0, -1000, 0, 0)
@@ -70,7 +79,7 @@ def test_random_bytes_never_crash_nor_drive(start_sitl) -> None:
         for _ in range(rng.randint(0, 3)):  # frame starts and pieces of real frames
             junk[rng.randrange(len(junk))] = rng.choice([0xFD, 0xFE])
         cut = rng.randrange(len(valid))
-        conn.write(bytes(junk) + valid[cut + 1:] if cut else bytes(junk))
+        conn.write(bytes(junk) + valid[cut + 1 :] if cut else bytes(junk))
     assert until(lambda: ep.counters.bad_total() >= 300)
     assert command(conn, mavlink.MAV_CMD_REQUEST_MESSAGE, 148) == mavlink.MAV_RESULT_ACCEPTED
     assert running.thread.is_alive() and ep.autopilot.override == 0.5
@@ -102,16 +111,17 @@ def test_non_finite_command_parameters_are_denied_not_a_crash(start_sitl) -> Non
     conn = running.client()
     wait_for(conn, "HEARTBEAT")
     nan, inf = float("nan"), float("inf")
-    for cmd, params in ((mavlink.MAV_CMD_REQUEST_MESSAGE, (nan,)),
-                        (mavlink.MAV_CMD_DO_SET_MODE, (1, nan)),
-                        (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (inf, 1000))):
+    for cmd, params in (
+        (mavlink.MAV_CMD_REQUEST_MESSAGE, (nan,)),
+        (mavlink.MAV_CMD_DO_SET_MODE, (1, nan)),
+        (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (inf, 1000)),
+    ):
         assert command(conn, cmd, *params) == mavlink.MAV_RESULT_DENIED
     assert running.endpoint.counters.malformed >= 3
     assert command(conn, ARM, 1) == mavlink.MAV_RESULT_ACCEPTED  # still serving
 
 
-def test_a_restarted_ground_station_on_a_new_port_is_admitted_once_the_old_one_is_silent(
-        start_sitl) -> None:
+def test_a_restarted_ground_station_on_a_new_port_is_admitted_once_the_old_one_is_silent(start_sitl) -> None:
     running = start_sitl("link.peer_release_timeout=1")
     first = running.client()
     wait_for(first, "HEARTBEAT")  # pinned to the first ground station's port
@@ -120,8 +130,7 @@ def test_a_restarted_ground_station_on_a_new_port_is_admitted_once_the_old_one_i
     ack = None
     deadline = time.monotonic() + 8.0
     while ack is None and time.monotonic() < deadline:  # as a GCS repeats until answered
-        second.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0,
-                                     0, 0, 0, 0, 0, 0)
+        second.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
         ack = second.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
     second.close()
     assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED

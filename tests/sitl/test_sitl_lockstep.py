@@ -64,8 +64,7 @@ def test_only_the_acknowledgement_ends_a_period(start_sitl) -> None:
 
 
 def test_a_silent_controller_ends_the_run_with_an_error_naming_it(start_sitl) -> None:
-    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.3",
-                         "clock.lockstep_resend=0.05")
+    running = start_sitl("clock.lockstep=true", "clock.lockstep_timeout=0.3", "clock.lockstep_resend=0.05")
     conn = running.client()
     wait_for(conn, "LOCAL_POSITION_NED")
     conn.mav.system_time_send(0, 0)  # alive once, then silent
@@ -79,8 +78,11 @@ def test_a_silent_controller_ends_the_run_with_an_error_naming_it(start_sitl) ->
 
 def test_lead_dropout_and_nan_sensor_in_lockstep(start_sitl) -> None:
     _, states = _run(
-        start_sitl, "faults.lead_dropouts=[[0.5, 0.6]]", 'faults.nan_sensor="speed"',
-        "faults.nan_windows=[[0.2, 0.3]]", duration=1.0,
+        start_sitl,
+        "faults.lead_dropouts=[[0.5, 0.6]]",
+        'faults.nan_sensor="speed"',
+        "faults.nan_windows=[[0.2, 0.3]]",
+        duration=1.0,
     )
     by_t = {round(s.t, 2): s for s in states}
     assert by_t[0.55].lead is None and by_t[0.55].range is None
@@ -89,25 +91,30 @@ def test_lead_dropout_and_nan_sensor_in_lockstep(start_sitl) -> None:
     assert not math.isnan(by_t[0.3].ego[1])
 
 
-def test_only_the_controllers_link_acknowledges_and_never_past_the_awaited_period(
-        start_sitl) -> None:
+def test_only_the_controllers_link_acknowledges_and_never_past_the_awaited_period(start_sitl) -> None:
     """A ground station's SYSTEM_TIME (MAVProxy sends its uptime) is no acknowledgement."""
-    running = start_sitl('link.mavlink=["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"]',
-                         "clock.lockstep=true", "clock.lockstep_link=1")
+    running = start_sitl(
+        'link.mavlink=["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"]',
+        "clock.lockstep=true",
+        "clock.lockstep_link=1",
+    )
     ep = running.endpoint
     pilot = running.client()
     controller = mavutil.mavlink_connection(
-        f"udpout:127.0.0.1:{ep.links[1].local_port}", source_system=255, source_component=191)
+        f"udpout:127.0.0.1:{ep.links[1].local_port}", source_system=255, source_component=191
+    )
     try:
-        controller.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                                      mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        controller.mav.heartbeat_send(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+        )
         assert wait_for(controller, "LOCAL_POSITION_NED").time_boot_ms == 0
         pilot.mav.system_time_send(0, 0xFFFFFFFF)  # from the pilot's link: ignored
         assert until(lambda: ep.counters.not_for_us >= 1)
         assert ep.t == 0.0
         controller.mav.system_time_send(0, 0xFFFFFFFF)  # ends t = 0 only
-        assert wait_for(controller, "LOCAL_POSITION_NED",
-                        where=lambda m: m.time_boot_ms > 0).time_boot_ms == 10
+        assert (
+            wait_for(controller, "LOCAL_POSITION_NED", where=lambda m: m.time_boot_ms > 0).time_boot_ms == 10
+        )
         assert wait_for(controller, "LOCAL_POSITION_NED").time_boot_ms == 10  # re-sent: held
         assert ep.t == 0.01
     finally:

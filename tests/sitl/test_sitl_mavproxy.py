@@ -27,7 +27,10 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
     ep = running.endpoint
     proc = subprocess.Popen(
         [MAVPROXY, f"--master=udpout:127.0.0.1:{running.port}", "--target-system", "1"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
         cwd=tmp_path,
     )
 
@@ -38,8 +41,14 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
     output: list[str] = []
     reader = threading.Thread(target=lambda: output.extend(proc.stdout), daemon=True)
     reader.start()
-    expected = ("Detected vehicle 1:1", "Received 35 parameters", "SIM_MASS         12.0",
-                "AP: Mode HOLD", "AP: Armed", "HOLD>")
+    expected = (
+        "Detected vehicle 1:1",
+        "Received 35 parameters",
+        "SIM_MASS         12.0",
+        "AP: Mode HOLD",
+        "AP: Armed",
+        "HOLD>",
+    )
     try:
         deadline = time.monotonic() + 30
         while ep.world.vehicle.mass != 12.0 and time.monotonic() < deadline:
@@ -48,8 +57,7 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
         say("param show SIM_MASS", "mode HOLD", "arm throttle")
         assert until(lambda: ep.autopilot.mode == HOLD and ep.autopilot.armed, timeout=10)
         # Wait for MAVProxy to print what it saw (the next HEARTBEAT shows mode and arming).
-        assert until(lambda: all(text in "".join(output) for text in expected), timeout=30), \
-            "".join(output)
+        assert until(lambda: all(text in "".join(output) for text in expected), timeout=30), "".join(output)
     finally:
         proc.stdin.close()  # MAVProxy ends on SIGTERM once its input is closed
         proc.terminate()

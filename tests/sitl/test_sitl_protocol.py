@@ -13,8 +13,7 @@ def test_heartbeats_of_vehicle_and_lead_at_1_hz_over_mavlink2(start_sitl) -> Non
     running = start_sitl()
     conn = running.client()
     hb = wait_for(conn, "HEARTBEAT", 1)
-    assert (hb.type, hb.autopilot) == (mavlink.MAV_TYPE_GROUND_ROVER,
-                                       mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)
+    assert (hb.type, hb.autopilot) == (mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)
     assert hb.get_srcComponent() == 1 and hb.custom_mode == MANUAL
     assert hb.get_msgbuf()[0] == mavlink.PROTOCOL_MARKER_V2
     lead = wait_for(conn, "HEARTBEAT", 2)
@@ -38,8 +37,7 @@ def test_every_command_is_acknowledged(start_sitl) -> None:
     assert command(conn, mavlink.MAV_CMD_GET_HOME_POSITION) == mavlink.MAV_RESULT_ACCEPTED
     wait_for(conn, "HOME_POSITION")
     # The lead answers for itself.
-    assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=2) == \
-        mavlink.MAV_RESULT_UNSUPPORTED
+    assert command(conn, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=2) == mavlink.MAV_RESULT_UNSUPPORTED
     assert command(conn, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 32, target=2) == 0
     assert wait_for(conn, "MESSAGE_INTERVAL", 2).interval_us == 10_000
     conn.mav.command_int_send(1, 1, 0, mavlink.MAV_CMD_DO_SET_MODE, 0, 0, 1, HOLD, 0, 0, 0, 0, 0)
@@ -56,8 +54,7 @@ def test_set_message_interval_changes_the_stream(start_sitl) -> None:
     assert command(conn, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 74) == 0
     assert wait_for(conn, "MESSAGE_INTERVAL").interval_us == 50_000
     assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, -1) == 0
-    assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 11030, 1000) == \
-        mavlink.MAV_RESULT_DENIED
+    assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 11030, 1000) == mavlink.MAV_RESULT_DENIED
     ep = running.endpoint
     changed = ep.t
     assert until(lambda: ep.t >= changed + 0.1)  # what was in flight has arrived

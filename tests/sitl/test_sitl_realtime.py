@@ -96,4 +96,3 @@ def test_tcp_link_serves_and_survives_a_reconnect(start_sitl) -> None:
         assert wait_for(conn, "HEARTBEAT").type == mavlink.MAV_TYPE_GROUND_ROVER
         assert command(conn, mavlink.MAV_CMD_REQUEST_MESSAGE, 148) == 0
         conn.close()
-

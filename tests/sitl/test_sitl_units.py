@@ -29,8 +29,13 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def make_world(seed: int = 0, snr: float | None = None, faults: FaultConfig | None = None) -> World:
     return World(
-        VehicleConfig(), Disturbance(), PaperLead(), (0.0, 0.0, 0.0), SnrNoise(snr, seed),
-        SensorFaults(faults or FaultConfig()), 0.01,
+        VehicleConfig(),
+        Disturbance(),
+        PaperLead(),
+        (0.0, 0.0, 0.0),
+        SnrNoise(snr, seed),
+        SensorFaults(faults or FaultConfig()),
+        0.01,
     )
 
 
@@ -38,8 +43,11 @@ def test_shipped_config_equals_embedded_defaults_and_lists_every_key() -> None:
     assert load_config(ROOT / "config" / "sitl.toml") == SitlConfig()
 
     def keys(table: dict, prefix: str = "") -> set[str]:
-        return {name for key, value in table.items() for name in (
-            keys(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key})}
+        return {
+            name
+            for key, value in table.items()
+            for name in (keys(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key})
+        }
 
     shipped = tomllib.loads((ROOT / "config" / "sitl.toml").read_text())
     assert keys(to_mapping(SitlConfig())) == keys(shipped)
@@ -65,7 +73,8 @@ def test_help_and_print_config_run() -> None:
     assert out.returncode == 0 and "--lockstep" in out.stdout and "SIM_MASS" in out.stdout
     out = subprocess.run(
         [sys.executable, "-m", "sitl", "--print-config", "--set", "vehicle.mass=-3"],
-        capture_output=True, text=True,
+        capture_output=True,
+        text=True,
     )
     assert out.returncode == 2 and "vehicle.mass" in out.stderr
 
@@ -165,10 +174,12 @@ def test_windows_add_and_end() -> None:
 
 def test_param_table_refuses_bad_values() -> None:
     box = {"v": 1.0}
-    table = ParamTable([
-        Param("A_FLOAT", lambda: box["v"], lambda v: box.update(v=v)),
-        Param("A_RO", lambda: 3.0),
-    ])
+    table = ParamTable(
+        [
+            Param("A_FLOAT", lambda: box["v"], lambda v: box.update(v=v)),
+            Param("A_RO", lambda: 3.0),
+        ]
+    )
     table.set("A_FLOAT", 2.5)
     assert box["v"] == 2.5 and table.index("A_RO") == 1 and len(table) == 2
     for name, value in (("A_RO", 1.0), ("NOPE", 1.0), ("A_FLOAT", math.nan), ("A_FLOAT", math.inf)):

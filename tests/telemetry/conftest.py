@@ -20,14 +20,21 @@ def endpoint() -> str:
 @pytest.fixture
 def provided() -> dict[str, Any]:
     """What the status and params providers return; tests may change it between queries."""
-    return {"status": {"state": "ACTIVE", "counters": {"steps": 42}, "version": "0.1.0"},
-            "params": {"k": 1.25, "alpha": 3.5, "q": 0.5}}
+    return {
+        "status": {"state": "ACTIVE", "counters": {"steps": 42}, "version": "0.1.0"},
+        "params": {"k": 1.25, "alpha": 3.5, "q": 0.5},
+    }
 
 
 @pytest.fixture
 def telemetry(endpoint: str, provided: dict[str, Any]) -> Iterator[Telemetry]:
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]),
-                    status=lambda: provided["status"], params=lambda: provided["params"])
+    tel = Telemetry(
+        PREFIX,
+        VEHICLE,
+        zenoh_config=peer_config([endpoint]),
+        status=lambda: provided["status"],
+        params=lambda: provided["params"],
+    )
     assert tel.start(), tel.error
     yield tel
     tel.close()

@@ -49,8 +49,7 @@ START_UP = (
 
 def start_run(endpoint: str, history: PublisherHistory | None = None) -> Telemetry:
     """A service's telemetry that has just started on `endpoint`: its start-up events are out."""
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), queue_size=4096,
-                    history=history)
+    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), queue_size=4096, history=history)
     assert tel.start(), tel.error
     for event in START_UP:
         assert tel.publish_event({**event, "time": 0.0})

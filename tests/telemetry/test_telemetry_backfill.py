@@ -32,8 +32,7 @@ def wait_matched(session: zenoh.Session, key: str) -> None:
     """Return once a subscriber on `key` is known to `session` (a plain publisher's probe)."""
     probe = session.declare_publisher(key)
     matched = threading.Event()
-    listener = probe.declare_matching_listener(
-        lambda status: matched.set() if status.matching else None)
+    listener = probe.declare_matching_listener(lambda status: matched.set() if status.matching else None)
     try:
         assert matched.wait(10) or probe.matching_status.matching, f"no subscriber on {key}"
     finally:
@@ -62,8 +61,7 @@ def rig():
     subscriber receiving from then on, and a backfill on that session."""
     endpoint = free_endpoint()
     with zenoh.open(peer_config(listen=(endpoint,))) as pub_session:
-        publisher = declare_publisher(pub_session, KEY, 50, PublisherHistory(),
-                                      zenoh.Priority.DATA)
+        publisher = declare_publisher(pub_session, KEY, 50, PublisherHistory(), zenoh.Priority.DATA)
         for n in range(EARLY):
             publisher.put(str(n))
         with zenoh.open(consumer_config((endpoint,))) as sub_session:
@@ -98,12 +96,13 @@ def test_a_publisher_first_seen_past_its_start_is_filled_in_from_its_cache_in_or
 
 def test_a_publisher_first_seen_at_its_start_passes_straight_through():
     endpoint = free_endpoint()
-    with zenoh.open(peer_config(listen=(endpoint,))) as pub_session, \
-            zenoh.open(consumer_config((endpoint,))) as sub_session:
+    with (
+        zenoh.open(peer_config(listen=(endpoint,))) as pub_session,
+        zenoh.open(consumer_config((endpoint,))) as sub_session,
+    ):
         live: queue.SimpleQueue[zenoh.Sample] = queue.SimpleQueue()
         subscriber = sub_session.declare_subscriber(KEY, live.put)
-        publisher = declare_publisher(pub_session, KEY, 50, PublisherHistory(),
-                                      zenoh.Priority.DATA)
+        publisher = declare_publisher(pub_session, KEY, 50, PublisherHistory(), zenoh.Priority.DATA)
         plain = pub_session.declare_publisher(KEY)
         wait_matched(pub_session, KEY)
         released = Released()

@@ -28,34 +28,41 @@ def test_subscription_keys_accept_a_vehicle_wildcard():
     assert subscription_keys("smlc").telemetry == "smlc/*/v1/telemetry"
     assert subscription_keys("smlc", "r2").alive == "smlc/r2/v1/alive"
     assert zenoh.KeyExpr(subscription_keys("smlc").alive).intersects(
-        zenoh.KeyExpr(vehicle_keys("smlc", "r9").alive))
+        zenoh.KeyExpr(vehicle_keys("smlc", "r9").alive)
+    )
 
 
-@pytest.mark.parametrize(("prefix", "message"), [
-    ("", "non-empty"),
-    ("/smlc", "must not start or end with '/'"),
-    ("smlc/", "must not start or end with '/'"),
-    ("a//b", "empty chunk"),
-    ("a/*", r"contains '\*'"),
-    ("a/**", r"contains '\*'"),
-    ("a/$x", r"contains '\$'"),
-    ("a?b", r"contains '\?'"),
-    ("a#b", "contains '#'"),
-    ("my fleet", "whitespace"),
-    ("@admin/x", "reserved by Zenoh"),
-])
+@pytest.mark.parametrize(
+    ("prefix", "message"),
+    [
+        ("", "non-empty"),
+        ("/smlc", "must not start or end with '/'"),
+        ("smlc/", "must not start or end with '/'"),
+        ("a//b", "empty chunk"),
+        ("a/*", r"contains '\*'"),
+        ("a/**", r"contains '\*'"),
+        ("a/$x", r"contains '\$'"),
+        ("a?b", r"contains '\?'"),
+        ("a#b", "contains '#'"),
+        ("my fleet", "whitespace"),
+        ("@admin/x", "reserved by Zenoh"),
+    ],
+)
 def test_bad_prefixes_are_refused_with_the_reason(prefix, message):
     with pytest.raises(KeyExprError, match=f"telemetry prefix.*{message}"):
         vehicle_keys(prefix, "rover1")
 
 
-@pytest.mark.parametrize(("vehicle", "message"), [
-    ("", "non-empty"),
-    ("a/b", "single key chunk"),
-    ("*", r"contains '\*'"),
-    ("r$1", r"contains '\$'"),
-    ("r 1", "whitespace"),
-])
+@pytest.mark.parametrize(
+    ("vehicle", "message"),
+    [
+        ("", "non-empty"),
+        ("a/b", "single key chunk"),
+        ("*", r"contains '\*'"),
+        ("r$1", r"contains '\$'"),
+        ("r 1", "whitespace"),
+    ],
+)
 def test_bad_vehicle_ids_are_refused_with_the_reason(vehicle, message):
     with pytest.raises(KeyExprError, match=f"vehicle id.*{message}"):
         vehicle_keys("smlc", vehicle)

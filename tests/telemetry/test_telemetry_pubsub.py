@@ -69,14 +69,20 @@ def test_subscriber_rejects_unknown_schema_with_the_reason(endpoint):
 
 def test_events_are_published_with_their_own_seq(telemetry, subscriber):
     telemetry.publish_sample(full_sample())
-    telemetry.publish_event({"kind": "transition", "time": 1.5, "from_state": "ACTIVE",
-                             "to_state": "FAILSAFE", "reason": "state stale for 0.21 s"})
+    telemetry.publish_event(
+        {
+            "kind": "transition",
+            "time": 1.5,
+            "from_state": "ACTIVE",
+            "to_state": "FAILSAFE",
+            "reason": "state stale for 0.21 s",
+        }
+    )
     telemetry.publish_event({"kind": "log", "level": "warning", "message": "lead lost"})
     assert subscriber.wait_until(lambda: len(subscriber.events()) == 2, timeout=5.0)
     first, second = subscriber.events()
     assert (first["seq"], second["seq"]) == (0, 1)
-    assert (first["to_state"], first["reason"], first["time"]) == (
-        "FAILSAFE", "state stale for 0.21 s", 1.5)
+    assert (first["to_state"], first["reason"], first["time"]) == ("FAILSAFE", "state stale for 0.21 s", 1.5)
     assert second["time"] is None and second["message"] == "lead lost"
     assert abs(second["wall_time"] - time.time()) < 60
 
@@ -85,10 +91,12 @@ def test_status_and_params_queryables_answer(telemetry, subscriber, provided):
     status = subscriber.query_status(VEHICLE)
     assert status["state"] == "ACTIVE" and status["counters"] == {"steps": 42}
     assert (status["schema"], status["vehicle"]) == (SCHEMA_VERSION, VEHICLE)
-    assert set(status["telemetry"]) == {"published", "dropped", "failures", "queued", "samples",
-                                        "events"}
-    assert subscriber.query_params(VEHICLE) == {**provided["params"], "schema": SCHEMA_VERSION,
-                                                "vehicle": VEHICLE}
+    assert set(status["telemetry"]) == {"published", "dropped", "failures", "queued", "samples", "events"}
+    assert subscriber.query_params(VEHICLE) == {
+        **provided["params"],
+        "schema": SCHEMA_VERSION,
+        "vehicle": VEHICLE,
+    }
     provided["params"] = {"k": 2.0}
     assert subscriber.query_params(VEHICLE)["k"] == 2.0
 
@@ -133,7 +141,9 @@ def test_wildcard_subscriber_tells_vehicles_apart(endpoint):
         tel_b.publish_sample(full_sample(2))
         assert sub.wait_samples(2, timeout=5.0)
         assert {(s["vehicle"], s["time"]) for s in sub.samples()} == {
-            ("a", full_sample(1)["time"]), ("b", full_sample(2)["time"])}
+            ("a", full_sample(1)["time"]),
+            ("b", full_sample(2)["time"]),
+        }
         assert sub.query_status("b")["vehicle"] == "b"
     finally:
         sub.close()
@@ -162,8 +172,7 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
         release.wait(5.0)
         return {"state": "ACTIVE"}
 
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status,
-                    queue_size=8)
+    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status, queue_size=8)
     assert tel.start()
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     try:
@@ -241,8 +250,9 @@ def test_close_is_bounded_even_with_a_stuck_provider(endpoint):
         release.wait(10.0)
         return {}
 
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), params=stuck_params,
-                    close_timeout=0.5)
+    tel = Telemetry(
+        PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), params=stuck_params, close_timeout=0.5
+    )
     assert tel.start()
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     outcome: list[BaseException] = []

@@ -57,11 +57,25 @@ def test_markdown_table_lists_every_field_once_in_order():
 
 
 def test_encode_is_compact_json_with_null_for_non_finite():
-    payload = encode({"a": math.nan, "b": [math.inf, 1.5], "c": np.float32(0.5), "d": np.int64(2),
-                      "e": {"f": -math.inf}, "g": (1, 2)})
+    payload = encode(
+        {
+            "a": math.nan,
+            "b": [math.inf, 1.5],
+            "c": np.float32(0.5),
+            "d": np.int64(2),
+            "e": {"f": -math.inf},
+            "g": (1, 2),
+        }
+    )
     assert b" " not in payload
-    assert json.loads(payload) == {"a": None, "b": [None, 1.5], "c": 0.5, "d": 2, "e": {"f": None},
-                                   "g": [1, 2]}
+    assert json.loads(payload) == {
+        "a": None,
+        "b": [None, 1.5],
+        "c": 0.5,
+        "d": 2,
+        "e": {"f": None},
+        "g": [1, 2],
+    }
 
 
 def test_decode_sample_round_trip_and_tolerates_extra_fields():
@@ -83,15 +97,18 @@ def test_missing_schema_is_unknown():
         decode_sample(data)
 
 
-@pytest.mark.parametrize(("changes", "message"), [
-    ({"seq": 1.5}, "field 'seq' must be a integer"),
-    ({"seq": True}, "field 'seq' must be a integer"),
-    ({"gap": "far"}, "field 'gap' must be a number"),
-    ({"gap": False}, "field 'gap' must be a number"),
-    ({"state": "DRIVING"}, "field 'state' is 'DRIVING', not one of WAITING"),
-    ({"time": None}, "field 'time' must not be null"),
-    ({"vehicle": None}, "field 'vehicle' must not be null"),
-])
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"seq": 1.5}, "field 'seq' must be a integer"),
+        ({"seq": True}, "field 'seq' must be a integer"),
+        ({"gap": "far"}, "field 'gap' must be a number"),
+        ({"gap": False}, "field 'gap' must be a number"),
+        ({"state": "DRIVING"}, "field 'state' is 'DRIVING', not one of WAITING"),
+        ({"time": None}, "field 'time' must not be null"),
+        ({"vehicle": None}, "field 'vehicle' must not be null"),
+    ],
+)
 def test_bad_fields_are_named(changes, message):
     with pytest.raises(SchemaError, match=message):
         decode_sample(wire(**changes))
@@ -104,8 +121,9 @@ def test_missing_field_is_named():
         decode_sample(data)
 
 
-@pytest.mark.parametrize("payload", [b"\xff\xfe", b"[1, 2]", b"not json", b"",
-                                     b"[" * 100_000 + b"]" * 100_000])
+@pytest.mark.parametrize(
+    "payload", [b"\xff\xfe", b"[1, 2]", b"not json", b"", b"[" * 100_000 + b"]" * 100_000]
+)
 def test_non_object_payloads_are_refused(payload):
     with pytest.raises(SchemaError, match="payload"):
         decode_sample(payload)
@@ -119,8 +137,7 @@ def test_nullable_fields_accept_null():
 
 def test_events_are_checked_per_kind():
     base = {"schema": "v1", "seq": 0, "vehicle": "r1", "time": None, "wall_time": 1.0}
-    transition = {**base, "kind": "transition", "from_state": None, "to_state": "ACTIVE",
-                  "reason": "link up"}
+    transition = {**base, "kind": "transition", "from_state": None, "to_state": "ACTIVE", "reason": "link up"}
     assert decode_event(transition) == transition
     with pytest.raises(SchemaError, match="transition event: missing field 'reason'"):
         decode_event({k: v for k, v in transition.items() if k != "reason"})
@@ -150,4 +167,5 @@ def test_the_telemetry_reference_has_every_table_current():
     doc = (Path(__file__).resolve().parents[2] / "docs" / "telemetry.md").read_text()
     for fields in (SAMPLE_FIELDS, EVENT_FIELDS, *EVENT_KIND_FIELDS.values()):
         assert markdown_table(fields) in doc, (
-            f"a table in docs/telemetry.md is stale: paste markdown_table() of {fields[-1].name}'s")
+            f"a table in docs/telemetry.md is stale: paste markdown_table() of {fields[-1].name}'s"
+        )

@@ -32,8 +32,9 @@ class Service:
     """One run of the service on `endpoint`, with a scripted vehicle driving it."""
 
     def __init__(self, endpoint: str) -> None:
-        self.service = ControlService(service_config(0, *PATIENT),
-                                      zenoh_config=peer_config(listen=(endpoint,)))
+        self.service = ControlService(
+            service_config(0, *PATIENT), zenoh_config=peer_config(listen=(endpoint,))
+        )
         self.thread = threading.Thread(target=self.service.run, daemon=True)
         self.thread.start()
         self.vehicle = ScriptedVehicle(bound_port(self.service)).start()
@@ -68,9 +69,9 @@ def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
     try:
         assert wait_for(lambda: first.vehicle.states_sent >= LATE_STATES, timeout=30)
         sub = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
-        assert sub.wait_until(lambda: len(run_start(sub.events())) >= 2
-                              and len(sub.samples()) >= 500,
-                              timeout=10), (len(sub.events()), len(sub.samples()))
+        assert sub.wait_until(
+            lambda: len(run_start(sub.events())) >= 2 and len(sub.samples()) >= 500, timeout=10
+        ), (len(sub.events()), len(sub.samples()))
         events = sub.events()
         assert what(run_start(events)) == START_UP and seqs_of(events) == list(range(len(events)))
         cached = [s["seq"] for s in sub.samples()]
@@ -82,8 +83,13 @@ def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
         assert sub.wait_alive(VEHICLE_ID, present=False, timeout=10)
         # The token's removal can overtake the run's last payloads: wait for them by count.
         sent = first.service.telemetry.stats()
-        assert sub.wait_until(lambda: sub.samples()[-1]["seq"] == sent["samples"] - 1
-                              and sub.events()[-1]["seq"] == sent["events"] - 1, timeout=10)
+        assert sub.wait_until(
+            lambda: (
+                sub.samples()[-1]["seq"] == sent["samples"] - 1
+                and sub.events()[-1]["seq"] == sent["events"] - 1
+            ),
+            timeout=10,
+        )
         stopping = sub.events()[-1]
         assert (stopping["kind"], stopping["message"]) == ("log", "service stopping")
         assert all(e["from_state"] != e["to_state"] for e in sub.events() if e["kind"] == "transition")
@@ -91,8 +97,9 @@ def test_a_late_dashboard_gets_the_run_so_far_and_a_restart_arrives_whole():
 
         second = Service(endpoint)  # a restart: the same endpoint, a new run
         assert wait_for(lambda: second.vehicle.states_sent >= 100, timeout=30)
-        assert sub.wait_until(lambda: len(run_start(sub.events()[first_events:])) >= 2,
-                              timeout=10), what(sub.events())
+        assert sub.wait_until(lambda: len(run_start(sub.events()[first_events:])) >= 2, timeout=10), what(
+            sub.events()
+        )
         run = sub.events()[first_events:]
         assert what(run_start(run)) == START_UP and seqs_of(run) == list(range(len(run)))
         assert sub.wait_until(lambda: len(sub.samples()) - before >= 100, timeout=10)
