@@ -13,7 +13,7 @@ import sys
 import time
 
 from sitl.lockstep_client import LockstepClient, PeriodState
-from sitl.scenarios import get_scenario
+from smlc_rover.world.scenarios import get_scenario
 
 KP, KD, U_MAX = 10.0, 10.0, 18.0
 """A PD law on the gap [N/m, N s/m] that is stable on the paper's vehicle; u_max [N]."""
@@ -31,8 +31,18 @@ def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -
     """Run `scenario` in lockstep for its duration; return the wall time and the speed-up."""
     duration = duration or get_scenario(scenario).duration
     cmd = [
-        sys.executable, "-m", "sitl", "--lockstep", "--quiet", "--ready", "--scenario", scenario,
-        "--duration", str(duration), "--mavlink", "udpin:127.0.0.1:0",
+        sys.executable,
+        "-m",
+        "sitl",
+        "--lockstep",
+        "--quiet",
+        "--ready",
+        "--scenario",
+        scenario,
+        "--duration",
+        str(duration),
+        "--mavlink",
+        "udpin:127.0.0.1:0",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None

@@ -20,9 +20,10 @@ import threading
 import time
 from collections import deque
 from dataclasses import fields
+from typing import TYPE_CHECKING
 
 from sitl.autopilot import Autopilot
-from sitl.clock import make_clock
+from sitl.clock import LockstepClock, make_clock
 from sitl.commands import COMMON_COMMANDS, VEHICLE_COMMANDS
 from sitl.config import SitlConfig
 from sitl.counters import InputCounters
@@ -38,15 +39,18 @@ from sitl.mavlink_out import (
     View,
     mavlink,
 )
-from sitl.noise import SnrNoise
 from sitl.param_bindings import lead_params, vehicle_params
 from sitl.profile import AutopilotProfile
-from sitl.scenarios import LeadTrajectory, get_scenario, load_lead_csv
 from sitl.streams import StreamSet
 from sitl.system import EmulatedSystem
 from sitl.truth import TruthPublisher
 from sitl.world import World
 from smlc_rover.settings import ConfigError
+from smlc_rover.world.noise import SnrNoise
+from smlc_rover.world.scenarios import LeadTrajectory, get_scenario, load_lead_csv
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 log = logging.getLogger("sitl")
 
@@ -56,7 +60,7 @@ POLL_MAX = 0.1
 """The longest the loop blocks [s], so that `stop` is noticed promptly."""
 
 
-def _rates(rates: object) -> dict[str, float]:
+def _rates(rates: DataclassInstance) -> dict[str, float]:
     """Rates by message name from a rates dataclass (field order is emission order)."""
     return {f.name.upper(): getattr(rates, f.name) for f in fields(rates)}
 
@@ -70,15 +74,18 @@ def make_lead(config: SitlConfig) -> tuple[LeadTrajectory, tuple[float, ...]]:
     return lead, scenario.ego_initial
 
 
-def make_world(
-    config: SitlConfig, dt: float, lead: LeadTrajectory, ego_initial: tuple[float, ...]
-) -> World:
+def make_world(config: SitlConfig, dt: float, lead: LeadTrajectory, ego_initial: tuple[float, ...]) -> World:
     """A world at t = 0 with the configured vehicle, disturbance, seeded noise and sensor faults."""
     snr = config.sensor.snr_db
     noise = SnrNoise(None if math.isinf(snr) else snr, config.seed)
     return World(
-        config.vehicle, config.disturbance, lead, ego_initial, noise,
-        SensorFaults(config.faults), dt,
+        config.vehicle,
+        config.disturbance,
+        lead,
+        ego_initial,
+        noise,
+        SensorFaults(config.faults),
+        dt,
     )
 
 
@@ -95,12 +102,14 @@ class Endpoint:
         self.autopilot = Autopilot(config.link.override_timeout)
         self.counters = InputCounters()
         link = config.link
-        self.handlers = Handlers(
-            self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel)
-        )
+        self.handlers = Handlers(self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel))
         self.lead = EmulatedSystem(
-            config.lead.sysid, config.lead.compid, StreamSet(_rates(config.lead.rates), dt),
-            dict(LEAD_STREAMS), lead_params(config.lead.sysid), COMMON_COMMANDS,
+            config.lead.sysid,
+            config.lead.compid,
+            StreamSet(_rates(config.lead.rates), dt),
+            dict(LEAD_STREAMS),
+            lead_params(config.lead.sysid),
+            COMMON_COMMANDS,
             frozenset(LEAD_SENSED),
         )
         self.vehicle: EmulatedSystem | None = None
@@ -108,9 +117,13 @@ class Endpoint:
         links_key, urls = "ardupilot.lead_links", config.ardupilot.lead_links
         if not lead_only:
             self.vehicle = EmulatedSystem(
-                VEHICLE_SYSID, VEHICLE_COMPID, StreamSet(_rates(config.rates), dt),
-                {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST}, vehicle_params(self),
-                VEHICLE_COMMANDS, frozenset({"DISTANCE_SENSOR"}),
+                VEHICLE_SYSID,
+                VEHICLE_COMPID,
+                StreamSet(_rates(config.rates), dt),
+                {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST},
+                vehicle_params(self),
+                VEHICLE_COMMANDS,
+                frozenset({"DISTANCE_SENSOR"}),
             )
             identities.insert(0, (VEHICLE_SYSID, VEHICLE_COMPID))
             links_key, urls = "link.mavlink", link.mavlink
@@ -120,14 +133,14 @@ class Endpoint:
         self.profile = AutopilotProfile(config.profile, config.seed + 2)
         self.clock_offset = 0.0
         """Added to simulation time in time_boot_ms (the JSON backend: physics time)."""
-        self.truth = (TruthPublisher(config.truth) if config.truth.enabled and not lead_only
-                      else None)  # lead only, the JSON backend publishes the truth
+        self.truth = (
+            TruthPublisher(config.truth) if config.truth.enabled and not lead_only else None
+        )  # lead only, the JSON backend publishes the truth
         key = load_signing_key(link.signing_key) if link.signing_key else None
         self.links: list[Link] = []
         try:
             for i, url in enumerate(urls):
-                self.links.append(Link(url, identities, key, i + 1,
-                                       link.peer_release_timeout))
+                self.links.append(Link(url, identities, key, i + 1, link.peer_release_timeout))
         except (OSError, ValueError, OverflowError) as exc:
             self.close()
             raise ConfigError(f"{links_key}: cannot open {url}: {exc}") from exc
@@ -150,15 +163,25 @@ class Endpoint:
         ap = self.autopilot
         ekf_flags, system_status = self.profile.health(self.t)
         return View(
-            self.profile.observe(self.world.sample), ap.armed, ap.mode,
-            self.counters.bad_total(), self.epoch_us, self.config.home, self.config.sensor,
-            ekf_flags, system_status, self.clock_offset,
+            self.profile.observe(self.world.sample),
+            ap.armed,
+            ap.mode,
+            self.counters.bad_total(),
+            self.epoch_us,
+            self.config.home,
+            self.config.sensor,
+            ekf_flags,
+            system_status,
+            self.clock_offset,
         )
 
     # -- output ---------------------------------------------------------------------------
 
     def send(
-        self, system: EmulatedSystem, msg: Message, link: Link | None = None,
+        self,
+        system: EmulatedSystem,
+        msg: Message,
+        link: Link | None = None,
         marker: int | None = None,
     ) -> None:
         """Queue `msg` from `system` on one link (or all), through the link faults.
@@ -180,7 +203,7 @@ class Endpoint:
             log.debug("lead link: %s", text)
             return
         log.info("%s", text)
-        chunks = [text[i:i + STATUSTEXT_LEN] for i in range(0, len(text), STATUSTEXT_LEN)]
+        chunks = [text[i : i + STATUSTEXT_LEN] for i in range(0, len(text), STATUSTEXT_LEN)]
         if len(chunks) > 1:
             self._statustext_id = self._statustext_id % 65535 + 1
         ident = self._statustext_id if len(chunks) > 1 else 0
@@ -203,8 +226,12 @@ class Endpoint:
             link.new_period()
         view = self.view()
         visible = view.sample.lead_visible
-        due = [(system, name) for system in self.systems for name in system.streams.due(self.t)
-               if visible or name not in system.sensed]
+        due = [
+            (system, name)
+            for system in self.systems
+            for name in system.streams.due(self.t)
+            if visible or name not in system.sensed
+        ]
         # Heartbeats lead the batch, the vehicle's first: a receiver that admits a system
         # only once its autopilot has proved itself then loses nothing of the first batch.
         due.sort(key=self._batch_rank)  # stable: the rest keeps its order
@@ -252,13 +279,12 @@ class Endpoint:
         link.mavlink), or else the link of the first acknowledgement. A ground station's
         SYSTEM_TIME on another link is no acknowledgement.
         """
-        if not self.clock.lockstep:
+        if not isinstance(self.clock, LockstepClock):
             return
         if self.controller_link is None:
             index = self.config.clock.lockstep_link
             self.controller_link = self.links[index] if index >= 0 else link
-            self.clock.peer = (f"system {self.handlers.policy.gcs_sysid} "
-                               f"on {self.controller_link.url}")
+            self.clock.peer = f"system {self.handlers.policy.gcs_sysid} on {self.controller_link.url}"
         if link is not self.controller_link:
             self.counters.not_for_us += 1
             return
@@ -272,7 +298,7 @@ class Endpoint:
         for the next period, so each period sees exactly the input sent before its end.
         """
         if not self._inbox:
-            by_fd = {link.fileno(): link for link in self.links if link.fileno() is not None}
+            by_fd = {fd: link for link in self.links if (fd := link.fileno()) is not None}
             ready, _, _ = select.select(list(by_fd), [], [], max(0.0, timeout))
             for fd in ready:
                 link = by_fd[fd]

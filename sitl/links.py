@@ -18,6 +18,7 @@ from smlc_rover.mavlink.config import parse_endpoint
 from smlc_rover.mavlink.connection import SigningKeyError, read_signing_key
 from smlc_rover.mavlink.pinning import PeerPins
 from smlc_rover.mavlink.udp import PinnedUdp
+from smlc_rover.mavlink.untyped import Message
 from smlc_rover.settings import ConfigError
 
 mavlink = mavutil.mavlink
@@ -47,15 +48,22 @@ class Link:
     """One connection string's link: input parsing, per-system encoders, a timed output queue."""
 
     def __init__(
-        self, url: str, systems: list[tuple[int, int]], key: bytes | None, link_id: int,
+        self,
+        url: str,
+        systems: list[tuple[int, int]],
+        key: bytes | None,
+        link_id: int,
         peer_release_timeout: float = 10.0,
     ) -> None:
         """peer_release_timeout: a UDP link's proven peer silent this long [s] is released."""
         self.url = url
         sysid, compid = systems[0]
         self.conn = open_connection(url, sysid, compid)
-        self.pins = (PeerPins(self.conn, "gcs", {"gcs": None}, peer_release_timeout)
-                     if isinstance(self.conn, PinnedUdp) else None)
+        self.pins = (
+            PeerPins(self.conn, "gcs", {"gcs": None}, peer_release_timeout)
+            if isinstance(self.conn, PinnedUdp)
+            else None
+        )
         self.strangers = 0
         """Messages from a sender that is not this link's peer: dropped, never answered."""
         self.conn.mav.robust_parsing = True
@@ -98,7 +106,7 @@ class Link:
         """The descriptor to wait on for input."""
         return self.conn.fd
 
-    def read(self) -> list[mavlink.MAVLink_message]:
+    def read(self) -> list[Message]:
         """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
 
         A silent pinned peer is released first: strangers' datagrams are dropped unread,
@@ -106,7 +114,7 @@ class Link:
         """
         if self.pins is not None:
             self.pins.expire(time.monotonic())
-        out: list[mavlink.MAVLink_message] = []
+        out: list[Message] = []
         for _ in range(256):
             accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None
             try:
@@ -127,7 +135,7 @@ class Link:
         self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
         return out
 
-    def admit(self, msg: mavlink.MAVLink_message, proves: bool) -> bool:
+    def admit(self, msg: Message, proves: bool) -> bool:
         """Whether `msg` comes from this link's peer; `proves` pins an unpinned peer to its
         sender (the caller's proof: a valid message from the GCS id). Never False on TCP or
         serial links, which have one peer by construction."""
@@ -150,10 +158,10 @@ class Link:
         """Strangers' messages seen and their datagrams dropped unread."""
         return self.strangers + getattr(self.conn, "strangers_dropped", 0)
 
-    def _discard_partial(self) -> mavlink.MAVLink_message:
+    def _discard_partial(self) -> Message:
         """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""
         mav = self.conn.mav
-        rest = bytes(mav.buf[mav.buf_index:])
+        rest = bytes(mav.buf[mav.buf_index :])
         mav.buf, mav.buf_index = bytearray(), 0
         mav.expected_length = mavlink.HEADER_LEN_V1 + 2
         return mavlink.MAVLink_bad_data(rest, TRUNCATED)
@@ -166,9 +174,7 @@ class Link:
             self.conn.port = None
             self.conn.fd = listen.fileno()
 
-    def queue(
-        self, sysid: int, msg: mavlink.MAVLink_message, release: float, marker: int | None = None
-    ) -> None:
+    def queue(self, sysid: int, msg: Message, release: float, marker: int | None = None) -> None:
         """Encode `msg` as system `sysid` now; write it at simulation time `release`.
 
         `marker` tags the frame that a lockstep controller must acknowledge once written.

@@ -27,12 +27,18 @@ def lock_directory(lock_dir: str | None, checkpoint_path: str | None) -> Path | 
     """Where the lock lives: lock_dir, else the checkpoint's directory (the state directory);
     None without either, or if it does not exist (a warning: then only the exclusive bind
     keeps a second service out; a missing state directory must not stop the controller)."""
-    if lock_dir is None and checkpoint_path is None:
+    if lock_dir is not None:
+        path = Path(lock_dir)
+    elif checkpoint_path is not None:
+        path = Path(checkpoint_path).parent
+    else:
         return None
-    path = Path(lock_dir) if lock_dir is not None else Path(checkpoint_path).parent
     if not path.is_dir():
-        log.warning("lock directory %s does not exist: no lock file, only the exclusive bind "
-                    "keeps a second service out", path)
+        log.warning(
+            "lock directory %s does not exist: no lock file, only the exclusive bind "
+            "keeps a second service out",
+            path,
+        )
         return None
     return path
 
@@ -53,8 +59,9 @@ class InstanceLock:
             holder = _read(self.path) or "another process"
             os.close(self._fd)
             self._fd = None
-            raise InstanceError(f"vehicle {vehicle_id!r} is already controlled by {holder} "
-                                f"(lock {self.path}); stop it first") from None
+            raise InstanceError(
+                f"vehicle {vehicle_id!r} is already controlled by {holder} (lock {self.path}); stop it first"
+            ) from None
         self.record(endpoint)
 
     def record(self, endpoint: str) -> None:

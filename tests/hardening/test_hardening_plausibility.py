@@ -31,7 +31,7 @@ def test_a_lead_spoofed_inside_the_standstill_distance_fails_safe():
     with running_service() as rig:
         assert wait_for(lambda: state(rig) == "ACTIVE", 5.0)
         rig.vehicle.faults.no_lead = True  # the lead is lost ...
-        assert wait_for(lambda: rig.service._lead_present is False, 3.0)
+        assert wait_for(lambda: rig.service.lead_loss.present is False, 3.0)
         start = time.monotonic()
         rig.vehicle.faults.lead_offset = 0.2 - 2.5  # the scripted lead rides 2.5 m ahead
         rig.vehicle.faults.no_lead = False  # ... and reappears 0.2 m ahead of the ego
@@ -60,8 +60,9 @@ def test_the_speed_limit_caps_reverse_and_reverse_can_be_forbidden():
     from smlc_rover.core.types import Kinematics
 
     def throttles(allow_reverse: bool, speed: float, lead_at: float) -> list[float]:
-        acc = AdaptiveCruise(ControllerConfig(), CruiseConfig(allow_reverse=allow_reverse),
-                             SpacingPolicy(), 18.0, 0.0)
+        acc = AdaptiveCruise(
+            ControllerConfig(), CruiseConfig(allow_reverse=allow_reverse), SpacingPolicy(), 18.0, 0.0
+        )
         ego, lead = Kinematics(0.0, speed, 0.0), Kinematics(lead_at, 0.0, 0.0)
         return [acc.step(ego, lead, 0.01).throttle for _ in range(50)]
 

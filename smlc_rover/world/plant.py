@@ -11,7 +11,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from smlc_rover.settings import require
+from smlc_rover.settings import require, require_in
 
 State = tuple[float, ...]
 Derivative = Callable[[Sequence[float], float, float], State]
@@ -39,9 +39,7 @@ def rk4_step(f: Derivative, x: State, u: float, d: float, h: float) -> State:
     k3 = f([xi + half * ki for xi, ki in zip(x, k2)], u, d)
     k4 = f([xi + h * ki for xi, ki in zip(x, k3)], u, d)
     sixth = h / 6.0
-    return tuple(
-        [xi + sixth * (a + 2.0 * (b + c) + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)]
-    )
+    return tuple([xi + sixth * (a + 2.0 * (b + c) + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)])
 
 
 class Plant:
@@ -88,12 +86,7 @@ class LongitudinalVehicle(Plant):
         p = self.params
         _, v, a = x
         ka_m = p.drag / p.mass
-        jerk = (
-            -2.0 * ka_m * abs(v) * a
-            - (a + ka_m * v * abs(v)) / p.tau
-            + u / (p.mass * p.tau)
-            + d
-        )
+        jerk = -2.0 * ka_m * abs(v) * a - (a + ka_m * v * abs(v)) / p.tau + u / (p.mass * p.tau) + d
         return (v, a, jerk)
 
 
@@ -109,3 +102,10 @@ class Scenario2Plant(Plant):
         x1, x2 = x
         # exp is capped so that a diverging baseline controller cannot overflow the plant.
         return (x2, -2.0 * x1 - x2 + math.exp(min(x1, 50.0)) + u + d)
+
+
+def require_plant(plant: VehicleParams, prefix: str = "") -> None:
+    """The plant's physical ranges (the SITL's vehicle and `simulate`'s alike)."""
+    require_in(plant.mass, f"{prefix}mass", 0.1, 10_000.0, "kg")
+    require_in(plant.drag, f"{prefix}drag", 0.0, 100.0, "kg/m")
+    require_in(plant.tau, f"{prefix}tau", 0.001, 10.0, "s")
