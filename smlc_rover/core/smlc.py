@@ -55,6 +55,7 @@ class SMLCConfig:
     sigma_min: float = 1e-6
     sigma_max: float = 20.0
     centre_offset_max: float = 20.0
+    sigma_ratio_max: float = GAIN_MAX
     e_centres: Triple = (-1.0, 0.0, 1.0)
     e_sigma_lower: float = 0.5
     e_sigma_upper: float = 1.0
@@ -82,6 +83,7 @@ class SMLCConfig:
             "k_max",
             "alpha_max",
             "sigma_max",
+            "sigma_ratio_max",
         ):
             require_in(getattr(self, name), name, 1e-9, GAIN_MAX)
         require_in(self.f0, "f0", -GAIN_MAX, GAIN_MAX)
@@ -207,6 +209,7 @@ class SMLC:
             sigma_min=config.sigma_min,
             sigma_max=config.sigma_max,
             centre_offset_max=config.centre_offset_max,
+            sigma_ratio_max=config.sigma_ratio_max,
         )
         self._evaluated: tuple[tuple[Any, ...], _Evaluation] | None = None
         """The last learn=False evaluation and what it depended on (see `step`)."""

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from math import exp
 from operator import mul, sub, truediv
 
+from smlc_rover.settings import GAIN_MAX
+
 M = 3
 LOWER, UPPER = 0, 1
 GROUPS = 4  # (input, bound) pairs
@@ -118,6 +120,7 @@ class Guards:
     centre_offset_max: float = 20.0
     q_min: float = 0.0
     q_max: float = 1.0
+    sigma_ratio_max: float = GAIN_MAX
 
 
 def learn(
@@ -146,6 +149,7 @@ def learn(
     q_dot = alpha_sgn / floor_magnitude(sum(map(mul, params.f, map(sub, w_lower, w_upper))), floor)
     centres, sigmas = params.centres, params.sigmas
     reach, lo, hi = guards.centre_offset_max, guards.sigma_min, guards.sigma_max
+    ratio_max = guards.sigma_ratio_max
     half = MF_COUNT // 2
     for first, x, x_dot in ((0, inputs[0], input_rates[0]), (half, inputs[1], input_rates[1])):
         for i in range(first, first + half):  # input 0's MFs (x = e), then input 1's (x = e')
@@ -157,8 +161,10 @@ def learn(
                 reach if new_offset > reach else (new_offset if new_offset > -reach else -reach)
             )
             # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
-            # (the divisor is floor_magnitude(o, floor) written out)
+            # (the divisor is floor_magnitude(o, floor) written out; |sigma / (x - c)| is
+            # capped at sigma_ratio_max, so one step cannot collapse a width at x ~ c)
             r = sigma / (o if o >= floor or o <= -floor else (-floor if o < 0 else floor))
+            r = ratio_max if r > ratio_max else (-ratio_max if r < -ratio_max else r)
             sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
             sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)

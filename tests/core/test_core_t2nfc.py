@@ -128,3 +128,25 @@ def test_output_is_the_bmm_blend_of_lower_and_upper():
 @pytest.mark.parametrize("x, expected", [(0.0, 1e-3), (5e-4, 1e-3), (-5e-4, -1e-3), (0.2, 0.2), (-0.2, -0.2)])
 def test_floor_keeps_the_sign_of_small_denominators(x, expected):
     assert t2nfc.floor_magnitude(x, 1e-3) == expected
+
+
+def _width_after_one_step(ratio_max: float) -> tuple[float, float]:
+    """A wide MF whose centre sits 1e-4 from the input, one learning step with a small
+    alpha sgn(s) > 0: (width before, width after), with `sigma_ratio_max` = ratio_max."""
+    net = t2nfc.NetworkParams([0.0] * t2nfc.MF_COUNT, [20.0] * t2nfc.MF_COUNT, [0.0] * t2nfc.M**2, 0.5)
+    e, de = 1e-4, 1e-4
+    offsets = t2nfc.input_offsets(net, e, de)
+    w_lower, w_upper = t2nfc.normalised_firing(offsets, net.sigmas)
+    guards = t2nfc.Guards(sigma_min=1e-6, sigma_max=20.0, sigma_ratio_max=ratio_max)
+    t2nfc.learn(net, (e, de), (0.0, 0.0), offsets, w_lower, w_upper, 0.02, 0.01, guards)
+    return 20.0, net.sigmas[0]
+
+
+def test_the_ratio_cap_keeps_one_step_from_collapsing_a_width():
+    """Eqs. 17-20 at x ~ c: (sigma / (x - c))^2 is huge and one Euler step takes a width from
+    sigma_max to sigma_min (the learned output jumps); with |sigma / (x - c)| capped at 1
+    the width moves by at most 2 alpha |sgn| dt of itself."""
+    before, uncapped = _width_after_one_step(1e6)
+    assert uncapped == 1e-6  # collapsed onto sigma_min in one step
+    before, capped = _width_after_one_step(1.0)
+    assert capped == pytest.approx(before * (1.0 - 2.0 * 0.02 * 0.01))
