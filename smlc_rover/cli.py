@@ -169,7 +169,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise ConfigError(f"demo --duration: must be a positive number of seconds, got {args.duration:g}")
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        result = run_demo(args.scenario, args.duration, args.zenoh_config)
+        result = run_demo(args.scenario, args.duration, args.zenoh_config, args.profile)
     except RigError as exc:  # a piece of the rig died or never started: say which
         print(f"smlc-rover demo: {exc}", file=sys.stderr)
         return 1
@@ -180,14 +180,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         plot_run(
             samples_to_columns(result.samples),
             args.plot,
-            f"demo {args.scenario}: SITL + service, from telemetry",
+            f"demo {args.scenario} ({args.profile} profile): SITL + service, from telemetry",
         )
     if args.json:
         print_json(result.metrics)
         return 0 if result.samples else 1
     m = result.metrics
     print(
-        f"demo {args.scenario}: {m['samples_received']} telemetry samples over "
+        f"demo {args.scenario}, {args.profile} profile: {m['samples_received']} telemetry samples over "
         f"{m['simulated_s']:.1f} s simulated in {result.wall_s:.1f} s wall "
         f"({m.get('realtime_factor', 0):.0f}x real time), telemetry on "
         f"{args.zenoh_config or result.zenoh_endpoint}"
@@ -365,6 +365,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="S",
         help="simulated seconds (default: the scenario's)",
+    )
+    demo.add_argument(
+        "--profile",
+        default="autopilot",
+        choices=("autopilot", "ideal"),
+        help="how the SITL reports the vehicle's state: as an autopilot does (lagged, biased, "
+        "noisy, as ArduPilot was measured; the default) or ideal (the paper's reproduction)",
     )
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     demo.add_argument("--plot", metavar="FILE.png", help="the paper's panels, from telemetry")

@@ -21,3 +21,15 @@ HEADWAY_SMC = {"order": 2, "k0": 5.0}
 def headway_controller() -> ControllerConfig:
     """ControllerConfig with the headway settings for smlc and smc."""
     return ControllerConfig(smlc=SMLCConfig(**HEADWAY_SMLC), smc=SMCConfig(**HEADWAY_SMC))
+
+
+NOISY_SENSORS_SMLC = {"chi": 0.3, "sigma_min": 0.1, "sigma_ratio_max": 1.0}
+"""SMLC settings for a vehicle whose state comes from an autopilot's estimate (docs/controller.md,
+"Against sensor noise"): a boundary layer about 4 sigma of the noise of s wide, and widths
+that neither collapse below the inputs' noise nor in one Euler step (eqs. 17-20)."""
+NOISY_SENSORS_HEADWAY_SMLC = {**NOISY_SENSORS_SMLC, "k0": 1.0}
+"""The same for the headway follower, with the paper's k(0) = 1: k sgn(s) ~ k s / chi passes
+k / chi times the noise of s into the force, so the larger k(0) of HEADWAY_SMLC chatters."""
+NOISY_SENSORS_ESTIMATOR = {"ego": {"process_psd": 10.0, "speed_std": 0.05, "accel_std": 0.1}}
+"""The ego filter against an autopilot's estimate (measured under ArduPilot: its speed reads
+about 1 % low and its accelerometer is noisy, so both are trusted less)."""

@@ -68,10 +68,11 @@ def machine() -> dict[str, Any]:
 
 
 def demo_speed(duration: float = 60.0) -> dict[str, float]:
-    """`smlc-rover demo` on paper-acc: wall time from the first step to the last."""
+    """`smlc-rover demo --profile ideal` on paper-acc (the figure's history is the ideal
+    profile's): wall time from the first step to the last."""
     from smlc_rover.rig.demo import run_demo
 
-    result = run_demo("paper-acc", duration)
+    result = run_demo("paper-acc", duration, profile="ideal")
     return {
         "wall_s": result.wall_s,
         "realtime_factor": duration / result.wall_s,

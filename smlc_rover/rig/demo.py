@@ -16,11 +16,12 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.ports import free_port
+from smlc_rover.rig.truth_tap import TruthRecord, TruthTap
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.settings import updated
 
@@ -31,6 +32,8 @@ if TYPE_CHECKING:
 log = logging.getLogger("smlc_rover.demo")
 
 DEMO_SCENARIOS = ("paper-acc", "stop-and-go", "lead-braking", "cut-in")
+DEMO_PROFILES = ("autopilot", "ideal")
+"""The SITL's profiles (`sitl.profile.kind`): the first is the demo's default."""
 PILOT_SYSID, PILOT_COMPID = 255, 190
 ZENOH_DEFAULT_PORT = 7447
 PAPER_MIN_GAP = -1.0
@@ -48,11 +51,25 @@ class DemoResult:
     zenoh_endpoint: str
 
 
-def demo_service_config(scenario_name: str) -> ServiceConfig:
-    """The service's defaults with the scenario's spacing, controller and estimator settings."""
+def demo_service_config(scenario_name: str, profile: str = "ideal") -> ServiceConfig:
+    """The service's defaults with the scenario's spacing, controller and estimator settings.
+
+    profile "autopilot" (the SITL reports its state as an autopilot does, `sitl.profile`)
+    adds the settings against sensor noise (core/presets.py) and predicts the ego estimate
+    over the profile's estimate lag (`alignment.ego_delay`), as config/rover-ardupilot.toml
+    does for ArduPilot; "ideal" keeps the paper's and the scenarios' settings as they are.
+    """
+    from sitl.config import ProfileConfig
+    from smlc_rover.core.presets import (
+        NOISY_SENSORS_ESTIMATOR,
+        NOISY_SENSORS_HEADWAY_SMLC,
+        NOISY_SENSORS_SMLC,
+    )
     from smlc_rover.sim.config import scenario_defaults
     from smlc_rover.world.scenarios import get_scenario
 
+    if profile not in DEMO_PROFILES:
+        raise ValueError(f"profile: {profile!r} is not one of {', '.join(DEMO_PROFILES)}")
     scenario = get_scenario(scenario_name)
     preset = scenario_defaults(scenario)
     base = ServiceConfig()
@@ -61,6 +78,17 @@ def demo_service_config(scenario_name: str) -> ServiceConfig:
     config = updated(
         base, {key: preset[key] for key in ("spacing", "controller", "estimator") if key in preset}
     )
+    if profile == "autopilot":
+        follow = NOISY_SENSORS_SMLC if scenario.paper else NOISY_SENSORS_HEADWAY_SMLC
+        config = updated(
+            config,
+            {
+                "controller": {"smlc": follow},
+                "cruise": {"controller": {"smlc": NOISY_SENSORS_SMLC}},
+                "estimator": NOISY_SENSORS_ESTIMATOR,
+                "alignment": {"ego_delay": ProfileConfig().estimate_lag},
+            },
+        )
     return replace(
         config,
         # The SITL's track runs north from home; knowing it, the lead's first position (sent
@@ -120,6 +148,8 @@ class RigRun:
     telemetry: dict[str, int]
     link_sent: dict[str, int]
     """MAVLink messages the service sent, by type."""
+    truth: list[TruthRecord] = field(default_factory=list)
+    """The SITL's truth records (`run_rig(..., truth_period=...)`), oldest first."""
 
 
 def _wait(condition: Callable[[], bool], timeout: float, what: str) -> None:
@@ -285,40 +315,72 @@ def run_rig(
     sitl_clock: list[str],
     zenoh_config: str | None = None,
     arm: bool = True,
+    sitl_set: Sequence[str] = (),
+    truth_period: float | None = None,
 ) -> RigRun:
     """The service against `smlc-sitl` with a subscriber (`open_rig`), keeping everything.
 
     The run ends when the SITL has run `duration` and everything the service published
-    has arrived. In lockstep the telemetry is the same on every run.
+    has arrived. In lockstep the telemetry is the same on every run. With `truth_period`
+    the SITL publishes its truth that often (scenario seconds) and the run keeps it.
     """
-    with open_rig(config, scenario, duration, sitl_clock, zenoh_config, arm) as rig:
-        code = rig.wait_sitl(max(60.0, duration * 4))
-        wall = time.monotonic() - rig.start
-        if code is None:
-            raise RigError(f"smlc-sitl did not finish {duration:g} s of {scenario}")
-        if code != 0:
-            raise RigError(f"smlc-sitl exited with {code}")
-        subscriber = rig.subscriber
-        received = lambda: len(subscriber.samples()) + len(subscriber.events())  # noqa: E731
-        rig.wait_received(received)  # the service alive: a sample lost in transit is recovered
-        rig.stop()
-        rig.wait_received(received)  # and what it sent on stopping
-        samples, events = subscriber.samples(), subscriber.events()
-        service = rig.service
-        stats = service.telemetry.stats() if service.telemetry is not None else {}
-        link_sent = service.link.counters.sent if service.link is not None else {}
-        return RigRun(samples, events, wall, rig.endpoint, dict(service.counters), stats, link_sent)
+    period = truth_period or 0.0
+    tap = TruthTap(config.telemetry.prefix, config.telemetry.vehicle_id) if period > 0 else None
+    truth_set = tap.sitl_settings(period) if tap is not None else []
+    try:
+        with open_rig(
+            config, scenario, duration, sitl_clock, zenoh_config, arm, [*sitl_set, *truth_set]
+        ) as rig:
+            code = rig.wait_sitl(max(60.0, duration * 4))
+            wall = time.monotonic() - rig.start
+            if code is None:
+                raise RigError(f"smlc-sitl did not finish {duration:g} s of {scenario}")
+            if code != 0:
+                raise RigError(f"smlc-sitl exited with {code}")
+            subscriber = rig.subscriber
+            received = lambda: len(subscriber.samples()) + len(subscriber.events())  # noqa: E731
+            rig.wait_received(received)  # the service alive: a sample lost in transit is recovered
+            rig.stop()
+            rig.wait_received(received)  # and what it sent on stopping
+            if tap is not None and not tap.wait_last(duration - period / 2, timeout=10.0):
+                raise RigError(f"the SITL's truth did not arrive up to t = {duration:g} s")
+            samples, events = subscriber.samples(), subscriber.events()
+            service = rig.service
+            stats = service.telemetry.stats() if service.telemetry is not None else {}
+            link_sent = service.link.counters.sent if service.link is not None else {}
+            truth = tap.take() if tap is not None else []
+            return RigRun(
+                samples, events, wall, rig.endpoint, dict(service.counters), stats, link_sent, truth
+            )
+    finally:
+        if tap is not None:
+            tap.close()
 
 
-def run_demo(scenario: str, duration: float | None = None, zenoh_config: str | None = None) -> DemoResult:
-    """Run the scenario in lockstep end to end; metrics from what the subscriber saw."""
+def run_demo(
+    scenario: str,
+    duration: float | None = None,
+    zenoh_config: str | None = None,
+    profile: str = DEMO_PROFILES[0],
+) -> DemoResult:
+    """Run the scenario in lockstep end to end; metrics from what the subscriber saw, and
+    the true ones (`true_*`) from the SITL's truth channel beside them."""
     from smlc_rover.consumers.columns import samples_to_columns
     from smlc_rover.sim.metrics import compute_metrics
     from smlc_rover.world.scenarios import get_scenario
 
     duration = duration if duration is not None else get_scenario(scenario).duration
-    config = demo_service_config(scenario)
-    run = run_rig(config, scenario, duration, ["--lockstep"], zenoh_config)
+    config = demo_service_config(scenario, profile)
+    sitl_set = [f"profile.kind={profile}"]
+    run = run_rig(
+        config,
+        scenario,
+        duration,
+        ["--lockstep"],
+        zenoh_config,
+        sitl_set=sitl_set,
+        truth_period=config.control.period,
+    )
     active = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
     cols = samples_to_columns(active)
     # The spacing error whatever the regime: e = gap - d0 - h v from the sampled gap and speed.
@@ -326,8 +388,40 @@ def run_demo(scenario: str, duration: float | None = None, zenoh_config: str | N
     cols["e_true"] = error(cols["gap"], cols["ego_v"])
     duration_seen = float(cols["t"][-1]) if active else 0.0
     metrics = compute_metrics(cols, duration_seen, run.wall_s) if active else {}
+    metrics.update(truth_metrics(run.truth, cols, error, duration_seen))
+    metrics["profile"] = profile
     metrics["samples_received"] = len(run.samples)
     metrics["samples_dropped"] = run.telemetry.get("dropped", 0)
     metrics["samples_active"] = len(active)
     metrics["simulated_s"] = duration_seen
     return DemoResult(metrics, active, run.events, run.wall_s, run.zenoh_endpoint)
+
+
+def truth_metrics(
+    truth: Sequence[TruthRecord], cols: dict[str, Any], error: Callable[..., Any], duration: float
+) -> dict[str, Any]:
+    """The true spacing error (from the truth alone) over the late window (t >= duration / 3,
+    as `compute_metrics`), the smallest true gap, and the believed error against the true
+    one at each sample's own time stamp (the SITL's clock is the truth's)."""
+    import numpy as np
+
+    if not truth or not len(cols.get("t", ())):
+        return {
+            "true_rms_error_late": None,
+            "true_max_abs_error_late": None,
+            "true_min_gap_m": None,
+            "belief_vs_truth_rms_late": None,
+            "truth_records": len(truth),
+        }
+    t = np.array([r.time for r in truth])
+    e_true = error(np.array([r.gap for r in truth]), np.array([r.ego_speed for r in truth]))
+    late = t >= duration / 3.0
+    believed_late = cols["t"] >= duration / 3.0
+    difference = cols["e_true"][believed_late] - np.interp(cols["t"][believed_late], t, e_true)
+    return {
+        "true_rms_error_late": float(np.sqrt(np.mean(e_true[late] ** 2))),
+        "true_max_abs_error_late": float(np.max(np.abs(e_true[late]))),
+        "true_min_gap_m": float(min(r.gap for r in truth)),
+        "belief_vs_truth_rms_late": float(np.sqrt(np.mean(difference**2))),
+        "truth_records": len(truth),
+    }

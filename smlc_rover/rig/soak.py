@@ -16,17 +16,15 @@ window by at most `memory_growth_mb`.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import threading
 import time
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 from smlc_rover.rig.demo import Rig, RigError, demo_service_config, open_rig
+from smlc_rover.rig.truth_tap import TruthTap
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.settings import updated
 
@@ -333,53 +331,6 @@ def memory_verdict(
     return failures
 
 
-class TruthTap:
-    """The SITL's truth records, from a Zenoh subscriber into a bounded queue (drained in batches)."""
-
-    def __init__(self, prefix: str, vehicle: str) -> None:
-        import socket
-
-        import zenoh
-
-        from sitl.truth import truth_key
-        from smlc_rover.ports import free_port
-        from smlc_rover.telemetry.zconfig import peer_config
-
-        self.queue: deque[tuple[float, float, float]] = deque(maxlen=1_000_000)
-        self.overflow = 0
-        """Records dropped because nobody drained the queue in time."""
-        self.latest = -math.inf
-        self._cond = threading.Condition()
-        self.endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-        """Where the SITL's truth publisher connects (a peer does not route between others)."""
-        self._session = zenoh.open(peer_config(listen=(self.endpoint,)))
-        self._sub = self._session.declare_subscriber(truth_key(prefix, vehicle), self._on_sample)
-
-    def _on_sample(self, sample: Any) -> None:
-        record = json.loads(sample.payload.to_bytes())
-        with self._cond:
-            if len(self.queue) == self.queue.maxlen:
-                self.overflow += 1
-            self.queue.append((record["time"], record["gap"], record["ego_speed"]))
-            self.latest = max(self.latest, record["time"])
-            self._cond.notify_all()
-
-    def wait_last(self, t: float, timeout: float) -> bool:
-        """Wait until a record of time >= t has arrived (the run's last one); False on timeout."""
-        with self._cond:
-            return self._cond.wait_for(lambda: self.latest >= t, timeout)
-
-    def take(self) -> list[tuple[float, float, float]]:
-        with self._cond:
-            items = list(self.queue)
-            self.queue.clear()
-        return items
-
-    def close(self) -> None:
-        self._sub.undeclare()
-        self._session.close()
-
-
 def _counters(rig: Rig) -> dict[str, int]:
     """A copy of the service's counters (another thread adds to them)."""
     while True:
@@ -441,13 +392,7 @@ def run_soak(
         stats.add_memory(figures["rss_rig"], figures["rss_sitl"])
 
     tap = TruthTap(prefix, vehicle)
-    sitl_set = [
-        "truth.enabled=true",
-        f"truth.vehicle_id={json.dumps(vehicle)}",
-        f"truth.prefix={json.dumps(prefix)}",
-        f"truth.period={TRUTH_PERIOD}",
-        f"truth.connect={json.dumps([tap.endpoint])}",
-    ]  # straight to the tap
+    sitl_set = tap.sitl_settings(TRUTH_PERIOD)  # straight to the tap
     try:
         with open_rig(config, SOAK_SCENARIO, duration, ["--lockstep"], sitl_set=sitl_set) as rig:
             stats.mark(rig.start, _counters(rig))  # the first interval's wall time starts here

@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from smlc_rover.rig.demo import demo_service_config, run_demo, run_rig
 from smlc_rover.sim.closed_loop import simulate
 from smlc_rover.sim.config import build_run_config
@@ -11,9 +13,10 @@ from smlc_rover.sim.metrics import compute_metrics
 
 
 def test_demo_paper_acc_matches_simulate_and_the_paper_figures(tmp_path):
+    """The ideal profile is the paper's reproduction: the demo's figures are simulate's."""
     png = tmp_path / "demo.png"
     proc = subprocess.run(
-        [sys.executable, "-m", "smlc_rover.cli", "demo", "--json", "--plot", str(png)],
+        [sys.executable, "-m", "smlc_rover.cli", "demo", "--profile", "ideal", "--json", "--plot", str(png)],
         capture_output=True,
         text=True,
         timeout=180,
@@ -28,7 +31,27 @@ def test_demo_paper_acc_matches_simulate_and_the_paper_figures(tmp_path):
     assert abs(demo["rms_error_late"] - offline["rms_error_late"]) <= tolerance
     assert abs(demo["uc_share_late"] - offline["uc_share_late"]) <= 0.05
     assert demo["rms_error_late"] <= 0.01 and demo["uc_share_late"] <= 0.10
+    assert demo["true_rms_error_late"] == pytest.approx(demo["rms_error_late"], rel=0.01)
+    assert demo["belief_vs_truth_rms_late"] <= 1e-5  # float32 positions on the wire
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_default_demo_drives_an_autopilot_like_vehicle_judged_by_the_truth():
+    """By default the SITL reports its state as ArduPilot does (lagged, biased, noisy) and the
+    demo's figures come from the SITL's truth beside the service's belief."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "smlc_rover.cli", "demo", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert proc.returncode == 0, proc.stderr
+    demo = json.loads(proc.stdout)
+    assert demo["profile"] == "autopilot" and demo["samples_active"] == 6001
+    assert demo["truth_records"] == 6000  # one per period of the 60 s
+    assert 0.003 <= demo["belief_vs_truth_rms_late"] <= 0.02  # noisy, but the belief holds
+    assert demo["true_rms_error_late"] <= 0.03, demo  # measured 0.018 (ArduPilot: 0.015-0.016)
+    assert demo["uc_share_late"] <= 0.35, demo  # measured 0.28
 
 
 WALL_CLOCK_FIELDS = {"step_latency_us", "wall_time"}

@@ -83,19 +83,19 @@ def test_parm_matches_the_service_and_the_backend(parm) -> None:
 
 
 def test_service_config_is_the_demos_paper_acc_against_the_backend() -> None:
+    """config/rover-ardupilot.toml is the realistic demo's paper-acc (the autopilot profile was
+    modelled on ArduPilot) but for the link and the trigger."""
     service = load_service_config(SERVICE, [])
-    demo = demo_service_config("paper-acc")
-    for key in ("spacing", "controller", "cruise", "actuator"):
-        ours, theirs = to_mapping(getattr(service, key)), to_mapping(getattr(demo, key))
-        for section in (ours, ours.get("controller", {}), theirs, theirs.get("controller", {})):
-            section.get("smlc", {}).pop("chi", None)  # ArduPilot's noise: a wider layer
-        assert ours == theirs, key
-    assert service.controller.smlc.chi > demo.controller.smlc.chi
+    demo = demo_service_config("paper-acc", "autopilot")
+    for key in ("spacing", "controller", "cruise", "actuator", "estimator", "alignment"):
+        assert to_mapping(getattr(service, key)) == to_mapping(getattr(demo, key)), key
+    ideal = demo_service_config("paper-acc", "ideal")
+    assert service.controller.smlc.chi > ideal.controller.smlc.chi  # ArduPilot's noise: a wider layer
     # ArduPilot's estimates are not the ideal SITL's (docs/ardupilot.md): the ego filter
-    # trusts its biased speed and noisy accel less; the lead's is the demo's.
-    assert service.estimator.lead == demo.estimator.lead
-    ego, ideal = service.estimator.ego, demo.estimator.ego
-    assert ego.speed_std > ideal.speed_std and ego.accel_std > ideal.accel_std
+    # trusts its biased speed and noisy accel less; the lead's is the ideal demo's.
+    assert service.estimator.lead == ideal.estimator.lead
+    ego, ideal_ego = service.estimator.ego, ideal.estimator.ego
+    assert ego.speed_std > ideal_ego.speed_std and ego.accel_std > ideal_ego.accel_std
     # Both step on each new position; ArduPilot runs in real time, so not on the vehicle's clock.
     assert (service.control.trigger, demo.control.trigger) == ("ego_position", "lockstep")
     sim = SitlConfig()

@@ -1,0 +1,80 @@
+"""The SITL's truth channel, heard by the rig: a Zenoh peer the SITL's truth publisher
+connects to, and the records in a bounded queue drained in batches (demo, soak)."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+from collections import deque
+from typing import Any, NamedTuple
+
+QUEUE_MAX = 1_000_000
+"""Records held between two drains; beyond it the oldest are dropped and counted."""
+
+
+class TruthRecord(NamedTuple):
+    """What the rig keeps of a truth record: scenario time [s], true gap [m], true speed [m/s]."""
+
+    time: float
+    gap: float
+    ego_speed: float
+
+
+class TruthTap:
+    """A Zenoh subscriber to `{prefix}/{vehicle}/v1/truth` on its own loopback peer."""
+
+    def __init__(self, prefix: str, vehicle: str) -> None:
+        import zenoh
+
+        from sitl.truth import truth_key
+        from smlc_rover.ports import free_port
+        from smlc_rover.telemetry.zconfig import peer_config
+
+        self.queue: deque[TruthRecord] = deque(maxlen=QUEUE_MAX)
+        self.overflow = 0
+        """Records dropped because nobody drained the queue in time."""
+        self.latest = -math.inf
+        self._cond = threading.Condition()
+        self.prefix, self.vehicle = prefix, vehicle
+        self.endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+        """Where the SITL's truth publisher connects (a peer does not route between others)."""
+        self._session = zenoh.open(peer_config(listen=(self.endpoint,)))
+        self._sub = self._session.declare_subscriber(truth_key(prefix, vehicle), self._on_sample)
+
+    def sitl_settings(self, period: float) -> list[str]:
+        """The SITL's `--set` items that make it publish its truth every `period` s to this tap."""
+        return [
+            "truth.enabled=true",
+            f"truth.vehicle_id={json.dumps(self.vehicle)}",
+            f"truth.prefix={json.dumps(self.prefix)}",
+            f"truth.period={period}",
+            f"truth.connect={json.dumps([self.endpoint])}",
+        ]
+
+    def _on_sample(self, sample: Any) -> None:
+        record = json.loads(sample.payload.to_bytes())
+        with self._cond:
+            if len(self.queue) == self.queue.maxlen:
+                self.overflow += 1
+            self.queue.append(TruthRecord(record["time"], record["gap"], record["ego_speed"]))
+            self.latest = max(self.latest, record["time"])
+            self._cond.notify_all()
+
+    def wait_last(self, t: float, timeout: float) -> bool:
+        """Wait until a record of time >= t has arrived (the run's last one); False on timeout."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self.latest >= t, timeout)
+
+    def take(self) -> list[TruthRecord]:
+        """Every record received since the last call, oldest first."""
+        with self._cond:
+            items = list(self.queue)
+            self.queue.clear()
+        return items
+
+    def close(self) -> None:
+        """Undeclare the subscriber and close the session."""
+        self._sub.undeclare()
+        self._session.close()
