@@ -26,39 +26,25 @@ DURATION = 50.0  # one stop-and-go cycle (40 s) and the next start
 SINCE = 10.0  # s of scenario time: after the start from rest
 
 
+SERVICE_SETTINGS = (
+    "--set", "spacing.headway=1.0", "--set", "spacing.standstill=1.0",
+    "--set", "failsafe.min_gap=0.0", "--set", "cruise.cap_follow=true",
+    "--set", "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
+    "--set", "controller.smlc.order=2", "--set", "controller.smlc.alpha0=10.0",
+    # Against ArduPilot's noise (docs/ardupilot.md, "stop-and-go"): the switching gain at
+    # the paper's k(0) = 1, not the ideal demo's 5 (k sgn(s) turned its noise into
+    # chatter), and a lead position trusted to 5 cm (ArduPilot forwards the lead's
+    # messages with jitter: it moved 0 or 4-8 cm in some 10 ms steps instead of 2).
+    "--set", "controller.smlc.k0=1.0", "--set", "estimator.lead.position_std=0.05",
+)  # fmt: skip
+"""The service's settings on top of config/rover-ardupilot.toml (the profile's test too)."""
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> tuple[Rig, RunFigures]:
     """One stop-and-go run (headway 1 s, standstill 1 m) with MAVProxy attached."""
     rig = Rig("stop-and-go", workdir=tmp_path_factory.mktemp("stop-and-go"))
-    start_rig(
-        rig,
-        duration=DURATION,
-        mavproxy=True,
-        service_args=(
-            "--set",
-            "spacing.headway=1.0",
-            "--set",
-            "spacing.standstill=1.0",
-            "--set",
-            "failsafe.min_gap=0.0",
-            "--set",
-            "cruise.cap_follow=true",
-            "--set",
-            "cruise.set_speed=2.5",  # above the lead's 2 m/s: a rover behind can close up
-            "--set",
-            "controller.smlc.order=2",
-            "--set",
-            "controller.smlc.alpha0=10.0",
-            # Against ArduPilot's noise (docs/ardupilot.md, "stop-and-go"): the switching gain at
-            # the paper's k(0) = 1, not the ideal demo's 5 (k sgn(s) turned its noise into
-            # chatter), and a lead position trusted to 5 cm (ArduPilot forwards the lead's
-            # messages with jitter: it moved 0 or 4-8 cm in some 10 ms steps instead of 2).
-            "--set",
-            "controller.smlc.k0=1.0",
-            "--set",
-            "estimator.lead.position_std=0.05",
-        ),
-    )
+    start_rig(rig, duration=DURATION, mavproxy=True, service_args=SERVICE_SETTINGS)
     run_to_the_end(rig, DURATION, timeout=200)
     figs = figures(rig.rec, headway=1.0, standstill=1.0, since=SINCE)
     print(f"stop-and-go under ardurover + MAVProxy: {figs.line()}")

@@ -7,7 +7,7 @@ that trail, read low and wander as ArduPilot's do (sitl.profile, docs/ardupilot.
 from __future__ import annotations
 
 import pytest
-from rig import Rig, run_to_the_end, start_sitl_rig
+from rig import ROOT, Rig, run_to_the_end, start_sitl_rig
 from truth_metrics import RunFigures, figures
 
 DURATION = 45.0
@@ -39,3 +39,31 @@ def test_the_profile_gives_ardurovers_true_error_within_a_factor_of_two(run) -> 
 
 def test_the_service_believes_nearly_what_the_truth_shows(run) -> None:
     assert run.belief_vs_truth_rms <= 0.03, run.line()  # measured 0.013 (ardurover 0.006)
+
+
+ARDUROVER_STOP_AND_GO_TRUE_RMS = (0.027, 0.043)
+"""True rms spacing error of stop-and-go under ardurover with MAVProxy and the same service
+settings, t >= 10 s (five runs, docs/ardupilot.md)."""
+
+
+def test_on_stop_and_go_the_profile_gives_ardurovers_true_error_within_a_factor_of_two() -> None:
+    """stop-and-go in lockstep on the profile (deterministic, no firmware), the settings of
+    test_ardurover_stop_and_go.py, judged by the SITL's truth."""
+    import numpy as np
+    from test_ardurover_stop_and_go import SERVICE_SETTINGS
+
+    from smlc_rover.rig.demo import run_rig
+    from smlc_rover.service.config import load_service_config
+
+    overrides = [item for item in SERVICE_SETTINGS if item != "--set"]
+    config = load_service_config(
+        ROOT / "config" / "rover-ardupilot.toml",
+        [*overrides, 'control.trigger="lockstep"', 'telemetry.vehicle_id="profile"'],
+    )
+    sitl = ["--lockstep", "--set", 'profile.kind="autopilot"', "--seed", "1"]
+    run = run_rig(config, "stop-and-go", 50.0, sitl, truth_period=config.control.period)
+    t = np.array([r.time for r in run.truth])
+    e = np.array([r.gap - 1.0 - 1.0 * r.ego_speed for r in run.truth])[t >= 10.0]
+    true_rms = float(np.sqrt(np.mean(e * e)))
+    low, high = ARDUROVER_STOP_AND_GO_TRUE_RMS
+    assert low / 2 <= true_rms <= 2 * high, true_rms  # measured 0.038 (seeds 2, 3: 0.026, 0.036)
