@@ -113,7 +113,11 @@ EXTREMES = ("k", "alpha", "q", "gap", "true_gap", "rss_rig", "rss_sitl")
 """The figures of an interval kept as min and max (gap: the service's estimate; true_gap: the
 SITL's truth; rss_*: resident memory [MB] of the rig's process and of the SITL's)."""
 COUNTS = ("samples", "active", "with_throttle", "saturated", "truth_records", "collisions",
-          "failsafe_entries", "missing_periods")
+          "failsafe_entries", "missing_periods", "backlog_max")
+"""backlog_max: the most items (samples, events, truth records) one drain took in the interval:
+what had piled up in the rig's process since the drain before. The rig's RSS keeps the high-water
+mark of that backlog (docs/hardening.md, "Where the rig's memory goes"), so a step in rss_rig
+next to a large backlog_max is the soak's own consumer falling behind, not the service."""
 
 
 class Interval:
@@ -157,6 +161,7 @@ class Interval:
             "failsafe_entries": count["failsafe_entries"],
             "missed_periods": missed, "periods_without_sample": count["missing_periods"],
             "rss_rig_mb": x["rss_rig"].high, "rss_sitl_mb": x["rss_sitl"].high,
+            "backlog_max": count["backlog_max"],
             "wall_s": wall, "realtime_factor": (self.end - self.start) / wall if wall else None,
         }
 
@@ -242,6 +247,11 @@ class SoakStats:
         if gap <= 0.0 and (self._last_gap is None or self._last_gap > 0.0):
             row.count["collisions"] += 1
         self._last_gap = gap
+
+    def add_backlog(self, items: int) -> None:
+        """One drain took `items`: the interval of the latest sample keeps the largest."""
+        row = self.at(max(self.latest_time, 0.0))
+        row.count["backlog_max"] = max(row.count["backlog_max"], items)
 
     def add_memory(self, rig_mb: float | None, sitl_mb: float | None) -> None:
         t = max(self.latest_time, 0.0)
@@ -385,8 +395,10 @@ def run_soak(hours: float, interval: float = 3600.0, overrides: Sequence[str] = 
             stats.add_sample(sample)
         for event in events:
             stats.add_event(event)
-        for t, gap, speed in tap.take():
+        truth = tap.take()
+        for t, gap, speed in truth:
             stats.add_truth(t, gap, speed)
+        stats.add_backlog(len(samples) + len(events) + len(truth))
         stats.mark(time.monotonic(), _counters(rig))
         current = stats.at(max(stats.latest_time, 0.0)).index
         while on_row is not None and reported < current - 1:
@@ -515,6 +527,7 @@ ROW_COLUMNS = (
     ("saturated_share", "sat", "{:.3f}"), ("failsafe_entries", "fs", "{}"),
     ("missed_periods", "miss", "{}"), ("periods_without_sample", "nosamp", "{}"),
     ("rss_rig_mb", "rss_rig", "{:.1f}"), ("rss_sitl_mb", "rss_sitl", "{:.1f}"),
+    ("backlog_max", "backlog", "{}"),
     ("wall_s", "wall_s", "{:.0f}"), ("realtime_factor", "x_rt", "{:.2f}"),
 )
 

@@ -14,7 +14,7 @@ from smlc_rover.service.soak import SoakLimits, SoakStats, memory_verdict
 ROW_KEYS = {"from_s", "to_s", "samples", "k_min", "k_max", "alpha_min", "alpha_max", "q_min",
             "q_max", "e_true_rms", "e_true_max", "min_true_gap", "min_gap", "collisions",
             "saturated_share", "failsafe_entries", "missed_periods", "periods_without_sample",
-            "rss_rig_mb", "rss_sitl_mb", "wall_s", "realtime_factor"}
+            "rss_rig_mb", "rss_sitl_mb", "backlog_max", "wall_s", "realtime_factor"}
 
 
 def _soak(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -81,6 +81,14 @@ def test_memory_growth_beyond_the_bound_fails_and_within_it_passes():
     assert len(failures) == 1 and "grew by 9.5 MB" in failures[0]
     assert "memory_growth_mb = 8 MB" in failures[0] and "rig" in failures[0]
     assert memory_verdict(windows, {"rss_rig": 70.5, "rss_sitl": 51.0}, SoakLimits(10.0)) == []
+
+
+def test_each_row_keeps_the_largest_backlog_one_drain_took_in_its_interval():
+    stats = SoakStats(duration=120.0, interval=60.0, dt=0.01, headway=1.0, standstill=1.0)
+    for t, items in ((1.0, 250), (30.0, 5600), (59.0, 300), (61.0, 120), (119.0, 240)):
+        stats.latest_time = t
+        stats.add_backlog(items)
+    assert [row["backlog_max"] for row in stats.rows()] == [5600, 240]
 
 
 def test_a_true_gap_reaching_zero_counts_one_collision_per_contact():
