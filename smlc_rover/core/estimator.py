@@ -103,7 +103,7 @@ class KinematicFilter:
         self._n_meas = min(n, len(_CHANNELS))
         self._std = np.array([config.position_std, config.speed_std, config.accel_std])
         self._x: np.ndarray | None = None
-        self._cache: dict[tuple[int, tuple[int, ...]], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._cache: dict[tuple[int, tuple[int, ...]], tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def initialised(self) -> bool:

@@ -10,12 +10,14 @@ alpha(0) = 3 suit its gentle Scenario 1 only.
 
 from __future__ import annotations
 
+from typing import Any
+
 from smlc_rover.core.baselines import SMCConfig
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.core.smlc import SMLCConfig
 
-HEADWAY_SMLC = {"order": 2, "k0": 5.0, "alpha0": 10.0}
-HEADWAY_SMC = {"order": 2, "k0": 5.0}
+HEADWAY_SMLC: dict[str, Any] = {"order": 2, "k0": 5.0, "alpha0": 10.0}
+HEADWAY_SMC: dict[str, Any] = {"order": 2, "k0": 5.0}
 
 
 def headway_controller() -> ControllerConfig:

@@ -230,7 +230,7 @@ class SMLC:
         if len(values) < self._needed or not all(map(math.isfinite, values)):
             raise ValueError(f"SMLC needs {self._needed} finite error derivatives, got {values}")
         last, self._evaluated = self._evaluated, None
-        inputs = self._evaluation_inputs(values) if not learn or last is not None else None
+        inputs = self._evaluation_inputs(values) if not learn or last is not None else ()
         if learn and last is not None and last[0] == inputs:
             evaluation = last[1]
         else:
