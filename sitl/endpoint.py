@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 from sitl.autopilot import Autopilot
 from sitl.clock import LockstepClock, make_clock
-from sitl.commands import COMMON_COMMANDS, VEHICLE_COMMANDS
+from sitl.command_handlers import COMMON_COMMANDS, VEHICLE_COMMANDS
 from sitl.config import SitlConfig
 from sitl.counters import InputCounters
 from sitl.faults import LinkFaults, SensorFaults

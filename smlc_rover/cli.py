@@ -291,7 +291,7 @@ def cmd_config_write(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    from smlc_rover.consumers.commands import register_consumer_commands
+    from smlc_rover.consumers.subcommands import register_consumer_commands
 
     parser = argparse.ArgumentParser(
         prog="smlc-rover",

@@ -17,7 +17,7 @@ from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from smlc_rover.mavlink.commands import interval_us
+from smlc_rover.mavlink.encoders import interval_us
 
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_IN_PROGRESS = 5

@@ -31,14 +31,14 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from smlc_rover.mavlink.commands import (
+from smlc_rover.mavlink.config import MavlinkSettings
+from smlc_rover.mavlink.connection import open_connection
+from smlc_rover.mavlink.encoders import (
     INT16_MAX,
     manual_control_z,
     rc_override_channels,
     rc_pwm,
 )
-from smlc_rover.mavlink.config import MavlinkSettings
-from smlc_rover.mavlink.connection import open_connection
 from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
 from smlc_rover.mavlink.messages import Decoder, Invalid, Sample, VehicleStatus
 from smlc_rover.mavlink.pinning import PeerPins, resolve_address

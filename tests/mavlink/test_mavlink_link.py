@@ -23,7 +23,7 @@ from smlc_rover.mavlink import (
     VehicleLink,
     VehicleStatus,
 )
-from smlc_rover.mavlink.commands import INT16_MAX, UINT16_MAX
+from smlc_rover.mavlink.encoders import INT16_MAX, UINT16_MAX
 from smlc_rover.ports import free_port
 
 MakeLink = Callable[..., tuple[VehicleLink, int]]

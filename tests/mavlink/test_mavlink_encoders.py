@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from smlc_rover.mavlink.commands import (
+from smlc_rover.mavlink.encoders import (
     UINT16_MAX,
     interval_us,
     manual_control_z,
