@@ -60,10 +60,12 @@ def demo_service_config(scenario_name: str, profile: str = "ideal") -> ServiceCo
     does for ArduPilot; "ideal" keeps the paper's and the scenarios' settings as they are.
     """
     from sitl.config import ProfileConfig
+    from smlc_rover.core.estimator import EstimatorConfig
     from smlc_rover.core.presets import (
         NOISY_SENSORS_ESTIMATOR,
         NOISY_SENSORS_HEADWAY_SMLC,
         NOISY_SENSORS_SMLC,
+        headway_controller,
     )
     from smlc_rover.sim.config import scenario_defaults
     from smlc_rover.world.scenarios import get_scenario
@@ -72,9 +74,15 @@ def demo_service_config(scenario_name: str, profile: str = "ideal") -> ServiceCo
         raise ValueError(f"profile: {profile!r} is not one of {', '.join(DEMO_PROFILES)}")
     scenario = get_scenario(scenario_name)
     preset = scenario_defaults(scenario)
+    # The ideal settings (the paper's controller, or the headway settings on ideal data), on
+    # which the profile's settings against noise are laid (the service's defaults have both).
     base = ServiceConfig()
-    if scenario.paper:  # the paper's controller, not the service's headway settings
-        base = replace(base, controller=ControllerConfig())
+    base = replace(
+        base,
+        controller=ControllerConfig() if scenario.paper else headway_controller(),
+        cruise=replace(base.cruise, controller=headway_controller()),
+        estimator=EstimatorConfig(),
+    )
     config = updated(
         base, {key: preset[key] for key in ("spacing", "controller", "estimator") if key in preset}
     )

@@ -11,7 +11,7 @@ from typing import Any, Literal, NamedTuple
 from smlc_rover.core.acc import CruiseConfig
 from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.core.estimator import EstimatorConfig
-from smlc_rover.core.presets import headway_controller
+from smlc_rover.core.presets import noisy_sensors_controller, noisy_sensors_estimator
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig
 from smlc_rover.mavlink import MavlinkSettings
@@ -194,9 +194,11 @@ class ServiceConfig:
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
     lead: LeadConfig = field(default_factory=LeadConfig)
     spacing: SpacingPolicy = field(default_factory=SpacingPolicy)
-    controller: ControllerConfig = field(default_factory=headway_controller)
-    cruise: CruiseConfig = field(default_factory=CruiseConfig)
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    controller: ControllerConfig = field(default_factory=noisy_sensors_controller)
+    cruise: CruiseConfig = field(
+        default_factory=lambda: CruiseConfig(controller=noisy_sensors_controller(follow=False))
+    )
+    estimator: EstimatorConfig = field(default_factory=noisy_sensors_estimator)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
