@@ -136,6 +136,11 @@ class FoxgloveBridge(ServerListener):
             raise
 
     @property
+    def topics(self) -> frozenset[str]:
+        """The topics advertised so far (every channel of every vehicle seen)."""
+        return frozenset(self._channels)
+
+    @property
     def port(self) -> int:
         """The TCP port clients connect to."""
         return self.front.port if self.front is not None else self.server.port

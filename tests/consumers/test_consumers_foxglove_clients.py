@@ -110,6 +110,8 @@ def test_the_front_names_the_subprotocol_each_side_expects():
 
 def test_clients_of_both_subprotocols_get_a_restarted_service_s_new_run_whole(endpoint, bridge):
     clients = {proto: FoxgloveClient(bridge.url(), proto) for proto in (CLASSIC, CURRENT)}
+    for client in clients.values():  # connected, before the vehicle appears
+        client.wait(lambda c: c.frames and c.frames[0]["op"] == "serverInfo")
     tel = start_run(endpoint)
     try:
         for client in clients.values():
@@ -155,6 +157,9 @@ def test_a_client_is_told_how_many_samples_the_bridge_s_dropped_link_lost(endpoi
     stop = threading.Event()
     worker = threading.Thread(target=pump, args=(feed, bridge.forward, stop), daemon=True)
     worker.start()
+    # A client of a vehicle already there: it connects once the bridge has its channels (one
+    # connecting while they are created could be refused a subscription: the SDK's race).
+    assert wait_for(lambda: ALL_TOPICS <= bridge.topics, timeout=10)
     client = FoxgloveClient(bridge.url(), CLASSIC)
     try:
         client.wait(lambda c: ALL_TOPICS <= c.advertised().keys())
