@@ -69,9 +69,9 @@ def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None
 
 
 @pytest.mark.xfail(
-    reason="issue 10 reached in two runs of six: true rms 0.015-0.065 m "
-    "(goal 0.02; transients of the learned part u_n when q leaves its bound), "
-    "u_c share 0.12-0.17 (goal 0.15); see docs/ardupilot.md"
+    reason="issue 10: with the width guards reached in every CI run so far and in two of three "
+    "by hand (the third: ArduPilot's estimate drifted 4 cm on a loaded machine); strict once it "
+    "holds run after run; see docs/ardupilot.md"
 )
 def test_the_spacing_meets_issue_10(run) -> None:
     _, figs, _ = run

@@ -72,8 +72,8 @@ def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
 
 
 @pytest.mark.xfail(
-    reason="issue 10 reached in two runs of three: true rms 0.027-0.034 m (goal "
-    "0.05), mean |dthrottle| 0.0027, 0.0032, 0.0085 (goal 0.005); docs/ardupilot.md"
+    reason="issue 10: the error goal met in every run, the chatter goal (0.005) not in every "
+    "run on a loaded machine (0.0042, 0.0056 by hand); docs/ardupilot.md"
 )
 def test_stop_and_go_meets_issue_10(run) -> None:
     """The goal: true rms <= 0.05 m and no chatter."""
