@@ -391,7 +391,8 @@ def run_demo(
     )
     active = [s for s in run.samples if s["state"] == "ACTIVE" and s.get("u") is not None]
     cols = samples_to_columns(active)
-    # The spacing error whatever the regime: e = gap - d0 - h v from the sampled gap and speed.
+    # compute_metrics reads its error from the column "e_true" (simulate's true error); here
+    # it is the service's belief, whatever the regime: e = gap - d0 - h v from the samples.
     error: Callable[..., Any] = config.spacing.error  # typed for floats, broadcast over columns
     cols["e_true"] = error(cols["gap"], cols["ego_v"])
     duration_seen = float(cols["t"][-1]) if active else 0.0
@@ -409,8 +410,9 @@ def truth_metrics(
     truth: Sequence[TruthRecord], cols: dict[str, Any], error: Callable[..., Any], duration: float
 ) -> dict[str, Any]:
     """The true spacing error (from the truth alone) over the late window (t >= duration / 3,
-    as `compute_metrics`), the smallest true gap, and the believed error against the true
-    one at each sample's own time stamp (the SITL's clock is the truth's)."""
+    as `compute_metrics`), the smallest true gap, and the believed error (`cols["e_true"]`,
+    see run_demo) against the true one at each sample's own time stamp (the SITL's clock is
+    the truth's)."""
     import numpy as np
 
     if not truth or not len(cols.get("t", ())):
