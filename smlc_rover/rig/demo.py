@@ -31,7 +31,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("smlc_rover.demo")
 
-DEMO_SCENARIOS = ("paper-acc", "stop-and-go", "lead-braking", "cut-in")
 DEMO_PROFILES = ("autopilot", "ideal")
 """The SITL's profiles (`sitl.profile.kind`): the first is the demo's default."""
 PILOT_SYSID, PILOT_COMPID = 255, 190

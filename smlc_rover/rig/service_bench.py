@@ -24,6 +24,7 @@ from typing import Any
 
 from smlc_rover.ports import free_port
 from smlc_rover.rig.demo import RigError, arm_as_pilot
+from smlc_rover.rig.proc_memory import memory_mb
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config_dict
 
 VEHICLE = "bench"
@@ -60,14 +61,6 @@ def _cpu_seconds(pid: int) -> float:
     """User + system CPU time of a process [s] (/proc/PID/stat)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
-
-
-def _memory_mb(pid: int) -> dict[str, float]:
-    """Resident memory now and at its peak [MB] (/proc/PID/status)."""
-    kb = dict(
-        re.findall(r"^(VmRSS|VmHWM):\s+(\d+) kB", Path(f"/proc/{pid}/status").read_text(), re.MULTILINE)
-    )
-    return {"rss_mb": int(kb["VmRSS"]) / 1024, "peak_rss_mb": int(kb["VmHWM"]) / 1024}
 
 
 def _service(tmp: Path, telemetry: bool) -> tuple[subprocess.Popen[str], _Lines, int, str]:
@@ -130,7 +123,7 @@ def service_run(seconds: float, telemetry: bool = True) -> dict[str, Any]:
             cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
             time.sleep(seconds)  # the benchmark's measuring window, on the wall clock
             cpu, wall = _cpu_seconds(proc.pid) - cpu0, time.monotonic() - wall0
-            memory = _memory_mb(proc.pid)
+            memory = memory_mb(proc.pid)
             proc.send_signal(signal.SIGTERM)
             summary = json.loads(lines.wait(r"stopped; step latency (\{.*\})", 30).group(1))
             received = len(subscriber.samples()) if subscriber is not None else 0

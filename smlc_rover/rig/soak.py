@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from smlc_rover.rig.demo import Rig, RigError, demo_service_config, open_rig
+from smlc_rover.rig.proc_memory import memory_mb
 from smlc_rover.rig.truth_tap import TruthTap
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.settings import updated
@@ -53,18 +54,6 @@ def soak_service_config(overrides: Sequence[str] = ()) -> ServiceConfig:
     """
     demo = demo_service_config(SOAK_SCENARIO)
     return updated(replace(demo, telemetry=replace(demo.telemetry, vehicle_id="soak")), overrides=overrides)
-
-
-def rss_mb(pid: int) -> float | None:
-    """Resident memory [MB] of process `pid` from /proc (None once it is gone)."""
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        return None
-    return None
 
 
 class Extremes:
@@ -398,7 +387,10 @@ def run_soak(
 
     def sample_memory(rig: Rig) -> None:
         assert rig.sitl is not None
-        figures = {"rss_rig": rss_mb(os.getpid()), "rss_sitl": rss_mb(rig.sitl.pid)}
+        figures = {
+            "rss_rig": memory_mb(os.getpid()).get("rss_mb"),
+            "rss_sitl": memory_mb(rig.sitl.pid).get("rss_mb"),
+        }
         for name, value in figures.items():
             if value is not None:
                 peaks[name] = max(peaks[name] or 0.0, value)
