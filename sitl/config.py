@@ -249,25 +249,27 @@ ProfileKind = Literal["ideal", "autopilot"]
 class ProfileConfig:
     """How the MAVLink endpoint's vehicle reports its state (sitl.profile): "ideal" as the
     world measures it, or "autopilot" as ArduPilot Rover SITL was measured to (defaults:
-    docs/ardupilot.md): lagged, speed-biased, noisy, with an unhealthy boot phase."""
+    docs/ardupilot.md): lagged, its speed offset, GPS-like slow errors, an unhealthy boot."""
 
     kind: ProfileKind = "ideal"
-    estimate_lag: float = 0.06
-    speed_scale: float = 0.99
-    position_noise: float = 0.012
-    noise_tau: float = 1.0
-    speed_noise: float = 0.007
+    estimate_lag: float = 0.056
+    speed_offset: float = -0.022
+    position_noise: float = 0.0055
+    noise_tau: float = 4.0
+    speed_noise: float = 0.006
+    speed_noise_tau: float = 3.0
     accel_noise: float = 0.05
     boot_s: float = 0.0
 
     def __post_init__(self) -> None:
         require(0.0 <= self.estimate_lag <= 1.0, "estimate_lag", "must be in 0..1 s")
-        require(0.5 <= self.speed_scale <= 1.5, "speed_scale", "must be in 0.5..1.5")
+        require(abs(self.speed_offset) <= 1.0, "speed_offset", "must be in -1..1 m/s")
         for key in ("position_noise", "speed_noise", "accel_noise", "boot_s"):
             require(
                 math.isfinite(getattr(self, key)) and getattr(self, key) >= 0, key, "must be finite and >= 0"
             )
-        require(0.01 <= self.noise_tau <= 100.0, "noise_tau", "must be in 0.01..100 s")
+        for key in ("noise_tau", "speed_noise_tau"):
+            require(0.01 <= getattr(self, key) <= 100.0, key, "must be in 0.01..100 s")
 
 
 @dataclass(frozen=True)

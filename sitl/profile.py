@@ -3,10 +3,11 @@
 The ideal profile reports the world's measurement as it is (the paper's reproduction).
 The `autopilot` profile reports what ArduPilot Rover SITL was measured to report against
 the truth channel (docs/ardupilot.md): its position and speed estimate trail the truth by
-`estimate_lag` s, its speed reads `speed_scale` times the truth, its position wanders with
-GPS-like Gauss-Markov noise (`position_noise` m, correlation `noise_tau` s), its speed and
-IMU acceleration carry white noise, and for `boot_s` s after the start its EKF reports no
-position solution and its heartbeat says MAV_STATE_CRITICAL. Seeded: a run repeats.
+`estimate_lag` s, its speed reads `speed_offset` m/s off the truth, its position and speed
+wander with GPS-like Gauss-Markov errors (`position_noise` m over `noise_tau` s,
+`speed_noise` m/s over `speed_noise_tau` s), its IMU acceleration carries white noise,
+and for `boot_s` s after the start its EKF reports no position solution and its heartbeat
+says MAV_STATE_CRITICAL. Seeded: a run repeats.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class AutopilotProfile:
         self._rng = random.Random(self._seed)
         self._history: deque[tuple[float, tuple[float, float, float]]] = deque()
         self._wander = 0.0
+        self._speed_wander = 0.0
         self._cached: tuple[float, Sample] | None = None
 
     @property
@@ -60,11 +62,11 @@ class AutopilotProfile:
             self._history.popleft()
         x, v, _ = self._lagged(sample.t - cfg.estimate_lag)
         dt = self._history[-1][0] - self._history[-2][0] if len(self._history) > 1 else 0.0
-        keep = math.exp(-dt / cfg.noise_tau)
-        self._wander = keep * self._wander + math.sqrt(1 - keep * keep) * rng.gauss(0.0, cfg.position_noise)
+        self._wander = self._gauss_markov(self._wander, dt, cfg.noise_tau, cfg.position_noise)
+        self._speed_wander = self._gauss_markov(self._speed_wander, dt, cfg.speed_noise_tau, cfg.speed_noise)
         measured = (
             x + self._wander,
-            cfg.speed_scale * v + rng.gauss(0.0, cfg.speed_noise),
+            v + cfg.speed_offset + self._speed_wander,
             sample.ego[2] + rng.gauss(0.0, cfg.accel_noise),
         )
         x_m, v_m, a_m = (
@@ -75,6 +77,11 @@ class AutopilotProfile:
         reported = replace(sample, ego_measured=measured)
         self._cached = (sample.t, reported)
         return reported
+
+    def _gauss_markov(self, value: float, dt: float, tau: float, std: float) -> float:
+        """One step of dt of a first-order Gauss-Markov error of stationary std `std`."""
+        keep = math.exp(-dt / tau)
+        return keep * value + math.sqrt(1 - keep * keep) * self._rng.gauss(0.0, std)
 
     def _lagged(self, t: float) -> tuple[float, float, float]:
         """The true ego state at time t, interpolated in the history (its oldest before it)."""

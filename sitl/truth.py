@@ -3,17 +3,8 @@
 Key `{prefix}/{vehicle}/v1/truth` (the service's telemetry keys, sitl config `truth.*`):
 one JSON object per `truth.period` of scenario time, from the world as it was stepped,
 never from a sensor. Consumers compare it with the service's samples to judge the
-controller by what happened, not by what it believed. Fields (TRUTH_FIELDS):
-
-    seq            per-publisher counter from 0
-    vehicle        the vehicle id of the key
-    time           scenario time [s] (the lead trajectory's clock, 0 when the scenario starts)
-    physics_time   physics time [s] since the autopilot (re)started (JSON backend), else = time
-    wall_time      Unix time [s] when the state was computed (aligns it with other streams)
-    ego_position, ego_speed, ego_accel      the rover's true front bumper [m, m/s, m/s^2]
-    lead_position, lead_speed, lead_accel   the lead's true rear bumper [m, m/s, m/s^2]
-    gap            lead_position - ego_position [m]
-    throttle       the throttle the plant applied in [-1, 1] (0 while braking)
+controller by what happened, not by what it believed. Its fields, units and meanings are
+`smlc_rover.telemetry.schema.TRUTH_FIELDS`.
 """
 
 from __future__ import annotations
@@ -32,31 +23,9 @@ from smlc_rover.telemetry.zconfig import peer_config
 
 log = logging.getLogger("sitl")
 
-TRUTH_LEAF = "truth"
-TRUTH_FIELDS = (
-    "seq",
-    "vehicle",
-    "time",
-    "physics_time",
-    "wall_time",
-    "ego_position",
-    "ego_speed",
-    "ego_accel",
-    "lead_position",
-    "lead_speed",
-    "lead_accel",
-    "gap",
-    "throttle",
-)
-
-
-def truth_key(prefix: str, vehicle: str) -> str:
-    """`{prefix}/{vehicle}/v1/truth` (validated as the telemetry keys are)."""
-    return f"{vehicle_keys(prefix, vehicle).base}/{TRUTH_LEAF}"
-
 
 def truth_record(seq: int, vehicle: str, physics_time: float, sample: Sample) -> dict[str, Any]:
-    """One truth payload from a world sample (fields and units as TRUTH_FIELDS)."""
+    """One truth payload from a world sample (fields and units: TRUTH_FIELDS)."""
     (x, v, a), (lx, lv, la) = sample.ego, sample.lead
     return {
         "seq": seq,
@@ -80,7 +49,7 @@ class TruthPublisher:
 
     def __init__(self, config: TruthConfig) -> None:
         self.config = config
-        self.key = truth_key(config.prefix, config.vehicle_id)
+        self.key = vehicle_keys(config.prefix, config.vehicle_id).truth
         self.session = zenoh.open(peer_config(listen=config.listen, connect=config.connect))
         self.publisher = self.session.declare_publisher(
             self.key, congestion_control=zenoh.CongestionControl.DROP

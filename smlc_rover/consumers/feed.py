@@ -23,14 +23,16 @@ POLL_S = 0.05
 
 @dataclass(frozen=True, slots=True)
 class Batch:
-    """What arrived since the previous poll: decoded samples and events, who is alive now, and
-    the (vehicle, stream, count) losses zenoh-ext reported meanwhile."""
+    """What arrived since the previous poll: decoded samples and events, who is alive now, the
+    (vehicle, stream, count) losses zenoh-ext reported meanwhile, and the simulator's truth
+    records (only from a feed opened with `truth`)."""
 
     received_ns: int
     samples: list[dict[str, Any]]
     events: list[dict[str, Any]]
     alive: frozenset[str]
     misses: tuple[tuple[str, str, int], ...] = ()
+    truth: tuple[dict[str, Any], ...] = ()
 
 
 class LiveFeed:
@@ -44,10 +46,12 @@ class LiveFeed:
         *,
         on_refused: Callable[[str], None] | None = None,
         history: SubscriberHistory | None = None,
+        truth: bool = False,
     ) -> None:
         """Subscribe (ZenohConfigError or KeyExprError say what is wrong); `on_refused` hears each
-        distinct reason once; `history` says what to ask a publisher's cache for."""
-        self.subscriber = TelemetrySubscriber(zenoh_config, vehicle, prefix, history=history)
+        distinct reason once; `history` says what to ask a publisher's cache for; with `truth`,
+        the simulator's truth records come too."""
+        self.subscriber = TelemetrySubscriber(zenoh_config, vehicle, prefix, history=history, truth=truth)
         self.keys = self.subscriber.keys
         self.refused = 0
         self._reasons: set[str] = set()
@@ -74,6 +78,7 @@ class LiveFeed:
             self.subscriber.take_events(),
             frozenset(self.subscriber.alive()),
             tuple(self.subscriber.take_misses()),
+            tuple(self.subscriber.take_truth()),
         )
 
     def _refuse(self, reason: str) -> None:

@@ -1,7 +1,8 @@
 """`smlc-rover record`: Zenoh telemetry into an MCAP file, one JSON-schema channel per key expression.
 
 Channels are named by the key expression the payloads arrive on
-(`{prefix}/{vehicle}/v1/telemetry` and `.../event`), with JSON messages
+(`{prefix}/{vehicle}/v1/telemetry` and `.../event`, and `.../truth` when a simulator
+publishes its true state), with JSON messages
 (`json`) and JSON-schema schemas (`jsonschema`), as Foxglove and PlotJuggler read
 them. Log and publish times are the receive time (Unix ns); the MCAP sequence is
 the payload's `seq`. A final metadata record `smlc-rover.recording` holds the
@@ -25,15 +26,18 @@ from smlc_rover.consumers.schemas import (
     MESSAGE_ENCODING,
     SAMPLE_SCHEMA_NAME,
     SCHEMA_ENCODING,
+    TRUTH_SCHEMA_NAME,
     event_json_schema,
     schema_bytes,
+    truth_json_schema,
 )
+from smlc_rover.consumers.truth_score import TruthScore
 from smlc_rover.telemetry.keys import VehicleKeys
 from smlc_rover.telemetry.schema import SCHEMA_VERSION, encode, json_schema
 
 CHUNK_SIZE = 256 * 1024  # a smaller chunk than the default bounds what a power cut can take
 METADATA_NAME = "smlc-rover.recording"
-_SAMPLE, _EVENT = "telemetry", "event"
+_SAMPLE, _EVENT, _TRUTH = "telemetry", "event", "truth"
 
 
 class McapRecorder:
@@ -53,6 +57,9 @@ class McapRecorder:
             _EVENT: self._writer.register_schema(
                 EVENT_SCHEMA_NAME, SCHEMA_ENCODING, schema_bytes(event_json_schema())
             ),
+            _TRUTH: self._writer.register_schema(
+                TRUTH_SCHEMA_NAME, SCHEMA_ENCODING, schema_bytes(truth_json_schema())
+            ),
         }
         self._channels: dict[str, int] = {}
         self.counts: dict[str, SeqCounter] = defaultdict(SeqCounter)
@@ -61,10 +68,10 @@ class McapRecorder:
         self._closed = False
 
     def write(self, batch: Batch) -> None:
-        """Append every sample and event of `batch`, stamped with its receive time."""
+        """Append every sample, event and truth record of `batch`, stamped with its receive time."""
         log_time = max(batch.received_ns, self._last_ns)  # MCAP readers expect time order
         self._last_ns = log_time
-        for kind, items in ((_SAMPLE, batch.samples), (_EVENT, batch.events)):
+        for kind, items in ((_SAMPLE, batch.samples), (_EVENT, batch.events), (_TRUTH, batch.truth)):
             for item in items:
                 self._write(kind, item, log_time)
         for vehicle, stream, count in batch.misses:
@@ -72,8 +79,7 @@ class McapRecorder:
 
     def _write(self, kind: str, item: dict[str, Any], log_time: int) -> None:
         """One message on the channel of `item`'s vehicle and `kind`."""
-        keys = VehicleKeys(self.prefix, item["vehicle"])
-        topic = keys.telemetry if kind == _SAMPLE else keys.event
+        topic = f"{VehicleKeys(self.prefix, item['vehicle']).base}/{kind}"
         self.counts[topic].observe(item["seq"])
         self._writer.add_message(
             self._channel(topic, kind, item["vehicle"]),
@@ -122,23 +128,40 @@ class McapRecorder:
 
 
 def record(
-    feed: LiveFeed, recorder: McapRecorder, stop: threading.Event, duration: float | None = None
+    feed: LiveFeed,
+    recorder: McapRecorder,
+    stop: threading.Event,
+    duration: float | None = None,
+    score: TruthScore | None = None,
 ) -> None:
-    """Record `feed` until `stop` is set or `duration` s pass; the file is closed in every case."""
+    """Record `feed` until `stop` is set or `duration` s pass, judging it by the truth on the
+    way (`score`); the file is closed in every case."""
+
+    def consume(batch: Batch) -> None:
+        recorder.write(batch)
+        if score is not None:
+            score.add(batch)
+
     try:
-        pump(feed, recorder.write, stop, duration)
+        pump(feed, consume, stop, duration)
     finally:
         recorder.close(feed.refused)
 
 
-def summary_lines(recorder: McapRecorder, refused: int) -> list[str]:
-    """The report of a recording: per channel, then the totals."""
+def summary_lines(recorder: McapRecorder, refused: int, score: TruthScore | None = None) -> list[str]:
+    """The report of a recording: per channel, the spacing error against the truth where a
+    simulator published it (`score`), then the totals."""
     lines = [
         f"  {topic}: {c.received} written, {c.missed} missed (seq gaps)"
         + (f", {recorder.lost[topic]} lost in transit" if recorder.lost.get(topic) else "")
         + (f", {c.restarts} restarts" if c.restarts else "")
         for topic, c in sorted(recorder.counts.items())
     ]
+    if score is not None:
+        lines += [verdict.line() for verdict in score.verdicts()]
+        lines += [
+            f"  {vehicle}: truth recorded, no true error: {why}" for vehicle, why in score.problems.items()
+        ]
     written, missed = recorder.totals()
     events, _ = recorder.totals(_EVENT)
     lines.append(

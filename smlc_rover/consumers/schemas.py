@@ -9,6 +9,7 @@ from smlc_rover.telemetry.schema import (
     EVENT_FIELDS,
     EVENT_KIND_FIELDS,
     SCHEMA_VERSION,
+    TRUTH_FIELDS,
     json_schema,
 )
 
@@ -16,6 +17,7 @@ SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
 SAMPLE_SCHEMA_NAME = f"smlc.telemetry.sample.{SCHEMA_VERSION}"
 EVENT_SCHEMA_NAME = f"smlc.telemetry.event.{SCHEMA_VERSION}"
+TRUTH_SCHEMA_NAME = f"smlc.sitl.truth.{SCHEMA_VERSION}"
 
 
 def event_json_schema() -> dict[str, Any]:
@@ -27,6 +29,11 @@ def event_json_schema() -> dict[str, Any]:
             prop["description"] = f"({kind}) {prop['description']}"
         schema["properties"].update(extra)
     return schema
+
+
+def truth_json_schema() -> dict[str, Any]:
+    """The simulator's truth record."""
+    return json_schema(TRUTH_FIELDS, title="smlc-sitl truth record")
 
 
 def schema_bytes(schema: dict[str, Any]) -> bytes:

@@ -88,9 +88,13 @@ def _say(command: str, text: str) -> None:
 
 
 def _open_feed(
-    args: argparse.Namespace, command: str, on_refused: Callable[[str], None] | None = None
+    args: argparse.Namespace,
+    command: str,
+    on_refused: Callable[[str], None] | None = None,
+    truth: bool = False,
 ) -> LiveFeed:
-    """The live feed the options ask for, or CommandError saying why it cannot open."""
+    """The live feed the options ask for (with `truth`, the simulator's truth records too), or
+    CommandError saying why it cannot open."""
     import zenoh
 
     from smlc_rover.consumers.feed import LiveFeed
@@ -100,7 +104,9 @@ def _open_feed(
     refused = on_refused or (lambda reason: _say(command, f"refused {reason}"))
     try:
         history = SubscriberHistory(samples=args.history_samples, events=args.history_events)
-        return LiveFeed(args.zenoh_config, args.vehicle, args.prefix, on_refused=refused, history=history)
+        return LiveFeed(
+            args.zenoh_config, args.vehicle, args.prefix, on_refused=refused, history=history, truth=truth
+        )
     except (ZenohConfigError, KeyExprError, zenoh.ZError) as exc:
         raise CommandError(str(exc)) from exc
 
@@ -127,13 +133,33 @@ def cmd_watch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _spacing_policy(feed: LiveFeed) -> Callable[[str], tuple[float, float]]:
+    """(h, d0) of a vehicle, from its service's status reply."""
+    from smlc_rover.consumers.truth_score import PolicyUnknown
+    from smlc_rover.telemetry.subscriber import QueryFailed
+
+    def policy_of(vehicle: str) -> tuple[float, float]:
+        try:
+            config = feed.subscriber.query_status(vehicle)["config"]
+            return float(config["headway"]), float(config["standstill"])
+        except QueryFailed as exc:
+            raise PolicyUnknown(f"its spacing policy is unknown: {exc}") from exc
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PolicyUnknown(f"its status reply has no spacing policy ({exc!r})") from exc
+
+    return policy_of
+
+
 def cmd_record(args: argparse.Namespace) -> int:
-    """MCAP recording of the telemetry, closed properly on SIGINT and SIGTERM."""
+    """MCAP recording of the telemetry (and of a simulator's truth, judged against it), closed
+    properly on SIGINT and SIGTERM."""
     from smlc_rover.consumers.record import McapRecorder, record, summary_lines
     from smlc_rover.consumers.signals import stop_on_signals
+    from smlc_rover.consumers.truth_score import TruthScore
 
     with stop_on_signals() as stop:
-        feed = _open_feed(args, "record")
+        feed = _open_feed(args, "record", truth=True)
+        score = TruthScore(_spacing_policy(feed))
         try:
             recorder = McapRecorder(args.out, feed.keys.prefix)
         except OSError as exc:
@@ -144,10 +170,10 @@ def cmd_record(args: argparse.Namespace) -> int:
             flush=True,
         )
         try:
-            record(feed, recorder, stop, args.duration)
+            record(feed, recorder, stop, args.duration, score)
         except OSError as exc:
             raise CommandError(f"writing {args.out} failed: {exc}") from exc
-    print("\n".join(summary_lines(recorder, feed.refused)), flush=True)
+    print("\n".join(summary_lines(recorder, feed.refused, score)), flush=True)
     return 0
 
 

@@ -5,6 +5,12 @@ and perhaps acceleration, never jerk, and the lead's acceleration only indirectl
 Each vehicle gets a steady-state Kalman filter on a chain of integrators driven by
 white noise on its highest derivative. Gains are computed once per (dt, set of
 measured channels) and cached, so a step is a few small matrix products.
+
+An autopilot's speed can disagree with its own position (ArduPilot Rover SITL's vx
+reads about 1.3 % low while its position advances at the true rate): with
+`speed_bias_psd > 0` the filter also estimates that offset, as a random walk the
+speed channel sees and the position channel does not, so the speed it reports follows
+the position's slope.
 """
 
 from __future__ import annotations
@@ -27,7 +33,9 @@ class FilterConfig:
 
     order: 3 estimates (x, v, a), 4 also the jerk. process_psd: spectral density of the
     white noise on the highest derivative (how fast it may change). *_std: measurement
-    noise standard deviations.
+    noise standard deviations. speed_bias_psd: spectral density [(m/s)^2/s] of the random
+    walk of an offset in the speed channel, estimated beside the kinematics; 0 (the
+    default) means the speed is unbiased and the filter has no such state.
     """
 
     order: int = 4
@@ -35,12 +43,19 @@ class FilterConfig:
     position_std: float = 0.01
     speed_std: float = 0.01
     accel_std: float = 0.02
+    speed_bias_psd: float = 0.0
 
     def __post_init__(self) -> None:
         require(self.order in (3, 4), "order", "must be 3 (x, v, a) or 4 (x, v, a, jerk)")
         require_in(self.process_psd, "process_psd", 1e-9, 1e9)
         for name in ("position_std", "speed_std", "accel_std"):
             require_in(getattr(self, name), name, 1e-9, 1e6)
+        require_in(self.speed_bias_psd, "speed_bias_psd", 0.0, 1e6)
+
+    @property
+    def states(self) -> int:
+        """Length of the state vector: the kinematics, and the speed offset when it is estimated."""
+        return self.order + (self.speed_bias_psd > 0)
 
 
 @dataclass(frozen=True)
@@ -69,6 +84,24 @@ def _process_noise(order: int, dt: float, psd: float) -> np.ndarray:
             p = 2 * n - i - j + 1
             q[i, j] = psd * dt**p / (math.factorial(n - i) * math.factorial(n - j) * p)
     return q
+
+
+def _model_matrices(
+    cfg: FilterConfig, dt: float, measured: tuple[int, ...], std: np.ndarray, with_bias: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, Q, H, R) of the filter over dt with the `measured` channels: the integrator chain,
+    and `with_bias`, the speed offset as a random walk that the speed channel adds to the speed."""
+    order = cfg.order
+    n = order + with_bias
+    a, q = np.eye(n), np.zeros((n, n))
+    a[:order, :order] = _transition(order, dt)
+    q[:order, :order] = _process_noise(order, dt, cfg.process_psd)
+    h = np.zeros((len(measured), n))
+    h[np.arange(len(measured)), list(measured)] = 1.0
+    if with_bias:
+        q[order, order] = cfg.speed_bias_psd * dt
+        h[[i for i, channel in enumerate(measured) if channel == 1], order] = 1.0
+    return a, q, h, np.diag(std[list(measured)] ** 2)
 
 
 def steady_state_gain(
@@ -103,7 +136,7 @@ class KinematicFilter:
         self._n_meas = min(n, len(_CHANNELS))
         self._std = np.array([config.position_std, config.speed_std, config.accel_std])
         self._x: np.ndarray | None = None
-        self._cache: dict[tuple[int, tuple[int, ...]], tuple[np.ndarray, np.ndarray]] = {}
+        self._cache: dict[tuple[int, tuple[int, ...], bool], tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def initialised(self) -> bool:
@@ -114,24 +147,20 @@ class KinematicFilter:
         """Forget the state; the next measurement re-initialises it."""
         self._x = None
 
-    def _model(self, dt: float, measured: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    def _model(self, dt: float, measured: tuple[int, ...], with_bias: bool) -> tuple[np.ndarray, np.ndarray]:
         """(M, K) with x+ = M x + K z, M = (I - K H) A, for this dt and set of measured channels.
 
         Computed once per (dt to 0.1 ms, channels) and cached; the cache keeps the
         MODEL_CACHE_SIZE most recent, so a jittery clock cannot grow it without bound.
         """
-        key = (round(dt * 1e4), measured)
+        key = (round(dt * 1e4), measured, with_bias)
         model = self._cache.get(key)
         if model is None:
             if len(self._cache) >= MODEL_CACHE_SIZE:
                 del self._cache[next(iter(self._cache))]
-            cfg = self.config
-            a = _transition(cfg.order, dt)
-            h = np.zeros((len(measured), cfg.order))
-            h[np.arange(len(measured)), list(measured)] = 1.0
-            r = np.diag(self._std[list(measured)] ** 2)
-            gain = steady_state_gain(a, _process_noise(cfg.order, dt, cfg.process_psd), h, r)
-            model = self._cache[key] = ((np.eye(cfg.order) - gain @ h) @ a, gain)
+            a, q, h, r = _model_matrices(self.config, dt, measured, self._std, with_bias)
+            gain = steady_state_gain(a, q, h, r)
+            model = self._cache[key] = ((np.eye(len(a)) - gain @ h) @ a, gain)
         return model
 
     def update(self, measurement: Measurement, dt: float) -> Kinematics:
@@ -141,20 +170,36 @@ class KinematicFilter:
         if self._x is None:
             if not measured:
                 raise ValueError("the first measurement of a filter needs at least one channel")
-            self._x = np.zeros(self.config.order)
+            self._x = np.zeros(self.config.states)
             self._x[list(measured)] = [z_all[i] for i in measured]
             return self.estimate()
         if not dt > 0:
             raise ValueError(f"estimator dt must be > 0, got {dt}")
         if not measured:
-            self._x = _transition(self.config.order, dt) @ self._x
+            order = self.config.order
+            self._x[:order] = _transition(order, dt) @ self._x[:order]
             return self.estimate()
-        propagate, gain = self._model(dt, measured)
-        self._x = propagate @ self._x + gain @ [z_all[i] for i in measured]
+        z = [z_all[i] for i in measured]
+        # The offset is learned only beside a position: the speed alone cannot tell an offset
+        # from a speed. Without one, the speed is corrected by the offset learned so far.
+        has_bias = self.config.states > self.config.order
+        learns_bias = has_bias and 0 in measured
+        if has_bias and not learns_bias and 1 in measured:
+            z[measured.index(1)] -= self._x[self.config.order]
+        propagate, gain = self._model(dt, measured, learns_bias)
+        n = len(propagate)
+        self._x[:n] = propagate @ self._x[:n] + gain @ z
         return self.estimate()
 
     def estimate(self) -> Kinematics:
-        """The current estimate (jerk 0 for an order-3 filter)."""
+        """The current estimate (jerk 0 for an order-3 filter; without the speed offset)."""
         if self._x is None:
             raise ValueError("the filter has no measurement yet")
-        return Kinematics(*self._x.tolist())
+        return Kinematics(*self._x[: self.config.order].tolist())
+
+    @property
+    def speed_bias(self) -> float:
+        """The estimated offset of the speed channel [m/s] (0 when it is not estimated)."""
+        if self._x is None or self.config.states == self.config.order:
+            return 0.0
+        return float(self._x[self.config.order])

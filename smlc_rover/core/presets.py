@@ -37,10 +37,11 @@ NOISY_SENSORS_HEADWAY_SMLC: dict[str, Any] = {**NOISY_SENSORS_SMLC, "k0": 1.0}
 """The same for the headway follower, with the paper's k(0) = 1: k sgn(s) ~ k s / chi passes
 k / chi times the noise of s into the force, so the larger k(0) of HEADWAY_SMLC chatters."""
 NOISY_SENSORS_ESTIMATOR: dict[str, dict[str, Any]] = {
-    "ego": {"process_psd": 10.0, "speed_std": 0.05, "accel_std": 0.1}
+    "ego": {"process_psd": 10.0, "speed_std": 0.05, "accel_std": 0.1, "speed_bias_psd": 1e-5}
 }
 """The ego filter against an autopilot's estimate (measured under ArduPilot: its speed reads
-about 1 % low and its accelerometer is noisy, so both are trusted less)."""
+0.022 m/s low, an offset that wanders over seconds, and its accelerometer is noisy, so both
+are trusted less and the speed's offset is learned from the position)."""
 
 
 def noisy_sensors_controller(follow: bool = True) -> ControllerConfig:

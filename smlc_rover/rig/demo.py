@@ -333,7 +333,10 @@ def run_rig(
     """
     period = truth_period or 0.0
     tap = TruthTap(config.telemetry.prefix, config.telemetry.vehicle_id) if period > 0 else None
-    truth_set = tap.sitl_settings(period) if tap is not None else []
+    from smlc_rover.telemetry.zconfig import connect_endpoints
+
+    also = connect_endpoints(zenoh_config)  # a recorder on the service's router hears the truth too
+    truth_set = tap.sitl_settings(period, also) if tap is not None else []
     try:
         with open_rig(
             config, scenario, duration, sitl_clock, zenoh_config, arm, [*sitl_set, *truth_set]

@@ -8,6 +8,7 @@ import math
 import socket
 import threading
 from collections import deque
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 QUEUE_MAX = 1_000_000
@@ -28,8 +29,8 @@ class TruthTap:
     def __init__(self, prefix: str, vehicle: str) -> None:
         import zenoh
 
-        from sitl.truth import truth_key
         from smlc_rover.ports import free_port
+        from smlc_rover.telemetry.keys import vehicle_keys
         from smlc_rover.telemetry.zconfig import peer_config
 
         self.queue: deque[TruthRecord] = deque(maxlen=QUEUE_MAX)
@@ -41,16 +42,17 @@ class TruthTap:
         self.endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
         """Where the SITL's truth publisher connects (a peer does not route between others)."""
         self._session = zenoh.open(peer_config(listen=(self.endpoint,)))
-        self._sub = self._session.declare_subscriber(truth_key(prefix, vehicle), self._on_sample)
+        self._sub = self._session.declare_subscriber(vehicle_keys(prefix, vehicle).truth, self._on_sample)
 
-    def sitl_settings(self, period: float) -> list[str]:
-        """The SITL's `--set` items that make it publish its truth every `period` s to this tap."""
+    def sitl_settings(self, period: float, also_connect: Sequence[str] = ()) -> list[str]:
+        """The SITL's `--set` items that make it publish its truth every `period` s to this tap
+        (and to `also_connect`: e.g. the router the service publishes through)."""
         return [
             "truth.enabled=true",
             f"truth.vehicle_id={json.dumps(self.vehicle)}",
             f"truth.prefix={json.dumps(self.prefix)}",
             f"truth.period={period}",
-            f"truth.connect={json.dumps([self.endpoint])}",
+            f"truth.connect={json.dumps([self.endpoint, *also_connect])}",
         ]
 
     def _on_sample(self, sample: Any) -> None:

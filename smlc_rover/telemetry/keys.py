@@ -77,6 +77,7 @@ class VehicleKeys:
     status = _leaf("status", "Queryable: service state, counters, version, config summary.")
     params = _leaf("params", "Queryable: learned controller parameters.")
     alive = _leaf("alive", "Liveliness token, present while the service runs.")
+    truth = _leaf("truth", "The simulator's true state (smlc-sitl with truth.enabled), never a vehicle's.")
 
 
 def vehicle_keys(prefix: str, vehicle: str) -> VehicleKeys:

@@ -106,6 +106,25 @@ EVENT_KIND_FIELDS: dict[str, tuple[Field, ...]] = {
 
 REPLY_FIELDS: tuple[Field, ...] = (_SCHEMA, _VEHICLE)
 
+TRUTH_FIELDS: tuple[Field, ...] = (
+    Field("seq", "integer", "", "per-publisher counter from 0"),
+    _VEHICLE,
+    Field("time", "number", "s", "scenario time (the lead trajectory's clock, 0 when the scenario starts)"),
+    Field("physics_time", "number", "s", "simulation time on the vehicle's clock (its time_boot_ms)"),
+    Field("wall_time", "number", "s", "Unix time when the state was computed"),
+    Field("ego_position", "number", "m", "the rover's true front bumper"),
+    Field("ego_speed", "number", "m/s", "the rover's true speed"),
+    Field("ego_accel", "number", "m/s^2", "the rover's true acceleration"),
+    Field("lead_position", "number", "m", "the lead's true rear bumper"),
+    Field("lead_speed", "number", "m/s", "the lead's true speed"),
+    Field("lead_accel", "number", "m/s^2", "the lead's true acceleration"),
+    Field("gap", "number", "m", "lead_position - ego_position"),
+    Field("throttle", "number", "", "the throttle the plant applied, in [-1, 1] (0 while braking)"),
+)
+"""The simulator's truth record (`{prefix}/{vehicle}/v1/truth`, from `smlc-sitl` only): the
+world as it was stepped, never a sensor's view. It carries no `schema` field; the key's
+version chunk is its version."""
+
 
 class SchemaError(ValueError):
     """A payload does not match the schema it claims; the message names the field."""
@@ -206,6 +225,14 @@ def decode_event(payload: bytes | str | Mapping[str, Any]) -> dict[str, Any]:
 def decode_reply(payload: bytes | str | Mapping[str, Any]) -> dict[str, Any]:
     """A validated status or params reply (header fields; the rest is service-defined)."""
     return _validate(payload, REPLY_FIELDS, "query reply")
+
+
+def decode_truth(payload: bytes | str | Mapping[str, Any]) -> dict[str, Any]:
+    """A validated truth record; raises SchemaError naming the fault."""
+    data = _parse(payload)
+    for field in TRUTH_FIELDS:
+        _check_field(data, field, "truth record")
+    return data
 
 
 def _type_label(field: Field) -> str:

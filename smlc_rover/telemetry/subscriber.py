@@ -36,13 +36,19 @@ from smlc_rover.telemetry.keys import (
     vehicle_keys,
     vehicle_of,
 )
-from smlc_rover.telemetry.schema import SchemaError, decode_event, decode_reply, decode_sample
+from smlc_rover.telemetry.schema import (
+    SchemaError,
+    decode_event,
+    decode_reply,
+    decode_sample,
+    decode_truth,
+)
 from smlc_rover.telemetry.zconfig import ConfigSource, consumer_config, load_config
 
 _POLL_S = 0.05
 
 Decoder = Callable[[bytes], dict[str, Any]]
-SAMPLES, EVENTS = "telemetry", "event"  # the streams, named as their key's last chunk
+SAMPLES, EVENTS, TRUTH = "telemetry", "event", "truth"  # the streams, named as their key's last chunk
 
 
 class QueryFailed(RuntimeError):
@@ -60,8 +66,10 @@ class TelemetrySubscriber:
         *,
         max_items: int = 100_000,
         history: SubscriberHistory | None = None,
+        truth: bool = False,
     ) -> None:
-        """Open a session (default: a peer connecting to the service on loopback) and subscribe."""
+        """Open a session (default: a peer connecting to the service on loopback) and subscribe;
+        with `truth`, to the simulator's truth records too (a plain subscription: no cache)."""
         self.keys = subscription_keys(prefix, vehicle)
         self.history = history or SubscriberHistory()
         self.rejected: deque[str] = deque(maxlen=1000)
@@ -69,6 +77,7 @@ class TelemetrySubscriber:
         self._cond = threading.Condition()
         self._samples: deque[dict[str, Any]] = deque(maxlen=max_items)
         self._events: deque[dict[str, Any]] = deque(maxlen=max_items)
+        self._truth: deque[dict[str, Any]] = deque(maxlen=max_items)
         self._alive: set[str] = set()
         self._sources: dict[str, tuple[str, str]] = {}  # publisher id -> (vehicle, stream)
         self._new_misses: deque[tuple[str, str, int]] = deque(maxlen=1000)  # until taken
@@ -88,6 +97,12 @@ class TelemetrySubscriber:
                     self.history.recovery,
                     self._collector(stream, store, decode, backfill=count > 0),
                     self._on_miss,
+                )
+            if truth:
+                self._subscribers.append(
+                    self._session.declare_subscriber(
+                        self.keys.truth, self._collector(TRUTH, self._truth, decode_truth, backfill=False)
+                    )
                 )
             self._subscribers.append(
                 self._session.liveliness().declare_subscriber(
@@ -202,6 +217,10 @@ class TelemetrySubscriber:
     def take_events(self) -> list[dict[str, Any]]:
         """The events received since the last take, removing them."""
         return self._snapshot(self._events, clear=True)
+
+    def take_truth(self) -> list[dict[str, Any]]:
+        """The truth records received since the last take, removing them (empty without `truth`)."""
+        return self._snapshot(self._truth, clear=True)
 
     def alive(self) -> set[str]:
         """Vehicles whose liveliness token is currently present."""

@@ -64,3 +64,14 @@ def load_config(source: ConfigSource, default: zenoh.Config) -> zenoh.Config:
         return zenoh.Config.from_file(str(path))
     except Exception as exc:  # zenoh raises ZError for syntax and schema faults alike
         raise ZenohConfigError(f"zenoh config file {str(path)!r} is invalid: {exc}") from exc
+
+
+def connect_endpoints(source: ConfigSource) -> tuple[str, ...]:
+    """The endpoints a Zenoh config (a file, a Config or None) connects to, so another
+    publisher can join the same network (e.g. the demo's SITL beside its service)."""
+    if source is None:
+        return ()
+    endpoints = json.loads(load_config(source, zenoh.Config()).get_json("connect/endpoints"))
+    if isinstance(endpoints, dict):  # per mode: {"router": [...], "peer": [...]}
+        return tuple(e for per_mode in endpoints.values() for e in per_mode)
+    return tuple(endpoints)

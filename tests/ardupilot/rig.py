@@ -39,7 +39,6 @@ from pymavlink import mavutil
 
 from sitl.config import HomeConfig
 from sitl.json_backend import home_argument
-from sitl.truth import truth_key
 from smlc_rover.ports import free_port
 from smlc_rover.telemetry.keys import vehicle_keys
 from smlc_rover.telemetry.zconfig import peer_config, peer_config_dict
@@ -142,7 +141,7 @@ def _subscribe(session: zenoh.Session, rec: Recorder) -> list[Any]:
     return [
         session.declare_subscriber(keys.telemetry, sample),
         session.declare_subscriber(keys.event, event),
-        session.declare_subscriber(truth_key("smlc", VEHICLE_ID), truth),
+        session.declare_subscriber(vehicle_keys("smlc", VEHICLE_ID).truth, truth),
     ]
 
 

@@ -8,12 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 from consumer_helpers import Cli, free_endpoint, zenoh_config_file
 from test_consumers_record import read_mcap
 
 from smlc_rover.cli import main
 from smlc_rover.consumers.plots import PANELS
-from smlc_rover.telemetry.schema import decode_event, decode_sample
+from smlc_rover.rig.demo import demo_service_config
+from smlc_rover.telemetry.schema import decode_event, decode_sample, decode_truth
 
 NO_SCOUTING = {"scouting": {"multicast": {"enabled": False}}}
 DEMO_VEHICLE = "demo"
@@ -66,6 +68,7 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
     assert len(active) == 501 and all(s["k"] is not None and s["u_n"] is not None for s in active)
     times = [s["time"] for s in active]
     assert [round(t * 100) for t in times] == list(range(501))  # every period from t = 0
+    _the_truth_is_recorded_and_judged(messages, samples, lines)
 
     png = tmp_path / "demo.png"
     capsys.readouterr()
@@ -82,3 +85,29 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
         ("(h) parameter q", "q"),
     ):
         assert f"{label} (follow) 501" in drawn[title], report  # the ACTIVE steps, following
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x * x)))
+
+
+def _the_truth_is_recorded_and_judged(messages: list, samples: list[dict], lines: list[str]) -> None:
+    """The demo's SITL joins the recorder's network with its truth: the recording keeps it on
+    its own channel, and the report's spacing figures are the ones the recording gives."""
+    truth = [decode_truth(m[4]) for m in messages if m[0] == f"smlc/{DEMO_VEHICLE}/v1/truth"]
+    assert len(truth) >= 490 and all(r["vehicle"] == DEMO_VEHICLE for r in truth)
+    spacing = demo_service_config("paper-acc", "autopilot").spacing
+    t = np.array([r["physics_time"] for r in truth])
+    paired = [
+        s for s in samples if s["state"] == "ACTIVE" and s["gap"] is not None and t[0] <= s["time"] <= t[-1]
+    ]
+    at = np.array([s["time"] for s in paired])
+    believed = np.array([spacing.error(s["gap"], s["ego_speed"]) for s in paired])
+    true = spacing.error(
+        np.interp(at, t, [r["gap"] for r in truth]), np.interp(at, t, [r["ego_speed"] for r in truth])
+    )
+    verdict = next(line for line in lines if line.startswith(f"  {DEMO_VEHICLE}: spacing error"))
+    assert f"over {len(paired)} ACTIVE samples" in verdict, verdict
+    assert f"believed rms {_rms(believed):.4f} m, true rms {_rms(true):.4f} m" in verdict, verdict
+    assert f"belief vs truth rms {_rms(believed - true):.4f} m" in verdict, verdict
+    assert 0 < _rms(believed - true) < 0.05  # the autopilot profile's noise, not a mismatch of clocks

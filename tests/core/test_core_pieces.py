@@ -2,6 +2,7 @@
 
 import math
 import random
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -93,6 +94,40 @@ def test_estimator_predicts_through_missing_channels_and_rejects_bad_dt():
         filt.update(Measurement(1.0, 1.0), 0.0)
     with pytest.raises(ValueError, match="at least one channel"):
         KinematicFilter(FilterConfig(order=3)).update(Measurement(), 0.01)
+
+
+def _biased_speed_run(filt: KinematicFilter, offset: float, seconds: float) -> tuple[float, float]:
+    """A vehicle speeding up from 1 to 2 m/s then cruising; its speed channel reads `offset`
+    m/s off the truth, its position the truth. The filter's speed error at the end, and
+    the largest over the last 10 s."""
+    dt, x, worst = 0.01, 0.0, 0.0
+    for k in range(int(seconds / dt)):
+        t = k * dt
+        v, a = 1.0 + min(t, 20.0) / 20.0, 0.05 if t < 20.0 else 0.0
+        x += v * dt
+        est = filt.update(Measurement(x, v + offset, a), dt)
+        if t > seconds - 10.0:
+            worst = max(worst, abs(est.speed - v))
+    return est.speed - v, worst
+
+
+def test_estimator_learns_the_offset_of_a_biased_speed_from_the_position():
+    """ArduPilot's vx read 0.022 m/s low while its position advanced at the true rate: with
+    speed_bias_psd the filter's speed follows the position's slope; without, it is biased."""
+    config = FilterConfig(order=4, process_psd=10.0, speed_std=0.05, accel_std=0.1)
+    _, biased = _biased_speed_run(KinematicFilter(config), -0.022, 60.0)
+    learning = KinematicFilter(replace(config, speed_bias_psd=1e-5))
+    error, worst = _biased_speed_run(learning, -0.022, 60.0)
+    assert biased > 0.005  # the filter without the offset trusts the low speed
+    assert worst < 0.001 and abs(error) < 0.001
+    assert learning.speed_bias == pytest.approx(-0.022, abs=0.001)
+    held = learning.speed_bias
+    for _ in range(50):  # speed alone cannot tell an offset from a speed: the offset is held
+        est = learning.update(Measurement(speed=2.0 - 0.022), 0.01)
+    assert learning.speed_bias == held and est.speed == pytest.approx(2.0, abs=0.002)
+    assert KinematicFilter(config).speed_bias == 0.0
+    with pytest.raises(ValueError, match="speed_bias_psd"):
+        FilterConfig(speed_bias_psd=-1.0)
 
 
 def test_pid_law_and_conditional_integration():

@@ -31,14 +31,14 @@ def test_the_ideal_profile_reports_the_world_as_it_measures() -> None:
 
 def test_the_autopilot_profile_trails_the_truth_and_reads_its_speed_low() -> None:
     profile = AutopilotProfile(
-        ProfileConfig(kind="autopilot", estimate_lag=0.06, speed_scale=0.99, **QUIET), seed=1
+        ProfileConfig(kind="autopilot", estimate_lag=0.06, speed_offset=-0.022, **QUIET), seed=1
     )
     history = run(profile, 200)
     for k in range(100, 200):
         sample, reported = history[k]
         then = history[k - 6][0]  # 0.06 s earlier
         assert reported.ego_measured[0] == pytest.approx(then.ego[0], abs=1e-9)
-        assert reported.ego_measured[1] == pytest.approx(0.99 * then.ego[1], abs=1e-9)
+        assert reported.ego_measured[1] == pytest.approx(then.ego[1] - 0.022, abs=1e-9)
         assert reported.ego_measured[2] == pytest.approx(sample.ego[2], abs=1e-12)
 
 
@@ -46,15 +46,26 @@ def test_the_noise_is_seeded_and_of_the_configured_size() -> None:
     config = ProfileConfig(
         kind="autopilot",
         estimate_lag=0.0,
-        speed_scale=1.0,
+        speed_offset=0.0,
         position_noise=0.0,
         speed_noise=0.01,
+        speed_noise_tau=0.01,
         accel_noise=0.0,
     )
     a = [r.ego_measured[1] - s.ego[1] for s, r in run(AutopilotProfile(config, 3), 2000)]
     b = [r.ego_measured[1] - s.ego[1] for s, r in run(AutopilotProfile(config, 3), 2000)]
     assert a == b
     assert math.sqrt(sum(x * x for x in a) / len(a)) == pytest.approx(0.01, rel=0.1)
+
+
+def test_the_speed_error_wanders_slowly_as_ardupilots_does() -> None:
+    """ArduPilot's speed error is correlated over seconds (measured: about 3 s), not white."""
+    config = ProfileConfig(kind="autopilot", estimate_lag=0.0, speed_offset=0.0, position_noise=0.0)
+    errors = [r.ego_measured[1] - s.ego[1] for s, r in run(AutopilotProfile(config, 5), 1000)]
+    steps = [b - a for a, b in zip(errors, errors[1:])]
+    step_rms = math.sqrt(sum(d * d for d in steps) / len(steps))
+    expected = config.speed_noise * math.sqrt(2 * 0.01 / config.speed_noise_tau)  # GM increment
+    assert step_rms == pytest.approx(expected, rel=0.15)
 
 
 def test_the_boot_phase_is_critical_without_a_position_solution() -> None:

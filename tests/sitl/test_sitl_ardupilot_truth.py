@@ -10,8 +10,9 @@ import pytest
 import zenoh
 from ardupilot_peer import ArduPilotPeer
 
-from sitl.truth import TRUTH_FIELDS, truth_key
 from smlc_rover.ports import free_port
+from smlc_rover.telemetry.keys import vehicle_keys
+from smlc_rover.telemetry.schema import TRUTH_FIELDS, decode_truth
 from smlc_rover.telemetry.zconfig import peer_config
 
 FULL = {3: 2000}
@@ -28,7 +29,7 @@ def test_truth_records_carry_the_true_state_once_per_period(start_json) -> None:
             enough.set()
 
     with zenoh.open(peer_config(listen=(endpoint,))) as session:
-        sub = session.declare_subscriber(truth_key("smlc", "ap"), on_sample)
+        sub = session.declare_subscriber(vehicle_keys("smlc", "ap").truth, on_sample)
         backend = start_json(
             "truth.enabled=true",
             'truth.vehicle_id="ap"',
@@ -46,7 +47,8 @@ def test_truth_records_carry_the_true_state_once_per_period(start_json) -> None:
         sub.undeclare()
     assert enough.is_set(), "no truth arrived"
     first = records[0]
-    assert set(first) == set(TRUTH_FIELDS) and first["vehicle"] == "ap"
+    assert set(first) == {f.name for f in TRUTH_FIELDS} and first["vehicle"] == "ap"
+    assert decode_truth(first) == first
     times = [r["time"] for r in records[1:]]  # the first frame's, then one per 0.01 s grid
     assert all(b - a == pytest.approx(0.01, abs=1e-6) for a, b in zip(times, times[1:]))
     for r in records:
