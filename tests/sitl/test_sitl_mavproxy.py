@@ -54,7 +54,12 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
         while ep.world.vehicle.mass != 12.0 and time.monotonic() < deadline:
             say("param set SIM_MASS 12")  # refused by MAVProxy until it has the parameters
             until(lambda: ep.world.vehicle.mass == 12.0, timeout=1.0)
-        say("param show SIM_MASS", "mode HOLD", "arm throttle")
+        # MAVProxy's own copy changes when the SITL's PARAM_VALUE reply reaches it: ask until then.
+        shown = lambda: "SIM_MASS         12.0" in "".join(output)  # noqa: E731
+        while not shown() and time.monotonic() < deadline:
+            say("param show SIM_MASS")
+            until(shown, timeout=1.0)
+        say("mode HOLD", "arm throttle")
         assert until(lambda: ep.autopilot.mode == HOLD and ep.autopilot.armed, timeout=10)
         # Wait for MAVProxy to print what it saw (the next HEARTBEAT shows mode and arming).
         assert until(lambda: all(text in "".join(output) for text in expected), timeout=30), "".join(output)
