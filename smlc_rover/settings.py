@@ -88,12 +88,19 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
 
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
-    """Build dataclass `cls` from `data`; missing keys keep their defaults, unknown keys fail."""
+    """Build dataclass `cls` from `data`; missing keys keep their defaults, unknown keys fail.
+
+    A key that `cls.MOVED` lists (old name -> new dotted key) fails saying where it went.
+    """
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - names)
     if unknown:
         where = f"{prefix}." if prefix else ""
+        moved: Mapping[str, str] = getattr(cls, "MOVED", {})
+        for name in unknown:
+            if name in moved:
+                raise ConfigError(f"{where}{name}: moved to {moved[name]}; set it there")
         known = ", ".join(sorted(names))
         raise ConfigError(f"unknown key {where}{unknown[0]} (known here: {known})")
     defaults = {f.name: f for f in dataclasses.fields(cls)}

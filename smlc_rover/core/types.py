@@ -1,4 +1,5 @@
-"""Plain data passed between the pure core's pieces: measurements, kinematics, errors, outputs."""
+"""Plain data passed between the pure core's pieces: measurements, kinematics, errors, outputs,
+and the settings that bound them (the actuator's full scale, the vehicle state's limits)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,27 @@ class ActuatorConfig:
 
     def __post_init__(self) -> None:
         require_in(self.u_max, "u_max", 1e-3, 1e6, "N")
+
+
+@dataclass(frozen=True)
+class StateLimits:
+    """What a vehicle's state may plausibly be: |speed| [m/s], |accel| [m/s^2], |position| from
+    the origin [m], and the rate of turn of its heading [deg/s].
+
+    A sample beyond them is invalid and an estimate beyond them fails safe: they bound the
+    vehicle, not the link that reports it. Set max_speed to the vehicle's real top speed.
+    """
+
+    max_speed: float = 50.0
+    max_accel: float = 100.0
+    max_position: float = 1.0e5
+    max_yaw_rate_deg: float = 360.0
+
+    def __post_init__(self) -> None:
+        require_in(self.max_speed, "max_speed", 0.01, 1000.0, "m/s")
+        require_in(self.max_accel, "max_accel", 0.01, 1000.0, "m/s^2")
+        require_in(self.max_position, "max_position", 1.0, 1.0e7, "m")
+        require_in(self.max_yaw_rate_deg, "max_yaw_rate_deg", 1.0, 3600.0, "deg/s")
 
 
 class Measurement(NamedTuple):

@@ -1,4 +1,4 @@
-"""Settings of the MAVLink edge: endpoint, identities, lead source, throttle output, sample limits.
+"""Settings of the MAVLink edge: endpoint, identities, lead source, throttle output, heading.
 
 Every check names its key, so a `[mavlink]` table loaded with `smlc_rover.settings.from_mapping`
 reports e.g. `mavlink.rc_throttle_channel: must be in 1..18`.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 from smlc_rover.mavlink.pinning import parse_address
 from smlc_rover.settings import ConfigError, require, require_in
@@ -103,8 +103,14 @@ class MavlinkSettings:
     system once the autopilot is known). Everything else is dropped and counted. A proven
     (not configured) peer silent for peer_release_timeout s is released so that a
     restarted one is found again (0: never; 1..3600 s otherwise).
+
+    The plausibility limits of the vehicle's state are the `[limits]` table's
+    (smlc_rover.core.types.StateLimits); `MOVED` says so to a config that sets them here.
     """
 
+    MOVED: ClassVar[dict[str, str]] = {
+        key: f"limits.{key}" for key in ("max_speed", "max_accel", "max_position", "max_yaw_rate_deg")
+    }
     endpoint: str = "udpin:127.0.0.1:14551"
     source_system: int = 255
     source_component: int = 191
@@ -120,13 +126,9 @@ class MavlinkSettings:
     rc_pwm_max: int = 2000
     track_heading_deg: float | None = None
     heading_max_age: float = 0.5
-    max_yaw_rate_deg: float = 360.0
     range_sensor_id: int | None = None
     origin_lat_deg: float | None = None
     origin_lon_deg: float | None = None
-    max_speed: float = 50.0
-    max_accel: float = 100.0
-    max_position: float = 1.0e5
     command_timeout: float = 0.5
     command_retries: int = 5
     autopilot_address: str | None = None
@@ -191,10 +193,6 @@ class MavlinkSettings:
             "must be within -180..180",
         )
         require_in(self.heading_max_age, "heading_max_age", 0.001, 60.0, "s")
-        require_in(self.max_yaw_rate_deg, "max_yaw_rate_deg", 1.0, 3600.0, "deg/s")
-        require_in(self.max_speed, "max_speed", 0.01, 1000.0, "m/s")
-        require_in(self.max_accel, "max_accel", 0.01, 1000.0, "m/s^2")
-        require_in(self.max_position, "max_position", 1.0, 1.0e7, "m")
         require_in(self.command_timeout, "command_timeout", 0.01, 60.0, "s")
         require_in(self.command_retries, "command_retries", 0, 100)
         for key in ("autopilot_address", "lead_address"):

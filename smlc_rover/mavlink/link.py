@@ -31,6 +31,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from smlc_rover.core.types import StateLimits
 from smlc_rover.mavlink.config import MavlinkSettings
 from smlc_rover.mavlink.connection import open_connection
 from smlc_rover.mavlink.encoders import (
@@ -40,7 +41,7 @@ from smlc_rover.mavlink.encoders import (
     rc_pwm,
 )
 from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
-from smlc_rover.mavlink.messages import Decoder, Invalid, Sample, VehicleStatus
+from smlc_rover.mavlink.messages import DEFAULT_LIMITS, Decoder, Invalid, Sample, VehicleStatus
 from smlc_rover.mavlink.pinning import PeerPins, resolve_address
 from smlc_rover.mavlink.udp import Address, PinnedUdp
 
@@ -89,12 +90,13 @@ class VehicleLink:
         connection: Any,
         datagram: bool,
         clock: Callable[[], float] = time.monotonic,
+        limits: StateLimits = DEFAULT_LIMITS,
     ) -> None:
         self._s = settings
         self._conn = connection
         self._datagram = datagram
         self._clock = clock
-        self._decoder = Decoder(settings)
+        self._decoder = Decoder(settings, limits)
         self._intervals = IntervalRequests(settings.command_timeout, settings.command_retries)
         self._accepted = {settings.vehicle_system} | (
             {settings.lead_system} if settings.lead_system is not None else set()
@@ -109,10 +111,16 @@ class VehicleLink:
         """When (link clock) the last throttle command left (None: never)."""
 
     @classmethod
-    def open(cls, settings: MavlinkSettings, clock: Callable[[], float] = time.monotonic) -> VehicleLink:
-        """Open the configured endpoint (MAVLink 2, signed if a key file is configured)."""
+    def open(
+        cls,
+        settings: MavlinkSettings,
+        clock: Callable[[], float] = time.monotonic,
+        limits: StateLimits = DEFAULT_LIMITS,
+    ) -> VehicleLink:
+        """Open the configured endpoint (MAVLink 2, signed if a key file is configured); samples
+        beyond `limits` are reported invalid."""
         connection, datagram = open_connection(settings)
-        return cls(settings, connection, datagram, clock)
+        return cls(settings, connection, datagram, clock, limits)
 
     def close(self) -> None:
         """Close the connection (does not touch the throttle: release it first)."""

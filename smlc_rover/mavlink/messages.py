@@ -37,7 +37,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from smlc_rover.core.types import Measurement
+from smlc_rover.core.types import Measurement, StateLimits
 from smlc_rover.mavlink.config import MavlinkSettings
 
 mavlink = mavutil.mavlink
@@ -52,6 +52,8 @@ _NOT_A_VEHICLE = (
     mavlink.MAV_TYPE_ADSB,
 )
 _FOLLOW_POS, _FOLLOW_VEL = 1, 2  # FOLLOW_TARGET est_capabilities bits 0 and 1
+DEFAULT_LIMITS = StateLimits()
+"""The built-in `[limits]`, for a decoder or link made without a service config (tests, tools)."""
 
 
 class RoverMode(enum.IntEnum):
@@ -195,8 +197,9 @@ class Decoder:
     were well formed but not for us (by reason).
     """
 
-    def __init__(self, settings: MavlinkSettings) -> None:
+    def __init__(self, settings: MavlinkSettings, limits: StateLimits = DEFAULT_LIMITS) -> None:
         self._s = settings
+        self._limits = limits
         self._fixed_heading = (
             None if settings.track_heading_deg is None else math.radians(settings.track_heading_deg)
         )
@@ -297,9 +300,9 @@ class Decoder:
         if dt < 0 or turn < 1e-6:
             return None  # a sender restart is judged on the time stamps elsewhere
         rate = math.degrees(turn) / dt if dt > 0 else math.inf
-        if rate <= self._s.max_yaw_rate_deg:
+        if rate <= self._limits.max_yaw_rate_deg:
             return None
-        return f"yaw turns at {rate:.3g} deg/s, beyond max_yaw_rate_deg {self._s.max_yaw_rate_deg:g}"
+        return f"yaw turns at {rate:.3g} deg/s, beyond max_yaw_rate_deg {self._limits.max_yaw_rate_deg:g}"
 
     def _heading(self, age_reference: float | None) -> float | str:
         """The track heading [rad], or why there is none (no ATTITUDE yet, or too old)."""
@@ -324,8 +327,8 @@ class Decoder:
             return self._invalid(msg, heading)
         position = {"north": north, "east": east}
         velocity = {"v_north": v_north, "v_east": v_east}
-        problem = _nonfinite_or_beyond(position, self._s.max_position) or _nonfinite_or_beyond(
-            velocity, self._s.max_speed
+        problem = _nonfinite_or_beyond(position, self._limits.max_position) or _nonfinite_or_beyond(
+            velocity, self._limits.max_speed
         )
         if problem:
             return self._invalid(msg, problem)
@@ -399,7 +402,7 @@ class Decoder:
 
     def _accel(self, msg: Any, time: float, xacc: float) -> EgoSample | Invalid:
         """Forward (body x) acceleration [m/s^2] as an ego sample, validated."""
-        problem = _nonfinite_or_beyond({"xacc": xacc}, self._s.max_accel)
+        problem = _nonfinite_or_beyond({"xacc": xacc}, self._limits.max_accel)
         if problem:
             return self._invalid(msg, problem)
         return EgoSample(time, Measurement(accel=xacc), msg.get_type())
@@ -424,7 +427,7 @@ class Decoder:
         """Unsigned groundspeed, stamped with the latest vehicle time."""
         if self._vehicle_time is None:
             return self._invalid(msg, "no vehicle time yet (VFR_HUD has no timestamp)")
-        problem = _nonfinite_or_beyond({"groundspeed": msg.groundspeed}, self._s.max_speed)
+        problem = _nonfinite_or_beyond({"groundspeed": msg.groundspeed}, self._limits.max_speed)
         if problem:
             return self._invalid(msg, problem)
         return GroundSpeed(self._vehicle_time, msg.groundspeed)

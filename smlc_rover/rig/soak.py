@@ -50,7 +50,7 @@ class SoakLimits:
 def soak_service_config(overrides: Sequence[str] = ()) -> ServiceConfig:
     """The demo's settings for the soak scenario (vehicle id `soak`), then `overrides`.
 
-    The lead drives 81.8 km in 24 h: within the default mavlink.max_position (1e5 m).
+    The lead drives 81.8 km in 24 h: within the default limits.max_position (1e5 m).
     """
     demo = demo_service_config(SOAK_SCENARIO)
     return updated(replace(demo, telemetry=replace(demo.telemetry, vehicle_id="soak")), overrides=overrides)

@@ -13,7 +13,7 @@ from smlc_rover.core.controller import ControllerConfig
 from smlc_rover.core.estimator import EstimatorConfig
 from smlc_rover.core.presets import noisy_sensors_controller, noisy_sensors_estimator
 from smlc_rover.core.spacing import SpacingPolicy
-from smlc_rover.core.types import ActuatorConfig
+from smlc_rover.core.types import ActuatorConfig, StateLimits
 from smlc_rover.mavlink import MavlinkSettings
 from smlc_rover.service.alignment import AlignmentConfig
 from smlc_rover.service.autopilot_health import AutopilotConfig
@@ -200,6 +200,7 @@ class ServiceConfig:
     )
     estimator: EstimatorConfig = field(default_factory=noisy_sensors_estimator)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    limits: StateLimits = field(default_factory=StateLimits)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)

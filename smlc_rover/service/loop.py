@@ -146,7 +146,7 @@ class ControlService:
         try:
             if lock_dir is not None:
                 self._instance = InstanceLock(lock_dir, cfg.telemetry.vehicle_id, cfg.mavlink.endpoint)
-            self._link = VehicleLink.open(cfg.mavlink, clock=self.clock)
+            self._link = VehicleLink.open(cfg.mavlink, clock=self.clock, limits=cfg.limits)
             bound = self._link.local_address
             listening = cfg.mavlink.parsed_endpoint.kind in ("udpin", "tcpin")
             if self._instance is not None and bound and listening:  # port 0: the OS's pick
@@ -336,7 +336,7 @@ class ControlService:
         decision = self._throttle_delivery(
             self.recovery.hold(
                 self.state,
-                decide(snap, self.config.failsafe, self.config.control.enabled, self.config.mavlink),
+                decide(snap, self.config.failsafe, self.config.control.enabled, self.config.limits),
             ),
             now,
         )

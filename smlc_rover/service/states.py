@@ -15,7 +15,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-from smlc_rover.mavlink import MavlinkSettings
+from smlc_rover.core.types import StateLimits
 from smlc_rover.service.config import FailsafeConfig
 from smlc_rover.service.vehicle_state import Snapshot
 
@@ -37,10 +37,10 @@ class Decision:
     reason: str
 
 
-def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool, limits: MavlinkSettings) -> Decision:
+def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool, limits: StateLimits) -> Decision:
     """The state the service must be in, given what it knows now.
 
-    `limits` (max_speed, max_accel, max_position) bound the estimate as well as the samples:
+    `limits` (the `[limits]` table) bound the estimate as well as the samples:
     alternating junk within the sample limits can still drive an estimate beyond them. A
     fresh lead must move within max_speed either way, with min_gap <= gap <= max_position.
     """

@@ -23,13 +23,23 @@ from smlc_rover.settings import ConfigError
         "controller.smlc.k_max",
         "control.slew_rate",
         "actuator.u_max",
-        "mavlink.max_speed",
+        "limits.max_speed",
         "cruise.follow_range",
     ],
 )
 def test_an_infinite_guard_is_refused_by_name(key):
     with pytest.raises(ConfigError, match=rf"^{key}: must be finite"):
         load_service_config(None, [f"{key}=inf"])
+
+
+@pytest.mark.parametrize("key", ["max_speed", "max_accel", "max_position", "max_yaw_rate_deg"])
+def test_a_limit_still_set_under_mavlink_is_refused_naming_its_new_key(key, tmp_path):
+    old = tmp_path / "old.toml"
+    old.write_text(f"[mavlink]\n{key} = 10.0\n")
+    for path, overrides in ((old, []), (None, [f"mavlink.{key}=10.0"])):
+        with pytest.raises(ConfigError, match=rf"^mavlink\.{key}: moved to limits\.{key}; set it there$"):
+            load_service_config(path, overrides)
+    assert getattr(load_service_config(None, [f"limits.{key}=10.0"]).limits, key) == 10.0
 
 
 @pytest.mark.parametrize(

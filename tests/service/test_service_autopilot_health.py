@@ -40,8 +40,7 @@ def test_the_rate_watch_asks_again_once_the_stream_goes_quiet() -> None:
 
 
 def test_an_unhealthy_estimate_fails_safe_even_when_fresh() -> None:
-    from smlc_rover.core.types import Kinematics
-    from smlc_rover.mavlink import MavlinkSettings
+    from smlc_rover.core.types import Kinematics, StateLimits
     from smlc_rover.service.config import FailsafeConfig
     from smlc_rover.service.states import State, decide
     from smlc_rover.service.vehicle_state import Snapshot
@@ -58,5 +57,5 @@ def test_an_unhealthy_estimate_fails_safe_even_when_fresh() -> None:
         0.0,
         estimate_problem="EKF flags 0x1 lack 0x10",
     )
-    decision = decide(snap, FailsafeConfig(), True, MavlinkSettings())
+    decision = decide(snap, FailsafeConfig(), True, StateLimits())
     assert decision.state is State.FAILSAFE and "0x10" in decision.reason

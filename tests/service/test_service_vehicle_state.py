@@ -5,8 +5,8 @@ import math
 import pytest
 
 from smlc_rover.core.estimator import EstimatorConfig
-from smlc_rover.core.types import Kinematics, Measurement
-from smlc_rover.mavlink import EgoSample, Invalid, MavlinkSettings, VehicleStatus
+from smlc_rover.core.types import Kinematics, Measurement, StateLimits
+from smlc_rover.mavlink import EgoSample, Invalid, VehicleStatus
 from smlc_rover.service.config import FailsafeConfig, JumpGate
 from smlc_rover.service.states import State, decide
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
@@ -124,12 +124,12 @@ def snap(**changes) -> Snapshot:
     ],
 )
 def test_the_state_rule(changes, expected, reason):
-    decision = decide(snap(**changes), FailsafeConfig(), True, MavlinkSettings())
+    decision = decide(snap(**changes), FailsafeConfig(), True, StateLimits())
     assert decision.state is expected and reason in decision.reason
 
 
 def test_disabled_service_stands_by():
-    assert decide(snap(), FailsafeConfig(), False, MavlinkSettings()).state is State.STANDBY
+    assert decide(snap(), FailsafeConfig(), False, StateLimits()).state is State.STANDBY
 
 
 def test_only_the_autopilot_component_heartbeat_counts():
