@@ -26,25 +26,18 @@ NanSensor = Literal["none", "position", "speed", "accel", "range"]
 
 
 @dataclass(frozen=True)
-class VehicleConfig:
-    """The rover: paper Scenario 1 dynamics, full-scale force u_max [N], HOLD brake gain [N s/m]."""
+class VehicleConfig(VehicleParams):
+    """The rover: the world's vehicle (paper Scenario 1 dynamics, full-scale force u_max [N]),
+    its HOLD brake gain [N s/m] and the RK4 steps per control period."""
 
-    mass: float = 9.0
-    drag: float = 0.26
-    tau: float = 0.1
-    u_max: float = 18.0
     brake_gain: float = 22.5
     substeps: int = 2
 
     def __post_init__(self) -> None:
-        require_plant(self.params())
-        require_in(self.u_max, "u_max", 0.01, 10_000.0, "N")
+        super().__post_init__()
+        require_plant(self)
         require_in(self.brake_gain, "brake_gain", 0.0, 10_000.0, "N s/m")
         require_in(self.substeps, "substeps", 1, 100)
-
-    def params(self) -> VehicleParams:
-        """The plant's parameters (validated)."""
-        return VehicleParams(self.mass, self.drag, self.tau)
 
 
 @dataclass(frozen=True)

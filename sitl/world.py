@@ -65,7 +65,7 @@ class World:
         self.noise = noise
         self.faults = faults
         self.dt = dt
-        self.plant = LongitudinalVehicle(vehicle.params(), ego_initial)
+        self.plant = LongitudinalVehicle(vehicle, ego_initial)
         self.periods = 0
         self._t0 = 0.0
         self.sample = self._measure(0.0, 0.0, False)
@@ -82,7 +82,7 @@ class World:
 
     def set_vehicle(self, vehicle: VehicleConfig) -> None:
         """Change the vehicle's parameters from the next step on (mass, drag, tau, u_max...)."""
-        self.plant.params = vehicle.params()
+        self.plant.params = vehicle
         self.vehicle = vehicle
 
     def force(self, throttle: float, braking: bool) -> float:

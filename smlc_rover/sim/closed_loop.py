@@ -82,7 +82,8 @@ def simulate(
     controller = controller or make_controller(config.controller, config.actuator.u_max)
     ego_filter, lead_filter = KinematicFilter(config.estimator.ego), KinematicFilter(config.estimator.lead)
     noise = SnrNoise(None if math.isinf(config.noise.snr_db) else config.noise.snr_db, config.seed)
-    spacing, dt, u_max = config.spacing, config.control_period, config.actuator.u_max
+    spacing, dt = config.spacing, config.control_period
+    u_max = config.vehicle.u_max  # the plant's own force; the controller models it as actuator.u_max
     disturbance = config.disturbance
     steps = int(round(config.duration / dt))
     rows = []

@@ -19,11 +19,16 @@ Derivative = Callable[[Sequence[float], float, float], State]
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Scenario 1 parameters: mass m [kg], aerodynamic drag k_a [kg/m], engine lag tau [s]."""
+    """Scenario 1 parameters: mass m [kg], aerodynamic drag k_a [kg/m], engine lag tau [s], and
+    the drive's full-scale force u_max [N] (plant input u = throttle * u_max).
+
+    u_max is the plant's own force; a controller's model of it is its `actuator.u_max`.
+    """
 
     mass: float = 9.0
     drag: float = 0.26
     tau: float = 0.1
+    u_max: float = 18.0
 
     def __post_init__(self) -> None:
         require(self.mass > 0, "mass", "must be > 0 kg")
@@ -109,3 +114,4 @@ def require_plant(plant: VehicleParams, prefix: str = "") -> None:
     require_in(plant.mass, f"{prefix}mass", 0.1, 10_000.0, "kg")
     require_in(plant.drag, f"{prefix}drag", 0.0, 100.0, "kg/m")
     require_in(plant.tau, f"{prefix}tau", 0.001, 10.0, "s")
+    require_in(plant.u_max, f"{prefix}u_max", 0.01, 10_000.0, "N")

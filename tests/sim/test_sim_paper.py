@@ -62,6 +62,19 @@ def test_the_paper_literal_consequent_law_is_one_setting_away():
     assert metrics["uc_share_late"] > 0.10
 
 
+def test_the_plant_drives_with_vehicle_u_max_and_the_controller_believes_actuator_u_max():
+    """Throttle is u / actuator.u_max, the plant's force throttle * vehicle.u_max: a drive
+    twice as strong as the controller believes moves the rover differently, a matching one
+    of half the force exactly as the nominal one (no saturation in these 3 s)."""
+    nominal = run("lead-braking", "duration=3")[1]
+    mismatched = run("lead-braking", "duration=3", "actuator.u_max=9")[1]
+    matched = run("lead-braking", "duration=3", "actuator.u_max=9", "vehicle.u_max=9")[1]
+    assert mismatched["throttle"][1] == pytest.approx(2 * nominal["throttle"][1])
+    assert not np.allclose(mismatched["ego_v"], nominal["ego_v"], rtol=0, atol=1e-9)
+    assert np.allclose(matched["ego_v"], nominal["ego_v"], rtol=0, atol=1e-9)
+    assert not np.any(nominal["saturated"])
+
+
 def test_same_seed_same_run_and_other_seed_other_noise():
     a = run("paper-noise", "seed=3")[1]["e"]
     b = run("paper-noise", "seed=3")[1]["e"]

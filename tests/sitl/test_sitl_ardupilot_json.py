@@ -34,7 +34,7 @@ def reference(throttles: list[float], config: SitlConfig | None = None) -> list[
     """The plant's states after each frame, stepped directly with smlc_rover.world.plant."""
     config = config or SitlConfig()
     vehicle = config.vehicle
-    plant = LongitudinalVehicle(vehicle.params(), (0.0, 0.0, 0.0))
+    plant = LongitudinalVehicle(vehicle, (0.0, 0.0, 0.0))
     states = []
     for k, throttle in enumerate(throttles):
         plant.advance(throttle * vehicle.u_max, k * DT, DT, config.disturbance, vehicle.substeps)
@@ -329,7 +329,7 @@ def test_each_frame_steps_by_its_own_rate_as_ardupilot_moves_it(start_json, peer
     ap = peer(backend, rate=1200)
     rates = [1200 - k for k in range(300)]
     config = SitlConfig()
-    plant = LongitudinalVehicle(config.vehicle.params(), (0.0, 0.0, 0.0))
+    plant = LongitudinalVehicle(config.vehicle, (0.0, 0.0, 0.0))
     t = 0.0
     for count, rate in enumerate(rates):
         reply = ap.exchange(count, FULL, rate=rate)
