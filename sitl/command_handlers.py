@@ -1,35 +1,30 @@
 """COMMAND_LONG / COMMAND_INT implementations: each returns a MAV_RESULT and messages to follow.
 
 The endpoint acknowledges every command; one that a system does not list here is
-answered MAV_RESULT_UNSUPPORTED.
+answered MAV_RESULT_UNSUPPORTED. A command sees the endpoint only as a CommandContext.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from sitl.mavlink_out import autopilot_version, home_position, mavlink, message_name
-from sitl.system import Command, CommandResult, EmulatedSystem
-
-if TYPE_CHECKING:
-    from sitl.endpoint import Endpoint
+from sitl.system import Command, CommandContext, CommandResult, EmulatedSystem
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
 FAILED = mavlink.MAV_RESULT_FAILED
 
 
-def arm_disarm(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def arm_disarm(ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_COMPONENT_ARM_DISARM: param1 1 arms, 0 disarms."""
     if p[0] not in (0.0, 1.0):
         return DENIED, []
-    ep.autopilot.set_armed(p[0] == 1.0)
+    ctx.autopilot.set_armed(p[0] == 1.0)
     return ACCEPTED, []
 
 
-def do_set_mode(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def do_set_mode(ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_DO_SET_MODE: param2 is the ArduPilot Rover custom mode."""
-    return (ACCEPTED if ep.autopilot.set_mode(int(p[1])) else FAILED), []
+    return (ACCEPTED if ctx.autopilot.set_mode(int(p[1])) else FAILED), []
 
 
 def _stream_name(system: EmulatedSystem, msg_id: float) -> str | None:
@@ -37,16 +32,16 @@ def _stream_name(system: EmulatedSystem, msg_id: float) -> str | None:
     return name if name is not None and name in system.streams else None
 
 
-def set_message_interval(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def set_message_interval(ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_SET_MESSAGE_INTERVAL: param1 message id, param2 interval us (-1 off, 0 default)."""
     name = _stream_name(system, p[0])
     if name is None:
         return DENIED, []
-    system.streams.set_interval_us(name, p[1], ep.t)
+    system.streams.set_interval_us(name, p[1], ctx.t)
     return ACCEPTED, []
 
 
-def get_message_interval(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def get_message_interval(ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_GET_MESSAGE_INTERVAL: answered with MESSAGE_INTERVAL."""
     name = _stream_name(system, p[0])
     if name is None:
@@ -55,23 +50,25 @@ def get_message_interval(ep: Endpoint, system: EmulatedSystem, p: tuple[float, .
     return ACCEPTED, [reply]
 
 
-def request_message(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def request_message(ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_REQUEST_MESSAGE: param1 message id; any stream message or AUTOPILOT_VERSION."""
     name = message_name(int(p[0]))
     builder = system.builders.get(name) if name is not None else None
     if builder is None:
         return DENIED, []
-    return ACCEPTED, [builder(ep.view())]
+    return ACCEPTED, [builder(ctx.view())]
 
 
-def autopilot_capabilities(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def autopilot_capabilities(
+    ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]
+) -> CommandResult:
     """MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES (deprecated, still sent by ground stations)."""
-    return ACCEPTED, [autopilot_version(ep.view())]
+    return ACCEPTED, [autopilot_version(ctx.view())]
 
 
-def get_home_position(ep: Endpoint, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
+def get_home_position(ctx: CommandContext, system: EmulatedSystem, p: tuple[float, ...]) -> CommandResult:
     """MAV_CMD_GET_HOME_POSITION (deprecated, still sent by ground stations)."""
-    return ACCEPTED, [home_position(ep.view())]
+    return ACCEPTED, [home_position(ctx.view())]
 
 
 COMMON_COMMANDS: dict[int, Command] = {

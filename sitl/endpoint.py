@@ -92,8 +92,6 @@ def make_world(config: SitlConfig, dt: float, lead: LeadTrajectory, ego_initial:
 class Endpoint:
     """The emulated rover and its lead as MAVLink systems on the configured links."""
 
-    vehicle_sysid = VEHICLE_SYSID
-
     def __init__(self, config: SitlConfig, lead_only: bool = False) -> None:
         self.config = config
         dt = config.clock.dt
@@ -102,7 +100,7 @@ class Endpoint:
         self.autopilot = Autopilot(config.link.override_timeout)
         self.counters = InputCounters()
         link = config.link
-        self.handlers = Handlers(self, InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel))
+        policy = InputPolicy(link.gcs_sysid, link.sysid_enforce, link.throttle_channel)
         self.lead = EmulatedSystem(
             config.lead.sysid,
             config.lead.compid,
@@ -121,7 +119,9 @@ class Endpoint:
                 VEHICLE_COMPID,
                 StreamSet(_rates(config.rates), dt),
                 {**VEHICLE_STREAMS, **VEHICLE_ON_REQUEST},
-                vehicle_params(self),
+                vehicle_params(
+                    self.world, self.link_faults, policy, self.autopilot, self.counters, VEHICLE_SYSID
+                ),
                 VEHICLE_COMMANDS,
                 frozenset({"DISTANCE_SENSOR"}),
             )
@@ -129,6 +129,7 @@ class Endpoint:
             links_key, urls = "link.mavlink", link.mavlink
         self.systems = [s for s in (self.lead, self.vehicle) if s is not None]
         """Emission order: the lead first, the vehicle (whose LOCAL_POSITION_NED ends it) last."""
+        self.handlers = Handlers(self, policy, self.counters, self.systems, self.vehicle)
         self.clock = make_clock(config.clock)
         self.profile = AutopilotProfile(config.profile, config.seed + 2)
         self.clock_offset = 0.0

@@ -12,19 +12,19 @@ SYSID_MYGCS is the lockstep acknowledgement (sitl.clock).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 from sitl.autopilot import manual_z_to_throttle, pwm_to_throttle
 from sitl.counters import classify_bad
 from sitl.links import Link
 from sitl.mavlink_out import Message, mavlink
-from sitl.system import EmulatedSystem
+from sitl.system import CommandContext, EmulatedSystem
 from smlc_rover.settings import ConfigError
 
 if TYPE_CHECKING:
-    from sitl.endpoint import Endpoint
+    from sitl.counters import InputCounters
 
 INT16_MAX, UINT16_MAX = 2**15 - 1, 2**16 - 1
 FTP_NAK, FTP_UNKNOWN_COMMAND = 129, 7
@@ -54,12 +54,37 @@ def rc_throttle(msg: Message, channel: int) -> tuple[bool, float | None]:
     return True, pwm_to_throttle(raw)
 
 
-class Handlers:
-    """Screens every incoming message and runs its handler on the addressed system."""
+class HandlerContext(CommandContext, Protocol):
+    """What the handlers use of the running endpoint besides a command's context: replies,
+    STATUSTEXT and the lockstep acknowledgement."""
 
-    def __init__(self, ep: Endpoint, policy: InputPolicy) -> None:
-        self.ep = ep
+    def send(self, system: EmulatedSystem, msg: Message, link: Link | None = None) -> None: ...
+
+    def statustext(self, text: str, severity: int = ...) -> None: ...
+
+    def acknowledge(self, link: Link, time_boot_ms: int) -> None: ...
+
+
+class Handlers:
+    """Screens every incoming message and runs its handler on the addressed system.
+
+    `systems` are the emulated systems (lead only, `vehicle` is None); `counters` count what
+    is turned away.
+    """
+
+    def __init__(
+        self,
+        ctx: HandlerContext,
+        policy: InputPolicy,
+        counters: InputCounters,
+        systems: Sequence[EmulatedSystem],
+        vehicle: EmulatedSystem | None,
+    ) -> None:
+        self.ctx = ctx
         self.policy = policy
+        self.counters = counters
+        self.systems = systems
+        self.vehicle = vehicle
         self.gcs_heard = False
         """Whether a valid message from SYSID_MYGCS has arrived (lockstep starts on it)."""
         self._table: dict[str, Handler] = {
@@ -80,7 +105,7 @@ class Handlers:
         }
 
     def _count(self, cause: str) -> None:
-        setattr(self.ep.counters, cause, getattr(self.ep.counters, cause) + 1)
+        setattr(self.counters, cause, getattr(self.counters, cause) + 1)
 
     def _addressee(self, msg: Message) -> EmulatedSystem | None:
         """The system a message is for: its target_system, the vehicle for broadcast or none.
@@ -89,10 +114,10 @@ class Handlers:
         autopilot's to answer.
         """
         target = getattr(msg, "target_system", getattr(msg, "target", 0))
-        for system in self.ep.systems:
+        for system in self.systems:
             if target == system.sysid:
                 return system
-        return self.ep.vehicle if target == 0 else None
+        return self.vehicle if target == 0 else None
 
     def handle(self, link: Link, msg: Message) -> None:
         """Screen one message and handle it; nothing here raises on bad input."""
@@ -121,11 +146,11 @@ class Handlers:
         return (
             msg.get_srcSystem() == self.policy.gcs_sysid
             or not self.policy.sysid_enforce
-            or self.ep.vehicle is None
+            or self.vehicle is None
         )
 
     def _reply(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
-        self.ep.send(system, msg, link)
+        self.ctx.send(system, msg, link)
 
     def _param_value(self, system: EmulatedSystem, index: int) -> Message:
         param = system.params.at(index)
@@ -149,19 +174,19 @@ class Handlers:
         try:
             system.params.set(msg.param_id, msg.param_value)
         except ConfigError as exc:
-            self.ep.statustext(str(exc), mavlink.MAV_SEVERITY_WARNING)
+            self.ctx.statustext(str(exc), mavlink.MAV_SEVERITY_WARNING)
             if index is not None:
                 self._reply(link, system, self._param_value(system, index))
             return
         assert index is not None  # set() refuses a name it does not know
-        self.ep.send(system, self._param_value(system, index))
+        self.ctx.send(system, self._param_value(system, index))
 
     def _command(self, link: Link, system: EmulatedSystem, msg: Message, params: tuple) -> None:
         """Run a command and acknowledge it (UNSUPPORTED when the system lacks it)."""
         command = system.commands.get(msg.command)
         try:
             result, follow = (
-                command(self.ep, system, params) if command else (mavlink.MAV_RESULT_UNSUPPORTED, [])
+                command(self.ctx, system, params) if command else (mavlink.MAV_RESULT_UNSUPPORTED, [])
             )
         except (ValueError, OverflowError):  # NaN or infinite where a number is needed
             self._count("malformed")
@@ -186,7 +211,7 @@ class Handlers:
 
     def _set_mode(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         """SET_MODE, acknowledged with the message id as ArduPilot does."""
-        if system is self.ep.vehicle and self.ep.autopilot.set_mode(msg.custom_mode):
+        if system is self.vehicle and self.ctx.autopilot.set_mode(msg.custom_mode):
             result = mavlink.MAV_RESULT_ACCEPTED
         else:
             result = mavlink.MAV_RESULT_FAILED
@@ -213,7 +238,7 @@ class Handlers:
     def _timesync(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         """Answer a TIMESYNC request (tc1 == 0) with simulation time in ns."""
         if msg.tc1 == 0:
-            reply = mavlink.MAVLink_timesync_message(round(self.ep.t * 1e9), msg.ts1)
+            reply = mavlink.MAVLink_timesync_message(round(self.ctx.t * 1e9), msg.ts1)
             self._reply(link, system, reply)
 
     def _ftp(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
@@ -232,7 +257,7 @@ class Handlers:
 
     def _throttle_source_ok(self, system: EmulatedSystem, msg: Message) -> bool:
         """Throttle only for the vehicle, only from the GCS id; counts what it turns away."""
-        if system is not self.ep.vehicle:
+        if system is not self.vehicle:
             self._count("not_for_us")
             return False
         if msg.get_srcSystem() != self.policy.gcs_sysid:
@@ -242,17 +267,17 @@ class Handlers:
 
     def _throttle(self, throttle: float | None) -> None:
         """Offer a throttle override to the autopilot."""
-        if not self.ep.autopilot.throttle_input(throttle, self.ep.t):
+        if not self.ctx.autopilot.throttle_input(throttle, self.ctx.t):
             self._count("refused")
 
     def _system_time(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         """SYSTEM_TIME from the GCS id: the lockstep controller's clock reached time_boot_ms."""
         if msg.get_srcSystem() == self.policy.gcs_sysid:
-            self.ep.acknowledge(link, msg.time_boot_ms)
+            self.ctx.acknowledge(link, msg.time_boot_ms)
 
     def _manual_control(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         """MANUAL_CONTROL.z is the throttle; `target` must be the vehicle; INT16_MAX releases."""
-        vehicle = self.ep.vehicle
+        vehicle = self.vehicle
         if vehicle is None or msg.target != vehicle.sysid:
             self._count("not_for_us")
             return

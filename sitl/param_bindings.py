@@ -20,7 +20,11 @@ from sitl.params import Param, ParamTable
 from smlc_rover.settings import ConfigError
 
 if TYPE_CHECKING:
-    from sitl.endpoint import Endpoint
+    from sitl.autopilot import Autopilot
+    from sitl.counters import InputCounters
+    from sitl.faults import LinkFaults
+    from sitl.handlers import InputPolicy
+    from sitl.world import World
 
 Setter = Callable[[float], None]
 FORCE_MAX = 1000.0
@@ -42,9 +46,7 @@ def _checked(ok: Callable[[float], bool], what: str, apply: Setter) -> Setter:
     return setter
 
 
-def _vehicle_params(ep: Endpoint) -> list[Param]:
-    world = ep.world
-
+def _vehicle_params(world: World) -> list[Param]:
     def field(name: str, key: str, cast: type = float) -> Param:
         def apply(v: float) -> None:
             world.set_vehicle(replace(world.vehicle, **{key: cast(v)}))
@@ -61,9 +63,7 @@ def _vehicle_params(ep: Endpoint) -> list[Param]:
     ]
 
 
-def _disturbance_params(ep: Endpoint) -> list[Param]:
-    world = ep.world
-
+def _disturbance_params(world: World) -> list[Param]:
     def field(name: str, key: str, low: float, high: float) -> Param:
         def apply(v: float) -> None:
             world.disturbance = replace(world.disturbance, **{key: v})
@@ -80,8 +80,8 @@ def _disturbance_params(ep: Endpoint) -> list[Param]:
     ]
 
 
-def _fault_params(ep: Endpoint) -> list[Param]:
-    world, links, sensors = ep.world, ep.link_faults, ep.world.faults
+def _fault_params(world: World, links: LinkFaults) -> list[Param]:
+    sensors = world.faults
 
     def window(name: str, windows: Windows) -> Param:
         def apply(v: float) -> None:
@@ -132,9 +132,7 @@ def _fault_params(ep: Endpoint) -> list[Param]:
     ]
 
 
-def _link_params(ep: Endpoint) -> list[Param]:
-    policy, autopilot = ep.handlers.policy, ep.autopilot
-
+def _link_params(policy: InputPolicy, autopilot: Autopilot, sysid: int) -> list[Param]:
     def integer(name: str, key: str, lo: int, hi: int) -> Param:
         return Param(
             name,
@@ -156,27 +154,32 @@ def _link_params(ep: Endpoint) -> list[Param]:
         ),
         integer("SYSID_MYGCS", "gcs_sysid", 1, 255),
         integer("SYSID_ENFORCE", "sysid_enforce", 0, 1),
-        Param("SYSID_THISMAV", lambda: float(ep.vehicle_sysid), integer=True),
+        Param("SYSID_THISMAV", lambda: float(sysid), integer=True),
     ]
 
 
-def _counter_params(ep: Endpoint) -> list[Param]:
-    counters = ep.counters
-
+def _counter_params(counters: InputCounters) -> list[Param]:
     def reader(key: str) -> Callable[[], float]:
         return lambda: float(getattr(counters, key))
 
     return [Param(name, reader(key), integer=True) for key, name in PARAM_NAMES.items()]
 
 
-def vehicle_params(ep: Endpoint) -> ParamTable:
-    """The vehicle's parameter table."""
+def vehicle_params(
+    world: World,
+    link_faults: LinkFaults,
+    policy: InputPolicy,
+    autopilot: Autopilot,
+    counters: InputCounters,
+    sysid: int,
+) -> ParamTable:
+    """The vehicle's parameter table, bound to these live objects (system id `sysid`)."""
     return ParamTable(
-        _vehicle_params(ep)
-        + _disturbance_params(ep)
-        + _fault_params(ep)
-        + _link_params(ep)
-        + _counter_params(ep)
+        _vehicle_params(world)
+        + _disturbance_params(world)
+        + _fault_params(world, link_faults)
+        + _link_params(policy, autopilot, sysid)
+        + _counter_params(counters)
     )
 
 

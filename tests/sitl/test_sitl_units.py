@@ -12,12 +12,15 @@ from pathlib import Path
 import pytest
 
 from sitl.autopilot import HOLD, MANUAL, Autopilot, manual_z_to_throttle, pwm_to_throttle
+from sitl.command_handlers import VEHICLE_COMMANDS
 from sitl.config import FaultConfig, LeadRates, SitlConfig, VehicleConfig, VehicleRates, load_config
+from sitl.counters import InputCounters
 from sitl.faults import SensorFaults, Windows
-from sitl.handlers import rc_throttle
+from sitl.handlers import Handlers, InputPolicy, rc_throttle
 from sitl.mavlink_out import LEAD_STREAMS, VEHICLE_STREAMS, mavlink
 from sitl.params import Param, ParamTable
 from sitl.streams import StreamSet
+from sitl.system import EmulatedSystem
 from sitl.world import World
 from smlc_rover.settings import ConfigError, to_mapping
 from smlc_rover.world.disturbance import Disturbance
@@ -132,6 +135,58 @@ def test_autopilot_throttle_rules_and_timeout() -> None:
     ap.set_mode(MANUAL)
     ap.set_armed(False)
     assert ap.output(1.0) == (0.0, True)  # disarmed: braked to a stop, parked
+
+
+class FakeEndpoint:
+    """The handlers' whole view of an endpoint (HandlerContext): no world, links or clock."""
+
+    def __init__(self) -> None:
+        self.autopilot = Autopilot(override_timeout=3.0)
+        self.t = 1.5
+        self.sent: list[object] = []
+        self.acknowledged: list[int] = []
+
+    def view(self) -> object:
+        raise AssertionError("no message here needs a view")
+
+    def send(self, system: EmulatedSystem, msg: object, link: object = None) -> None:
+        self.sent.append(msg)
+
+    def statustext(self, text: str, severity: int = 0) -> None:
+        self.sent.append(text)
+
+    def acknowledge(self, link: object, time_boot_ms: int) -> None:
+        self.acknowledged.append(time_boot_ms)
+
+
+class OpenLink:
+    """A link that admits everything (no socket)."""
+
+    def admit(self, msg: object, proves: bool) -> bool:
+        return True
+
+
+def from_system(msg: object, sysid: int) -> object:
+    """`msg` as received from system `sysid` (packed and parsed again)."""
+    sender = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=190)
+    return mavlink.MAVLink(None).decode(bytearray(msg.pack(sender)))
+
+
+def test_the_handlers_need_nothing_of_the_endpoint_beyond_their_context() -> None:
+    ctx, counters = FakeEndpoint(), InputCounters()
+    vehicle = EmulatedSystem(1, 1, StreamSet({}, 0.01), {}, ParamTable([]), VEHICLE_COMMANDS)
+    handlers = Handlers(ctx, InputPolicy(255, True, 3), counters, [vehicle], vehicle)
+    arm = mavlink.MAVLink_command_long_message(
+        1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+    )
+    handlers.handle(OpenLink(), from_system(arm, 255))
+    assert ctx.autopilot.armed and ctx.sent[-1].result == mavlink.MAV_RESULT_ACCEPTED
+    handlers.handle(OpenLink(), from_system(mavlink.MAVLink_manual_control_message(1, 0, 0, 500, 0, 0), 7))
+    assert counters.foreign == 1 and ctx.autopilot.override is None
+    handlers.handle(OpenLink(), from_system(mavlink.MAVLink_manual_control_message(1, 0, 0, 500, 0, 0), 255))
+    assert ctx.autopilot.override == 0.5
+    handlers.handle(OpenLink(), from_system(mavlink.MAVLink_system_time_message(0, 1500), 255))
+    assert ctx.acknowledged == [1500] and handlers.gcs_heard
 
 
 def test_throttle_mappings() -> None:
