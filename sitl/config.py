@@ -27,17 +27,15 @@ NanSensor = Literal["none", "position", "speed", "accel", "range"]
 
 @dataclass(frozen=True)
 class VehicleConfig(VehicleParams):
-    """The rover: the world's vehicle (paper Scenario 1 dynamics, full-scale force u_max [N]),
-    its HOLD brake gain [N s/m] and the RK4 steps per control period."""
+    """The rover: the world's vehicle (paper Scenario 1 dynamics, full-scale force u_max [N],
+    RK4 substeps) and its HOLD brake gain [N s/m]."""
 
     brake_gain: float = 22.5
-    substeps: int = 2
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require_plant(self)
         require_in(self.brake_gain, "brake_gain", 0.0, 10_000.0, "N s/m")
-        require_in(self.substeps, "substeps", 1, 100)
 
 
 @dataclass(frozen=True)

@@ -122,7 +122,7 @@ def simulate(
                 float(out.saturated),
             )
         )
-        plant.advance(u_applied, t, dt, disturbance, config.plant_substeps)
+        plant.advance(u_applied, t, dt, disturbance, config.vehicle.substeps)
     table = np.array(rows, dtype=float).reshape(steps, len(COLUMNS))
     columns = {name: table[:, j] for j, name in enumerate(COLUMNS)}
     # Jerk as the ZOH plant's mean rate of acceleration over each control period.

@@ -27,13 +27,17 @@ class NoiseConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything that defines one offline run; every field is reachable with --set."""
+    """Everything that defines one offline run; every field is reachable with --set.
 
+    `vehicle` is the plant, under the SITL's keys (paper-noise's plant uses only its u_max
+    and substeps); `actuator.u_max` is the controller's model of the plant's force.
+    """
+
+    MOVED: ClassVar[dict[str, str]] = {"plant_substeps": "vehicle.substeps"}
     scenario: str = "paper-acc"
     duration: float = 60.0
     seed: int = 0
     control_period: float = 0.01
-    plant_substeps: int = 2
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
     disturbance: Disturbance = field(default_factory=Disturbance)
@@ -46,7 +50,6 @@ class RunConfig:
         require(self.scenario != "", "scenario", "must name the scenario")
         require_in(self.duration, "duration", 0.01, 86_400.0, "s")
         require_in(self.control_period, "control_period", 1e-4, 1.0, "s")
-        require_in(self.plant_substeps, "plant_substeps", 1, 100)
         require_plant(self.vehicle, "vehicle.")
 
 

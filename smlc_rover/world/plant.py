@@ -19,8 +19,9 @@ Derivative = Callable[[Sequence[float], float, float], State]
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Scenario 1 parameters: mass m [kg], aerodynamic drag k_a [kg/m], engine lag tau [s], and
-    the drive's full-scale force u_max [N] (plant input u = throttle * u_max).
+    """Scenario 1 parameters: mass m [kg], aerodynamic drag k_a [kg/m], engine lag tau [s], the
+    drive's full-scale force u_max [N] (plant input u = throttle * u_max), and the RK4 steps
+    per control period it is integrated in (`Plant.advance`).
 
     u_max is the plant's own force; a controller's model of it is its `actuator.u_max`.
     """
@@ -29,6 +30,7 @@ class VehicleParams:
     drag: float = 0.26
     tau: float = 0.1
     u_max: float = 18.0
+    substeps: int = 2
 
     def __post_init__(self) -> None:
         require(self.mass > 0, "mass", "must be > 0 kg")
@@ -115,3 +117,4 @@ def require_plant(plant: VehicleParams, prefix: str = "") -> None:
     require_in(plant.drag, f"{prefix}drag", 0.0, 100.0, "kg/m")
     require_in(plant.tau, f"{prefix}tau", 0.001, 10.0, "s")
     require_in(plant.u_max, f"{prefix}u_max", 0.01, 10_000.0, "N")
+    require_in(plant.substeps, f"{prefix}substeps", 1, 100)

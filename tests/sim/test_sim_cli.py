@@ -92,6 +92,8 @@ def test_lead_csv_drives_the_run(tmp_path):
         (["--set", "spacing.headway=fast"], "spacing.headway: expected a number"),
         (["--set", "controller.kind=lqr"], "controller.kind"),
         (["--set", "novalue"], "expected key=value"),
+        (["--set", "plant_substeps=4"], "plant_substeps: moved to vehicle.substeps; set it there"),
+        (["--set", "vehicle.substeps=0"], "vehicle.substeps: must be finite and in 1..100"),
         (["--scenario", "moon"], "scenario 'moon' is unknown"),
         (["--lead-csv", "/nonexistent/lead.csv"], "lead CSV"),
     ],
