@@ -95,7 +95,8 @@ class ControlService:
         )
         self.vehicle = VehicleState(
             config.estimator,
-            (config.mavlink.vehicle_system, config.mavlink.vehicle_component),
+            config.mavlink.vehicle_system,
+            config.mavlink.vehicle_component,
             config.lead.source == "range",
             config.failsafe.state_timeout,
             config.failsafe.ego_gate,

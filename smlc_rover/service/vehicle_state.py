@@ -164,7 +164,8 @@ class VehicleState:
     def __init__(
         self,
         estimator: EstimatorConfig,
-        vehicle: tuple[int, int],
+        vehicle_system: int,
+        vehicle_component: int,
         lead_from_range: bool,
         fault_hold: float,
         ego_gate: JumpGate,
@@ -173,7 +174,7 @@ class VehicleState:
         autopilot: AutopilotConfig | None = None,
         alignment: AlignmentConfig | None = None,
     ) -> None:
-        """vehicle = (system id, component id) of the autopilot: only its heartbeat counts;
+        """vehicle_system, vehicle_component: the autopilot, whose heartbeat alone counts;
         ego_gate (lead_gate) = the position and speed jumps that make an ego (lead) sample
         inconsistent; a lead whose first estimate lies within `standstill` m of the ego
         makes the state invalid until it is seen beyond it; `autopilot` gates on the
@@ -182,7 +183,7 @@ class VehicleState:
         self.alignment = alignment or AlignmentConfig()
         self.autopilot = autopilot or AutopilotConfig()
         self.ekf: tuple[int, float] | None = None  # (flags, arrival) of the last EKF report
-        self.vehicle_system, self.vehicle_component = vehicle
+        self.vehicle_system, self.vehicle_component = vehicle_system, vehicle_component
         self.lead_from_range = lead_from_range
         self.fault_hold = fault_hold
         self.standstill = standstill

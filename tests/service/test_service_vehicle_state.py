@@ -17,7 +17,12 @@ MANUAL_ARMED = VehicleStatus(1, 1, True, 0, 4, 10, 3)
 
 def state() -> VehicleState:
     vs = VehicleState(
-        EstimatorConfig(), vehicle=(1, 1), lead_from_range=False, fault_hold=HOLD, ego_gate=JumpGate(2.0, 5.0)
+        EstimatorConfig(),
+        vehicle_system=1,
+        vehicle_component=1,
+        lead_from_range=False,
+        fault_hold=HOLD,
+        ego_gate=JumpGate(2.0, 5.0),
     )
     vs.ingest(MANUAL_ARMED, 0.0)
     return vs
