@@ -61,19 +61,9 @@ def test_the_service_believes_what_the_truth_shows(run) -> None:
     assert figs.belief_vs_truth_rms <= 0.01, figs.line()
 
 
-def test_the_spacing_stays_in_the_envelope_measured_under_ardurover(run) -> None:
-    """A regression bound from the runs measured for issue 10 (true rms 0.015-0.065 m with
-    this config, 0.12-0.16 m before): not the goal."""
-    _, figs, _ = run
-    assert figs.true_rms <= 0.15, figs.line()
-
-
-@pytest.mark.xfail(
-    reason="issue 10: with the width guards reached in every CI run so far and in two of three "
-    "by hand (the third: ArduPilot's estimate drifted 4 cm on a loaded machine); strict once it "
-    "holds run after run; see docs/ardupilot.md"
-)
 def test_the_spacing_meets_issue_10(run) -> None:
+    """The goal: true rms <= 0.02 m from t = 20 s, u_c share <= 0.15 (measured with this config
+    in five runs on a loaded machine: 0.0104-0.0126 m, 0.111-0.129; docs/ardupilot.md)."""
     _, figs, _ = run
     assert figs.true_rms <= 0.02, figs.line()
     assert figs.uc_share <= 0.15, figs.line()

@@ -62,21 +62,17 @@ def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
     assert figs.active_samples > 3000
 
 
-def test_no_collision_and_the_envelope_measured_under_ardurover(run) -> None:
-    """No collision, and the service's belief near the truth (measured 0.026 m rms: its lead
-    estimate trails the jittery lead a little); a loose bound on the error besides."""
+def test_no_collision_and_the_belief_near_the_truth(run) -> None:
+    """No collision, and the service's belief near the truth (measured 0.017-0.018 m rms:
+    ArduPilot's position drifts about 3 cm from the truth while the rover stands)."""
     _, figs = run
     assert figs.min_gap > 0.0, figs.line()
-    assert figs.true_rms <= 0.15, figs.line()  # measured 0.027-0.034 (0.057-0.53 at k0 5)
-    assert figs.belief_vs_truth_rms <= 0.1, figs.line()  # measured 0.026
+    assert figs.belief_vs_truth_rms <= 0.05, figs.line()
 
 
-@pytest.mark.xfail(
-    reason="issue 10: the error goal met in every run, the chatter goal (0.005) not in every "
-    "run on a loaded machine (0.0042, 0.0056 by hand); docs/ardupilot.md"
-)
 def test_stop_and_go_meets_issue_10(run) -> None:
-    """The goal: true rms <= 0.05 m and no chatter."""
+    """The goal: true rms <= 0.05 m and no chatter, mean |dthrottle| <= 0.005 per step
+    (measured in four runs: 0.0208-0.0228 m, 0.0014-0.0022; docs/ardupilot.md)."""
     _, figs = run
     assert figs.true_rms <= 0.05, figs.line()
     assert figs.mean_abs_dthrottle <= 0.005, figs.line()

@@ -25,9 +25,9 @@ def run(tmp_path_factory) -> RunFigures:
     return figs
 
 
-ARDUROVER_TRUE_RMS = (0.0153, 0.0645)
+ARDUROVER_TRUE_RMS = (0.0104, 0.0126)
 """True rms spacing error of paper-acc under ardurover with the same service config, t >= 20 s
-(two runs, docs/ardupilot.md)."""
+(five runs, docs/ardupilot.md)."""
 
 
 def test_the_profile_gives_ardurovers_true_error_within_a_factor_of_two(run) -> None:
@@ -38,12 +38,12 @@ def test_the_profile_gives_ardurovers_true_error_within_a_factor_of_two(run) -> 
 
 
 def test_the_service_believes_nearly_what_the_truth_shows(run) -> None:
-    assert run.belief_vs_truth_rms <= 0.03, run.line()  # measured 0.013 (ardurover 0.006)
+    assert run.belief_vs_truth_rms <= 0.02, run.line()  # measured 0.0049 (ardurover 0.0045-0.006)
 
 
-ARDUROVER_STOP_AND_GO_TRUE_RMS = (0.027, 0.043)
+ARDUROVER_STOP_AND_GO_TRUE_RMS = (0.0208, 0.0228)
 """True rms spacing error of stop-and-go under ardurover with MAVProxy and the same service
-settings, t >= 10 s (five runs, docs/ardupilot.md)."""
+settings, t >= 10 s (four runs, docs/ardupilot.md)."""
 
 
 def test_on_stop_and_go_the_profile_gives_ardurovers_true_error_within_a_factor_of_two() -> None:
@@ -66,4 +66,4 @@ def test_on_stop_and_go_the_profile_gives_ardurovers_true_error_within_a_factor_
     e = np.array([r.gap - 1.0 - 1.0 * r.ego_speed for r in run.truth])[t >= 10.0]
     true_rms = float(np.sqrt(np.mean(e * e)))
     low, high = ARDUROVER_STOP_AND_GO_TRUE_RMS
-    assert low / 2 <= true_rms <= 2 * high, true_rms  # measured 0.038 (seeds 2, 3: 0.026, 0.036)
+    assert low / 2 <= true_rms <= 2 * high, true_rms  # measured 0.0171 (seeds 2, 3: 0.0188, 0.0187)
