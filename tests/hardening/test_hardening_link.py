@@ -10,7 +10,7 @@ import threading
 import time
 
 import pytest
-from hardening_helpers import flood, received_anything
+from hardening_helpers import FloodProcess
 from mavlink_helpers import Peer
 from process_helpers import Cli
 from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
@@ -35,26 +35,23 @@ def test_a_10000_port_flood_changes_neither_where_nor_how_often_the_throttle_goe
         assert wait_for(lambda: rig.service.state.value == "ACTIVE", 20.0)
         before, _ = rate(rig.vehicle, 1.0)
         port = rig.service.link.local_address[1]
-        flooders: list[socket.socket] = []
-        worker = threading.Thread(target=lambda: flooders.extend(flood(port, FLOOD_PORTS)))
         start = time.monotonic()
-        worker.start()
-        during, gap_during = rate(rig.vehicle, 1.0)
-        worker.join()
-        after, gap_after = rate(rig.vehicle, 1.0)
+        flooder = FloodProcess(port, FLOOD_PORTS)  # an attacker's own process, not our GIL
         try:
-            assert rig.service.state.value == "ACTIVE"
-            assert rig.service.counters["entered_failsafe"] == 0
-            # the same rate during and after as before (100 Hz; slack for a loaded machine)
-            assert during >= 0.7 * before and after >= 0.7 * before, (before, during, after)
-            assert max(gap_during, gap_after) < 0.5  # the issue saw 1.72 s
-            assert not received_anything(flooders)  # nothing was ever sent to a flooder
-            assert rig.service.link.peer == ("127.0.0.1", rig.vehicle.vehicle.port.getsockname()[1])
-            assert rig.service.link.counters.strangers > 0
-            assert time.monotonic() - start < 30
+            during, gap_during = rate(rig.vehicle, 1.0)
+            assert flooder.wait_sent()
+            after, gap_after = rate(rig.vehicle, 1.0)
         finally:
-            for s in flooders:
-                s.close()
+            answered = flooder.answered()
+        assert rig.service.state.value == "ACTIVE"
+        assert rig.service.counters["entered_failsafe"] == 0
+        # the same rate during and after as before (100 Hz; slack for a loaded machine)
+        assert during >= 0.7 * before and after >= 0.7 * before, (before, during, after)
+        assert max(gap_during, gap_after) < 0.5  # the issue saw 1.72 s
+        assert not answered  # nothing was ever sent to a flooder
+        assert rig.service.link.peer == ("127.0.0.1", rig.vehicle.vehicle.port.getsockname()[1])
+        assert rig.service.link.counters.strangers > 0
+        assert time.monotonic() - start < 30
 
 
 def test_a_stranger_proving_itself_later_is_never_answered():
