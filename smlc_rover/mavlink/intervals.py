@@ -59,9 +59,9 @@ class _Request:
 class IntervalRequests:
     """A queue of rate requests with at most one awaiting its COMMAND_ACK."""
 
-    def __init__(self, timeout: float, retries: int) -> None:
-        self._timeout = timeout
-        self._retries = retries
+    def __init__(self, command_timeout: float, command_retries: int) -> None:
+        self._timeout = command_timeout
+        self._retries = command_retries
         self._queue: deque[_Request] = deque()
 
     def __len__(self) -> int:

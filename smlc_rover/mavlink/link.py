@@ -298,7 +298,7 @@ class VehicleLink:
                 log.warning(
                     "MAVLink %s peer silent for %g s: released, waiting for it to prove itself again",
                     name,
-                    self._pins.release_after,
+                    self._pins.peer_release_timeout,
                 )
         for msg, sender in self._receive(max_messages):
             if not self._admit(msg, sender):

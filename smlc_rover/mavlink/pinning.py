@@ -4,7 +4,7 @@ Each peer (the service's "vehicle" and "lead", the SITL's "gcs") is either fixed
 configuration or pinned to the first sender that proves itself (the caller decides
 what proof is); while any peer is unpinned, strangers' datagrams are still read (one
 of them may be the peer), afterwards they are dropped unread. A pinned peer silent for
-`release_after` seconds is released, so a restarted peer on a new port is found again
+`peer_release_timeout` seconds is released, so a restarted peer on a new port is found again
 (0: never released). Frames go to the `destination` peer only.
 """
 
@@ -21,13 +21,17 @@ class PeerPins:
     """The named peers of one PinnedUdp, kept in step with its destination and admitted set."""
 
     def __init__(
-        self, conn: PinnedUdp, destination: str, fixed: Mapping[str, Address | None], release_after: float
+        self,
+        conn: PinnedUdp,
+        destination: str,
+        fixed: Mapping[str, Address | None],
+        peer_release_timeout: float,
     ) -> None:
         """fixed: every peer's name and configured address (None: pinned on proof)."""
         self.conn = conn
         self.destination = destination
         self.fixed = {name: addr for name, addr in fixed.items() if addr is not None}
-        self.release_after = release_after
+        self.peer_release_timeout = peer_release_timeout
         self.addresses: dict[str, Address | None] = dict(fixed)
         self.heard_at: dict[str, float] = {name: -math.inf for name in fixed}
         self.pinned = 0
@@ -58,14 +62,14 @@ class PeerPins:
         return self.addresses[name] is None
 
     def expire(self, now: float) -> list[str]:
-        """Release the peers silent for release_after seconds (never the fixed ones, nor one
+        """Release the peers silent for peer_release_timeout seconds (never the fixed ones, nor one
         that shares its address with a peer still heard: a lead routed by a live autopilot
         stays its own, however long the lead itself is silent)."""
-        if self.release_after <= 0:
+        if self.peer_release_timeout <= 0:
             return []
 
         def silent(name: str) -> bool:
-            return now - self.heard_at[name] > self.release_after
+            return now - self.heard_at[name] > self.peer_release_timeout
 
         gone = [
             n

@@ -157,7 +157,7 @@ class Snapshot:
 class VehicleState:
     """Ego and lead tracks, the vehicle's last heartbeat, and open sensor faults.
 
-    A fault (an invalid ego message) holds for `fault_hold` seconds after the last invalid
+    A fault (an invalid ego message) holds for `state_timeout` seconds after the last invalid
     message of that type, and clears at once with a valid sample of that type.
     """
 
@@ -167,7 +167,7 @@ class VehicleState:
         vehicle_system: int,
         vehicle_component: int,
         lead_from_range: bool,
-        fault_hold: float,
+        state_timeout: float,
         ego_gate: JumpGate,
         lead_gate: JumpGate | None = None,
         standstill: float = 0.0,
@@ -185,7 +185,7 @@ class VehicleState:
         self.ekf: tuple[int, float] | None = None  # (flags, arrival) of the last EKF report
         self.vehicle_system, self.vehicle_component = vehicle_system, vehicle_component
         self.lead_from_range = lead_from_range
-        self.fault_hold = fault_hold
+        self.state_timeout = state_timeout
         self.standstill = standstill
         window = self.alignment.window
         self.ego = _Track(estimator.ego, required=(0, 1), gate=ego_gate, offset_window=window)
@@ -245,7 +245,8 @@ class VehicleState:
         had_lead = self.lead.estimate is not None
         self.lead.update()
         self._check_appearance(had_lead)
-        invalid = next((reason for reason, at in self.faults.values() if now - at <= self.fault_hold), None)
+        hold = self.state_timeout
+        invalid = next((reason for reason, at in self.faults.values() if now - at <= hold), None)
         if self.lead_inside is not None:
             invalid = (
                 f"lead appeared {self.lead_inside:.2f} m ahead, inside the standstill "

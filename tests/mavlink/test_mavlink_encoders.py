@@ -87,7 +87,7 @@ def test_interval_us_from_rate() -> None:
 
 
 def test_interval_requests_one_in_flight_until_acked() -> None:
-    queue = IntervalRequests(timeout=0.5, retries=2)
+    queue = IntervalRequests(command_timeout=0.5, command_retries=2)
     queue.add({30: 50.0, 32: 25.0})
     given_up, attempt = queue.tick(0.0)
     assert given_up is None and attempt is not None
@@ -102,7 +102,7 @@ def test_interval_requests_one_in_flight_until_acked() -> None:
 
 
 def test_interval_requests_resend_then_give_up() -> None:
-    queue = IntervalRequests(timeout=0.5, retries=2)
+    queue = IntervalRequests(command_timeout=0.5, command_retries=2)
     queue.add({26: 50.0})
     confirmations = []
     for now in (0.0, 0.6, 1.2):
@@ -117,7 +117,7 @@ def test_interval_requests_resend_then_give_up() -> None:
 
 
 def test_interval_requests_in_progress_and_stray_acks() -> None:
-    queue = IntervalRequests(timeout=0.5, retries=0)
+    queue = IntervalRequests(command_timeout=0.5, command_retries=0)
     assert queue.acknowledge(MAV_RESULT_ACCEPTED, 0.0) is None  # nothing in flight
     queue.add({74: 4.0})
     queue.tick(0.0)
@@ -128,7 +128,7 @@ def test_interval_requests_in_progress_and_stray_acks() -> None:
 
 
 def test_interval_requests_newer_rate_replaces_a_queued_one() -> None:
-    queue = IntervalRequests(timeout=0.5, retries=0)
+    queue = IntervalRequests(command_timeout=0.5, command_retries=0)
     queue.add({30: 10.0, 32: 10.0})
     queue.tick(0.0)  # 30 in flight
     queue.add({30: 50.0, 32: 20.0})

@@ -9,7 +9,7 @@ AUTOPILOT = ("127.0.0.1", 45001)
 def test_a_lead_behind_a_live_autopilot_is_never_released_and_both_go_when_both_are_silent():
     conn = PinnedUdp("127.0.0.1", 0, listen=True, source_system=255, source_component=191)
     try:
-        pins = PeerPins(conn, "vehicle", {"vehicle": None, "lead": None}, release_after=10.0)
+        pins = PeerPins(conn, "vehicle", {"vehicle": None, "lead": None}, peer_release_timeout=10.0)
         pins.pin("vehicle", AUTOPILOT, now=0.0)
         pins.pin("lead", AUTOPILOT, now=0.0)  # routed by the autopilot
         for t in range(1, 30):  # the lead falls silent; the autopilot keeps talking

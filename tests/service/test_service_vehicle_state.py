@@ -21,7 +21,7 @@ def state() -> VehicleState:
         vehicle_system=1,
         vehicle_component=1,
         lead_from_range=False,
-        fault_hold=HOLD,
+        state_timeout=HOLD,
         ego_gate=JumpGate(2.0, 5.0),
     )
     vs.ingest(MANUAL_ARMED, 0.0)
