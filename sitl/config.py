@@ -250,10 +250,12 @@ class ProfileConfig:
     speed_noise: float = 0.006
     speed_noise_tau: float = 3.0
     accel_noise: float = 0.05
+    period_skip: float = 0.15
     boot_s: float = 0.0
 
     def __post_init__(self) -> None:
         require(0.0 <= self.estimate_lag <= 1.0, "estimate_lag", "must be in 0..1 s")
+        require(0.0 <= self.period_skip <= 0.9, "period_skip", "must be in 0..0.9")
         require(abs(self.speed_offset) <= 1.0, "speed_offset", "must be in -1..1 m/s")
         for key in ("position_noise", "speed_noise", "accel_noise", "boot_s"):
             require(

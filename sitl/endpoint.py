@@ -218,7 +218,8 @@ class Endpoint:
             link.flush(self.t)
 
     def emit_period(self) -> None:
-        """Send the messages due this period; withhold sensed lead data during a dropout.
+        """Send the messages due this period (none if the profile skips it); withhold sensed
+        lead data during a dropout.
 
         The vehicle's LOCAL_POSITION_NED is marked with its time_boot_ms: in lockstep the
         period waits for the controller to acknowledge it (if it was delivered).
@@ -227,9 +228,12 @@ class Endpoint:
             link.new_period()
         view = self.view()
         visible = view.sample.lead_visible
+        # A period the profile skips sends nothing (the lead's messages too, as ArduPilot
+        # forwards them): what is due stays due, and in lockstep nothing new is awaited.
+        skipped = self.profile.skips_period(self.t)
         due = [
             (system, name)
-            for system in self.systems
+            for system in ([] if skipped else self.systems)
             for name in system.streams.due(self.t)
             if visible or name not in system.sensed
         ]

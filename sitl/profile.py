@@ -6,8 +6,10 @@ the truth channel (docs/ardupilot.md): its position and speed estimate trail the
 `estimate_lag` s, its speed reads `speed_offset` m/s off the truth, its position and speed
 wander with GPS-like Gauss-Markov errors (`position_noise` m over `noise_tau` s,
 `speed_noise` m/s over `speed_noise_tau` s), its IMU acceleration carries white noise,
-and for `boot_s` s after the start its EKF reports no position solution and its heartbeat
-says MAV_STATE_CRITICAL. Seeded: a run repeats.
+it sends nothing in a period with probability `period_skip` (ArduPilot's positions came 10,
+20 and 30 ms apart; what is due goes out in the next period), and for `boot_s` s after the
+start its EKF reports no position solution and its heartbeat says MAV_STATE_CRITICAL.
+Seeded: a run repeats.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ class AutopilotProfile:
     def reset(self) -> None:
         """Forget the history (the world restarted)."""
         self._rng = random.Random(self._seed)
+        self._skips = random.Random(self._seed + 1)  # apart: skipping leaves the noise as it is
+        self._skip: tuple[float, bool] | None = None
         self._history: deque[tuple[float, tuple[float, float, float]]] = deque()
         self._wander = 0.0
         self._speed_wander = 0.0
@@ -94,6 +98,14 @@ class AutopilotProfile:
         (t0, s0), (t1, s1) = self._history[i - 1], self._history[i]
         w = (t - t0) / (t1 - t0)
         return tuple(a + w * (b - a) for a, b in zip(s0, s1, strict=True))  # type: ignore[return-value]
+
+    def skips_period(self, t: float) -> bool:
+        """Whether the autopilot sends nothing in the period at t (drawn once per t)."""
+        if self.ideal or self.config.period_skip <= 0:
+            return False
+        if self._skip is None or self._skip[0] != t:
+            self._skip = (t, self._skips.random() < self.config.period_skip)
+        return self._skip[1]
 
     def health(self, t: float) -> tuple[int, int | None]:
         """(EKF_STATUS_REPORT flags, heartbeat system_status override or None) at time t."""

@@ -55,7 +55,8 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
     assert demo.returncode == 0, demo.stderr
     assert status == 0, stderr
     received = json.loads(demo.stdout)["samples_received"]
-    assert received >= 500  # 5 s at the paper's 0.01 s
+    # 5 s at the paper's 0.01 s, less the positions the autopilot profile leaves out (15 %)
+    assert received >= 350
 
     messages, _, _ = read_mcap(out)
     samples = [decode_sample(m[4]) for m in messages if m[0] == f"smlc/{DEMO_VEHICLE}/v1/telemetry"]
@@ -65,9 +66,10 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
     assert "0 samples dropped" in lines[-1]
     assert any(e["kind"] == "transition" and e["to_state"] == "ACTIVE" for e in events)
     active = [s for s in samples if s["state"] == "ACTIVE" and s["u"] is not None]
-    assert len(active) == 501 and all(s["k"] is not None and s["u_n"] is not None for s in active)
-    times = [s["time"] for s in active]
-    assert [round(t * 100) for t in times] == list(range(501))  # every period from t = 0
+    assert all(s["k"] is not None and s["u_n"] is not None for s in active)
+    slots = [round(s["time"] * 100) for s in active]  # a step per position, on the 10 ms grid
+    assert slots[0] <= 2 and slots[-1] == 500 and all(b > a for a, b in zip(slots, slots[1:]))
+    assert 0.05 < 1 - len(active) / 501 < 0.3  # the profile's period_skip, 0.15
     _the_truth_is_recorded_and_judged(messages, samples, lines)
 
     png = tmp_path / "demo.png"
@@ -84,7 +86,7 @@ def test_record_a_demo_run_and_plot_it(tmp_path: Path, capsys):
         ("(g) learning rate α", "α"),
         ("(h) parameter q", "q"),
     ):
-        assert f"{label} (follow) 501" in drawn[title], report  # the ACTIVE steps, following
+        assert f"{label} (follow) {len(active)}" in drawn[title], report  # the ACTIVE steps, following
 
 
 def _rms(x: np.ndarray) -> float:

@@ -47,11 +47,12 @@ def test_the_default_demo_drives_an_autopilot_like_vehicle_judged_by_the_truth()
     )
     assert proc.returncode == 0, proc.stderr
     demo = json.loads(proc.stdout)
-    assert demo["profile"] == "autopilot" and demo["samples_active"] == 6001
+    # a step per position: the profile leaves out 15 % of them (measured: 5143 of 6001 periods)
+    assert demo["profile"] == "autopilot" and 0.7 * 6001 < demo["samples_active"] < 0.95 * 6001
     assert demo["truth_records"] == 6000  # one per period of the 60 s
     assert 0.003 <= demo["belief_vs_truth_rms_late"] <= 0.02  # noisy, but the belief holds
-    assert demo["true_rms_error_late"] <= 0.03, demo  # measured 0.018 (ArduPilot: 0.015-0.016)
-    assert demo["uc_share_late"] <= 0.35, demo  # measured 0.28
+    assert demo["true_rms_error_late"] <= 0.02, demo  # measured 0.0109 (ArduPilot: 0.0104-0.0126)
+    assert demo["uc_share_late"] <= 0.4, demo  # measured 0.32 (ArduPilot: 0.11-0.13)
 
 
 WALL_CLOCK_FIELDS = {"step_latency_us", "wall_time"}
@@ -70,8 +71,9 @@ def test_two_lockstep_runs_under_a_cpu_hog_give_the_same_telemetry_sample_for_sa
         hog.kill()
         hog.wait()
     first, second = runs
-    assert first.metrics["samples_active"] == 801 and first.metrics["samples_dropped"] == 0
-    assert first.samples[0]["time"] == 0.0 and first.samples[-1]["time"] == 8.0
+    # a step per position the autopilot profile delivers (it leaves out 15 %), the same in both
+    assert 0.7 * 801 < first.metrics["samples_active"] < 801 and first.metrics["samples_dropped"] == 0
+    assert first.samples[0]["time"] <= 0.02 and first.samples[-1]["time"] >= 7.95
     assert _without_wall_clock(first.samples) == _without_wall_clock(second.samples)
     assert _without_wall_clock(first.events) == _without_wall_clock(second.events)
 

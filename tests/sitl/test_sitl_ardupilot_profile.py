@@ -80,3 +80,16 @@ def test_heartbeat_and_ekf_report_carry_the_profile(start_sitl) -> None:
     view = running.endpoint.view()
     assert heartbeat(view).system_status == MAV_STATE_CRITICAL
     assert ekf_status_report(view).flags == EKF_BOOTING
+
+
+def test_the_autopilot_skips_periods_at_the_configured_rate_and_the_ideal_one_never() -> None:
+    """ArduPilot's positions came 10, 20 or 30 ms apart: some 100 Hz slots carry nothing."""
+    times = [k * 0.01 for k in range(4000)]
+    profile = AutopilotProfile(ProfileConfig(kind="autopilot", period_skip=0.2), 7)
+    asked_twice = [(profile.skips_period(t), profile.skips_period(t)) for t in times]
+    assert all(a == b for a, b in asked_twice)  # drawn once per period
+    skips = [a for a, _ in asked_twice]
+    again = AutopilotProfile(ProfileConfig(kind="autopilot", period_skip=0.2), 7)
+    assert skips == [again.skips_period(t) for t in times]  # seeded
+    assert sum(skips) / len(skips) == pytest.approx(0.2, abs=0.03)
+    assert not any(AutopilotProfile(ProfileConfig(period_skip=0.5), 7).skips_period(t) for t in times)
