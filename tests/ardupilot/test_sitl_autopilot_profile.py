@@ -38,7 +38,7 @@ def test_the_profile_gives_ardurovers_true_error_within_a_factor_of_two(run) -> 
 
 
 def test_the_service_believes_nearly_what_the_truth_shows(run) -> None:
-    assert run.belief_vs_truth_rms <= 0.02, run.line()  # measured 0.0049 (ardurover 0.0045-0.006)
+    assert run.belief_vs_truth_rms <= 0.02, run.line()  # measured 0.0050 (ardurover 0.0045-0.006)
 
 
 ARDUROVER_STOP_AND_GO_TRUE_RMS = (0.0208, 0.0228)
@@ -66,4 +66,4 @@ def test_on_stop_and_go_the_profile_gives_ardurovers_true_error_within_a_factor_
     e = np.array([r.gap - 1.0 - 1.0 * r.ego_speed for r in run.truth])[t >= 10.0]
     true_rms = float(np.sqrt(np.mean(e * e)))
     low, high = ARDUROVER_STOP_AND_GO_TRUE_RMS
-    assert low / 2 <= true_rms <= 2 * high, true_rms  # measured 0.0171 (seeds 2, 3: 0.0188, 0.0187)
+    assert low / 2 <= true_rms <= 2 * high, true_rms  # measured 0.0187 (seeds 2, 3: 0.0181, 0.0200)
