@@ -19,6 +19,7 @@ ArduPilot Rover SITL (docs/ardupilot.md):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from smlc_rover.mavlink import VehicleStatus
 from smlc_rover.settings import require, require_in
@@ -51,21 +52,25 @@ class AutopilotConfig:
         require_in(self.rerequest_hold, "rerequest_hold", 0.05, 60.0, "s")
 
 
-def estimate_problem(
-    config: AutopilotConfig, status: VehicleStatus | None, ekf: tuple[int, float] | None, now: float
-) -> str | None:
-    """Why the autopilot's estimate must not be driven on now (None: it may).
+class EkfReport(NamedTuple):
+    """The latest EKF_STATUS_REPORT: its flags, and when it arrived (service clock, s)."""
 
-    ekf = (flags, arrival time) of the latest EKF_STATUS_REPORT.
-    """
+    flags: int
+    arrived: float
+
+
+def estimate_problem(
+    config: AutopilotConfig, status: VehicleStatus | None, ekf: EkfReport | None, now: float
+) -> str | None:
+    """Why the autopilot's estimate must not be driven on now (None: it may)."""
     if status is not None and status.system_status not in config.healthy_states:
         return f"autopilot system status {status.system_status} (MAV_STATE)"
     if not config.ekf_flags:
         return None
-    if ekf is None or now - ekf[1] > config.ekf_timeout:
+    if ekf is None or now - ekf.arrived > config.ekf_timeout:
         return "no recent EKF_STATUS_REPORT"
-    missing = config.ekf_flags & ~ekf[0]
-    return f"EKF flags 0x{ekf[0]:x} lack 0x{missing:x}" if missing else None
+    missing = config.ekf_flags & ~ekf.flags
+    return f"EKF flags 0x{ekf.flags:x} lack 0x{missing:x}" if missing else None
 
 
 class RateWatch:

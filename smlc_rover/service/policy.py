@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from smlc_rover.core.types import Kinematics
 from smlc_rover.service.config import FailsafeConfig
@@ -54,6 +55,13 @@ class DeliveryWatch:
         return now - self._late_at >= interval
 
 
+class PolicyEvent(NamedTuple):
+    """An event the policy wants logged and published: its level and message."""
+
+    level: str
+    message: str
+
+
 @dataclass(frozen=True)
 class LeadUpdate:
     """What the lead-loss policy makes of a step: the lead to control on (None: cruise),
@@ -61,7 +69,7 @@ class LeadUpdate:
 
     lead: Kinematics | None
     lost: bool = False
-    event: tuple[str, str] | None = None  # (level, message)
+    event: PolicyEvent | None = None
 
 
 class LeadLoss:
@@ -83,14 +91,14 @@ class LeadLoss:
         if fresh and not present:
             self.speed_limit = math.inf
             self._lost_at = None
-            return LeadUpdate(lead, event=("info", "lead acquired"))
+            return LeadUpdate(lead, event=PolicyEvent("info", "lead acquired"))
         if not fresh and present:
             self.speed_limit = max(0.0, snap.ego.speed) if snap.ego is not None else 0.0
             self._lost_at = snap.time
             return LeadUpdate(
                 lead,
                 lost=True,
-                event=("warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most"),
+                event=PolicyEvent("warning", f"lead lost: cruising at {self.speed_limit:.2f} m/s at most"),
             )
         if (
             not fresh
@@ -101,5 +109,6 @@ class LeadLoss:
             and snap.time - self._lost_at > failsafe.blind_cruise
         ):
             self.speed_limit = 0.0
-            return LeadUpdate(lead, event=("warning", f"lead lost for {failsafe.blind_cruise:g} s: stopping"))
+            stopping = f"lead lost for {failsafe.blind_cruise:g} s: stopping"
+            return LeadUpdate(lead, event=PolicyEvent("warning", stopping))
         return LeadUpdate(lead)

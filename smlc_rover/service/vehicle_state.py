@@ -23,7 +23,7 @@ from smlc_rover.mavlink import (
     VehicleStatus,
 )
 from smlc_rover.service.alignment import AlignmentConfig, ClockOffset, aligned
-from smlc_rover.service.autopilot_health import AutopilotConfig, estimate_problem
+from smlc_rover.service.autopilot_health import AutopilotConfig, EkfReport, estimate_problem
 from smlc_rover.service.config import JumpGate
 
 _NAN_MEASUREMENT = (math.nan, math.nan, math.nan)
@@ -182,7 +182,7 @@ class VehicleState:
         each snapshot (service.alignment)."""
         self.alignment = alignment or AlignmentConfig()
         self.autopilot = autopilot or AutopilotConfig()
-        self.ekf: tuple[int, float] | None = None  # (flags, arrival) of the last EKF report
+        self.ekf: EkfReport | None = None
         self.vehicle_system, self.vehicle_component = vehicle_system, vehicle_component
         self.lead_from_range = lead_from_range
         self.state_timeout = state_timeout
@@ -209,7 +209,7 @@ class VehicleState:
                     self.first_status_at = now
         elif isinstance(event, EstimatorReport):
             if event.system_id == self.vehicle_system:
-                self.ekf = (event.flags, now)
+                self.ekf = EkfReport(event.flags, now)
         elif isinstance(event, EgoSample):
             self.faults.pop(event.message, None)
             last = self.ego.last_time

@@ -5,6 +5,7 @@ from smlc_rover.service.autopilot_health import (
     EKF_ATTITUDE,
     EKF_POS_HORIZ_ABS,
     AutopilotConfig,
+    EkfReport,
     RateWatch,
     estimate_problem,
 )
@@ -18,15 +19,16 @@ def status(system_status: int) -> VehicleStatus:
 
 
 def test_a_critical_heartbeat_is_unhealthy_whatever_the_ekf_says() -> None:
-    assert estimate_problem(GATED, status(5), (FLAGS, 0.0), 0.1) == ("autopilot system status 5 (MAV_STATE)")
+    problem = estimate_problem(GATED, status(5), EkfReport(FLAGS, 0.0), 0.1)
+    assert problem == "autopilot system status 5 (MAV_STATE)"
     assert estimate_problem(AutopilotConfig(), status(4), None, 0.0) is None
 
 
 def test_the_ekf_needs_every_required_flag_and_a_recent_report() -> None:
     assert estimate_problem(GATED, status(4), None, 0.0) == "no recent EKF_STATUS_REPORT"
-    assert estimate_problem(GATED, status(4), (EKF_ATTITUDE, 0.0), 0.5) == ("EKF flags 0x1 lack 0x10")
-    assert estimate_problem(GATED, status(4), (FLAGS | 0x4, 0.0), 0.5) is None
-    assert estimate_problem(GATED, status(4), (FLAGS, 0.0), 1.5) == "no recent EKF_STATUS_REPORT"
+    assert estimate_problem(GATED, status(4), EkfReport(EKF_ATTITUDE, 0.0), 0.5) == "EKF flags 0x1 lack 0x10"
+    assert estimate_problem(GATED, status(4), EkfReport(FLAGS | 0x4, 0.0), 0.5) is None
+    assert estimate_problem(GATED, status(4), EkfReport(FLAGS, 0.0), 1.5) == "no recent EKF_STATUS_REPORT"
 
 
 def test_the_rate_watch_asks_again_once_the_stream_goes_quiet() -> None:
