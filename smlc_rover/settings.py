@@ -7,6 +7,7 @@ typo in a config file or on the command line. Pure: no files are read here.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 import types
@@ -162,6 +163,27 @@ def to_mapping(obj: Any) -> Any:
     if isinstance(obj, tuple | list):
         return [to_mapping(v) for v in obj]
     return obj
+
+
+def _flat(data: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """(dotted key, value) of every leaf of a nested mapping, in order."""
+    rows: list[tuple[str, Any]] = []
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            rows += _flat(value, f"{prefix}{key}.")
+        else:
+            rows.append((f"{prefix}{key}", value))
+    return rows
+
+
+def key_table(obj: Any) -> str:
+    """Every key of a config object, dotted, with its value as TOML would write it (unset
+    optional keys: "unset"), as a Markdown table: the docs' reference, kept current by a test."""
+    rows = ["| key | default |", "|---|---|"]
+    for key, value in _flat(to_mapping(obj)):
+        shown = "unset" if value is None else f"`{json.dumps(value)}`"
+        rows.append(f"| `{key}` | {shown} |")
+    return "\n".join(rows) + "\n"
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
