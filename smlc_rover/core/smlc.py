@@ -182,15 +182,16 @@ def _nest(flat: list[float], shape: tuple[int, ...]) -> list:
     return np.asarray(flat).reshape(shape).tolist()
 
 
-class _Evaluation(NamedTuple):
-    """One evaluation of the law at the current state: its output and what learning needs."""
+class _Firing(NamedTuple):
+    """What the law computes from the input before the consequents f: the surface, its
+    smoothed sign and the network's firing strengths (learning needs them all)."""
 
-    out: ControlOutput
+    s: float
+    sgn: float
     offsets: list[float]
     w_lower: list[float]
     w_upper: list[float]
     blended: list[float]
-    sgn: float
 
 
 class SMLC:
@@ -211,8 +212,8 @@ class SMLC:
             centre_offset_max=config.centre_offset_max,
             sigma_ratio_max=config.sigma_ratio_max,
         )
-        self._evaluated: tuple[tuple[Any, ...], _Evaluation] | None = None
-        """The last learn=False evaluation and what it depended on (see `step`)."""
+        self._fired: tuple[tuple[Any, ...], _Firing] | None = None
+        """The firing of the last learn=False step and what it depended on (see `step`)."""
 
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
         """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long.
@@ -220,25 +221,29 @@ class SMLC:
         learn=False computes the command from the current state without adapting anything
         (a regime whose command is not applied must not learn from it).
 
-        AdaptiveCruise evaluates a regime with learn=False and then, if it is chosen, steps
-        it with learn=True on the same input: that step reuses the evaluation when the input
-        and everything the evaluation read (the state's values, u_max, the config) are equal
-        to the last learn=False call's, so the result is the one a new evaluation gives.
+        AdaptiveCruise evaluates a regime with learn=False, may shift its consequents
+        (`shift_output`) and evaluate it again, and steps it with learn=True if it is chosen,
+        all on the same input. The firing (eqs. 5-12 and 41) does not read the consequents:
+        a step after a learn=False one reuses its firing when the input and everything the
+        firing read (the centres, widths, q and the config) are equal to that call's, so the
+        result is the one a new evaluation gives. The output (eqs. 1, 2 and 10) is always
+        computed anew.
         """
         cfg, st = self.config, self.state
         values = list(map(float, derivatives))  # plain floats: numpy scalars are slow here
         if len(values) < self._needed or not all(map(math.isfinite, values)):
             raise ValueError(f"SMLC needs {self._needed} finite error derivatives, got {values}")
-        last, self._evaluated = self._evaluated, None
-        inputs = self._evaluation_inputs(values) if not learn or last is not None else ()
-        if learn and last is not None and last[0] == inputs:
-            evaluation = last[1]
+        last, self._fired = self._fired, None
+        inputs = self._firing_inputs(values) if not learn or last is not None else ()
+        if last is not None and last[0] == inputs:
+            firing = last[1]
         else:
-            evaluation = self._evaluate(values)
+            firing = self._fire(values)
+        out = self._output(firing)
         if not learn:
-            self._evaluated = (inputs, evaluation)
-            return evaluation.out
-        out, sgn = evaluation.out, evaluation.sgn
+            self._fired = (inputs, firing)
+            return out
+        sgn = firing.sgn
         st.steps += 1
         if cfg.freeze_when_saturated and out.saturated and out.u * sgn > 0:
             # Anti-windup: learning would push u further into saturation; hold everything.
@@ -247,47 +252,40 @@ class SMLC:
         e, de, dde = values[0], values[1], values[2]
         self._learn(
             (e, de),
-            evaluation.offsets,
+            firing.offsets,
             (de, dde),
-            evaluation.w_lower,
-            evaluation.w_upper,
-            evaluation.blended,
+            firing.w_lower,
+            firing.w_upper,
+            firing.blended,
             out.s,
             sgn,
             dt,
         )
         return out
 
-    def _evaluation_inputs(self, values: list[float]) -> tuple[Any, ...]:
-        """Everything `_evaluate` reads, by value (the lists copied: learning changes them)."""
-        st, net = self.state, self.state.net
-        return (
-            values,
-            st.k,
-            st.alpha,
-            net.q,
-            tuple(net.centres),
-            tuple(net.sigmas),
-            tuple(net.f),
-            self.u_max,
-            self.config,
-        )
+    def _firing_inputs(self, values: list[float]) -> tuple[Any, ...]:
+        """Everything `_fire` reads, by value (the lists copied: learning changes them)."""
+        net = self.state.net
+        return (values, net.q, tuple(net.centres), tuple(net.sigmas), self.config)
 
-    def _evaluate(self, values: list[float]) -> _Evaluation:
-        """The command at the current state for error derivatives `values` (nothing learned)."""
-        cfg, st = self.config, self.state
-        e, de = values[0], values[1]
+    def _fire(self, values: list[float]) -> _Firing:
+        """The surface, its sign and the firing strengths for error derivatives `values`."""
+        net = self.state.net
         s = sliding_surface(values, self._coefficients)  # eq. 12
-        sgn = smooth_sign(s, cfg.chi)  # eq. 41
-        offsets = t2nfc.input_offsets(st.net, e, de)
-        w_lower, w_upper = t2nfc.normalised_firing(offsets, st.net.sigmas)  # eqs. 5-9, 11
-        blended = t2nfc.blend(st.net, w_lower, w_upper)
-        u_n = t2nfc.network_output(st.net, w_lower, w_upper, blended)  # eq. 10
-        u_c = st.k * sgn  # eq. 2
+        sgn = smooth_sign(s, self.config.chi)  # eq. 41
+        offsets = t2nfc.input_offsets(net, values[0], values[1])
+        w_lower, w_upper = t2nfc.normalised_firing(offsets, net.sigmas)  # eqs. 5-9, 11
+        blended = t2nfc.blend(net, w_lower, w_upper)
+        return _Firing(s, sgn, offsets, w_lower, w_upper, blended)
+
+    def _output(self, firing: _Firing) -> ControlOutput:
+        """The command at the current state from `firing` (nothing learned)."""
+        st = self.state
+        u_n = t2nfc.network_output(st.net, firing.w_lower, firing.w_upper, firing.blended)  # eq. 10
+        u_c = st.k * firing.sgn  # eq. 2
         u = u_c + u_n  # eq. 1
         throttle, saturated = saturate(u, self.u_max)
-        out = ControlOutput(s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
-        return _Evaluation(out, offsets, w_lower, w_upper, blended, sgn)
+        return ControlOutput(firing.s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
 
     def _learn(
         self,

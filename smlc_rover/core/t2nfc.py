@@ -57,7 +57,7 @@ def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[f
     """
     # N^2 is capped so that a diverged input gives a zero weight, never inf - inf = NaN
     # (min(r * r, N2_CAP) written out: the same value, NaN included, without a call per MF).
-    n2 = [N2_CAP if r * r > N2_CAP else r * r for r in map(truediv, offsets, sigmas)]
+    n2 = [N2_CAP if (r2 := r * r) > N2_CAP else r2 for r in map(truediv, offsets, sigmas)]
     # The groups' (input, bound) pairs in flat order: n2[g::M] is MF g of every group.
     e_low, e_up, de_low, de_up = map(_group_factors, n2[0::M], n2[1::M], n2[2::M])
     w_lower = [a * b for a in e_low for b in de_low]
@@ -74,7 +74,9 @@ def blend(params: NetworkParams, w_lower: list[float], w_upper: list[float]) -> 
 
 def _group_factors(a: float, b: float, c: float) -> tuple[float, float, float]:
     """One group's M = 3 factors exp(-N^2), shifted by the smallest N^2, normalised to sum 1."""
-    smallest = min(a, b, c)
+    # min(a, b, c) written out (the same value, NaN included, without the call)
+    smallest = b if b < a else a
+    smallest = c if c < smallest else smallest
     ea, eb, ec = exp(smallest - a), exp(smallest - b), exp(smallest - c)
     total = ea + eb + ec
     return ea / total, eb / total, ec / total

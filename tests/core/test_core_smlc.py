@@ -135,6 +135,25 @@ def test_shift_output_moves_u_n_by_exactly_delta():
     assert ctl.step(probe, 0.01).u_n == pytest.approx(before + 1.25)
 
 
+def test_a_reused_firing_gives_what_a_fresh_evaluation_gives():
+    """AdaptiveCruise's pattern (evaluate, shift, evaluate, learn on the same input) against
+    a twin that evaluates afresh every time: outputs and learned states are identical."""
+    ctl, twin = SMLC(SMLCConfig(), U_MAX), SMLC(SMLCConfig(), U_MAX)
+
+    def fresh(errors, learn):
+        twin._fired = None  # no firing to reuse
+        return twin.step(errors, 0.01, learn=learn)
+
+    for i, errors in enumerate(hostile_sequence(random.Random(5), 400)):
+        assert ctl.step(errors, 0.01, learn=False) == fresh(errors, False)
+        ctl.shift_output(0.5)
+        twin.shift_output(0.5)
+        assert ctl.step(errors, 0.01, learn=False) == fresh(errors, False)
+        if i % 3:  # and now and then a regime that stays idle for the next input
+            assert ctl.step(errors, 0.01) == fresh(errors, True)
+        assert ctl.state.to_dict() == twin.state.to_dict()
+
+
 @pytest.mark.parametrize("bad", [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0)])
 def test_non_finite_or_short_error_signals_are_rejected(bad):
     with pytest.raises(ValueError, match="finite error derivatives"):
