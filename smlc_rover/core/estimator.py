@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import compress
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from smlc_rover.core.types import Kinematics, Measurement
 from smlc_rover.settings import require, require_in
 
 _CHANNELS = ("position", "speed", "accel")
+_INDICES = range(len(_CHANNELS))
 MODEL_CACHE_SIZE = 64
 
 
@@ -136,8 +138,8 @@ class KinematicFilter:
 
     def update(self, measurement: Measurement, dt: float) -> Kinematics:
         """Predict over dt, correct with the finite channels of `measurement`, return the estimate."""
-        z_all = (measurement.position, measurement.speed, measurement.accel)[: self._n_meas]
-        measured = tuple(i for i, finite in enumerate(map(math.isfinite, z_all)) if finite)
+        z_all = measurement[: self._n_meas]  # (position, speed, accel): Measurement's order
+        measured = tuple(compress(_INDICES, map(math.isfinite, z_all)))
         if self._x is None:
             if not measured:
                 raise ValueError("the first measurement of a filter needs at least one channel")
@@ -150,7 +152,8 @@ class KinematicFilter:
             self._x = _transition(self.config.order, dt) @ self._x
             return self.estimate()
         propagate, gain = self._model(dt, measured)
-        self._x = propagate @ self._x + gain @ [z_all[i] for i in measured]
+        z = z_all if len(measured) == len(z_all) else [z_all[i] for i in measured]
+        self._x = propagate @ self._x + gain @ z
         return self.estimate()
 
     def estimate(self) -> Kinematics:
