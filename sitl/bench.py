@@ -1,7 +1,10 @@
 """Benchmark: a lockstep run of a scenario against a simple PD client, in real-time multiples.
 
 The endpoint runs in its own process (`python -m sitl --lockstep`), the client here;
-the figure is simulated seconds per wall second of the closed loop, setup excluded.
+the figure is simulated seconds per wall second of the closed loop, setup excluded. The
+CPU time of both sides is reported too: on a shared machine the wall time says more about
+the other programs than about the rig (in lockstep the two sides take turns, so their
+CPU time per period is what a core of their own would need).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import sys
 import time
 
 from sitl.lockstep_client import LockstepClient, PeriodState
+from smlc_rover.proc_stats import cpu_seconds
 from smlc_rover.world.scenarios import get_scenario
 
 KP, KD, U_MAX = 10.0, 10.0, 18.0
@@ -55,19 +59,24 @@ def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -
     try:
         client.connect()
         client.arm_manual()
-        start = time.perf_counter()
+        sitl_cpu, client_cpu, start = cpu_seconds(proc.pid), time.process_time(), time.perf_counter()
         states = client.run(pd_throttle, duration)
         wall = time.perf_counter() - start
+        client_cpu = time.process_time() - client_cpu
+        sitl_cpu = cpu_seconds(proc.pid) - sitl_cpu
     finally:
         client.close()
         proc.wait(timeout=10)
-    sim = states[-1].t - states[0].t
+    sim, periods = states[-1].t - states[0].t, len(states)
     return {
         "scenario_duration_s": sim,
         "wall_s": wall,
         "speedup": sim / wall,
-        "periods": len(states),
-        "us_per_period": wall / len(states) * 1e6,
+        "periods": periods,
+        "us_per_period": wall / periods * 1e6,
+        "client_cpu_us_per_period": client_cpu / periods * 1e6,
+        "sitl_cpu_us_per_period": sitl_cpu / periods * 1e6,
+        "cpu_speedup": sim / (client_cpu + sitl_cpu),
     }
 
 
@@ -88,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"lockstep {args.scenario}: {result['scenario_duration_s']:.1f} s simulated in "
             f"{result['wall_s']:.2f} s: {result['speedup']:.1f}x real time "
-            f"({result['periods']} periods, {result['us_per_period']:.0f} us/period)"
+            f"({result['periods']} periods, {result['us_per_period']:.0f} us/period; CPU per period: "
+            f"client {result['client_cpu_us_per_period']:.0f} us, "
+            f"SITL {result['sitl_cpu_us_per_period']:.0f} us)"
         )
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import platform
+import resource
 import time
 from pathlib import Path
 from typing import Any
@@ -35,13 +36,20 @@ def controller_step_times(kind: str, repeats: int = 3) -> dict[str, float]:
 
 
 def simulate_speed(repeats: int = 3) -> dict[str, float]:
-    """Realtime factor of `simulate` on paper-acc with SMLC (best of `repeats`)."""
+    """Realtime factor of `simulate` on paper-acc with SMLC (best of `repeats`), on the wall
+    clock and on the process's CPU time (less sensitive to other programs on the machine)."""
     config = build_run_config("paper-acc", [])
-    factors = []
+    factors, cpu = [], []
     for _ in range(repeats):
+        cpu_start = time.process_time()
         record = simulate(config)
+        cpu.append(time.process_time() - cpu_start)
         factors.append(compute_metrics(record.columns, config.duration, record.wall_s)["realtime_factor"])
-    return {"realtime_factor": max(factors), "simulated_s": config.duration}
+    return {
+        "realtime_factor": max(factors),
+        "cpu_realtime_factor": config.duration / min(cpu),
+        "simulated_s": config.duration,
+    }
 
 
 def machine() -> dict[str, Any]:
@@ -72,12 +80,24 @@ def demo_speed(duration: float = 60.0) -> dict[str, float]:
     profile's): wall time from the first step to the last."""
     from smlc_rover.rig.demo import run_demo
 
+    before = _cpu_self_and_children()
     result = run_demo("paper-acc", duration, profile="ideal")
+    cpu = _cpu_self_and_children() - before
     return {
         "wall_s": result.wall_s,
         "realtime_factor": duration / result.wall_s,
+        "cpu_s": cpu,
         "samples_active": result.metrics["samples_active"],
     }
+
+
+def _cpu_self_and_children() -> float:
+    """CPU time [s] of this process (every thread) and of its children waited for: the demo's
+    service, subscriber and SITL, its rig's setup included."""
+    return sum(
+        usage.ru_utime + usage.ru_stime
+        for usage in map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    )
 
 
 def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:

@@ -23,12 +23,11 @@ from pathlib import Path
 from typing import Any
 
 from smlc_rover.ports import free_port
+from smlc_rover.proc_stats import cpu_seconds, memory_mb
 from smlc_rover.rig.demo import RigError, arm_as_pilot
-from smlc_rover.rig.proc_memory import memory_mb
 from smlc_rover.telemetry.zconfig import consumer_config, peer_config_dict
 
 VEHICLE = "bench"
-CLOCK_TICKS = 100  # os.sysconf("SC_CLK_TCK") on Linux
 
 
 class _Lines:
@@ -55,12 +54,6 @@ class _Lines:
             self.seen.append(line)
             if found := re.search(pattern, line):
                 return found
-
-
-def _cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process [s] (/proc/PID/stat)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
 
 
 def _service(tmp: Path, telemetry: bool) -> tuple[subprocess.Popen[str], _Lines, int, str]:
@@ -120,9 +113,9 @@ def service_run(seconds: float, telemetry: bool = True) -> dict[str, Any]:
                 raise RigError("the telemetry subscriber never saw the service")
             arm_as_pilot(gcs_url)
             lines.wait(r"-> ACTIVE", 30)
-            cpu0, wall0 = _cpu_seconds(proc.pid), time.monotonic()
+            cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
             time.sleep(seconds)  # the benchmark's measuring window, on the wall clock
-            cpu, wall = _cpu_seconds(proc.pid) - cpu0, time.monotonic() - wall0
+            cpu, wall = cpu_seconds(proc.pid) - cpu0, time.monotonic() - wall0
             memory = memory_mb(proc.pid)
             proc.send_signal(signal.SIGTERM)
             summary = json.loads(lines.wait(r"stopped; step latency (\{.*\})", 30).group(1))

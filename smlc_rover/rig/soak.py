@@ -23,8 +23,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+from smlc_rover.proc_stats import memory_mb
 from smlc_rover.rig.demo import Rig, RigError, demo_service_config, open_rig
-from smlc_rover.rig.proc_memory import memory_mb
 from smlc_rover.rig.truth_tap import TruthTap
 from smlc_rover.service.config import ServiceConfig
 from smlc_rover.settings import updated
