@@ -152,8 +152,7 @@ class KinematicFilter:
             self._x = _transition(self.config.order, dt) @ self._x
             return self.estimate()
         propagate, gain = self._model(dt, measured)
-        z = z_all if len(measured) == len(z_all) else [z_all[i] for i in measured]
-        self._x = propagate @ self._x + gain @ z
+        self._x = propagate @ self._x + gain @ [z_all[i] for i in measured]
         return self.estimate()
 
     def estimate(self) -> Kinematics:
