@@ -229,8 +229,9 @@ class Endpoint:
         view = self.view()
         visible = view.sample.lead_visible
         # A period the profile skips sends nothing (the lead's messages too, as ArduPilot
-        # forwards them): what is due stays due, and in lockstep nothing new is awaited.
-        skipped = self.profile.skips_period(self.t)
+        # forwards them): what is due stays due, and in lockstep nothing new is awaited. The
+        # lead-only endpoint of the JSON backend never skips: ArduPilot does that itself.
+        skipped = self.vehicle is not None and self.profile.skips_period(self.t)
         due = [
             (system, name)
             for system in ([] if skipped else self.systems)

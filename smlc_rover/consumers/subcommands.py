@@ -135,6 +135,8 @@ def cmd_watch(args: argparse.Namespace) -> int:
 
 def _spacing_policy(feed: LiveFeed) -> Callable[[str], tuple[float, float]]:
     """(h, d0) of a vehicle, from its service's status reply."""
+    import zenoh
+
     from smlc_rover.consumers.truth_score import PolicyUnknown
     from smlc_rover.telemetry.subscriber import QueryFailed
 
@@ -142,7 +144,7 @@ def _spacing_policy(feed: LiveFeed) -> Callable[[str], tuple[float, float]]:
         try:
             config = feed.subscriber.query_status(vehicle)["config"]
             return float(config["headway"]), float(config["standstill"])
-        except QueryFailed as exc:
+        except (QueryFailed, zenoh.ZError) as exc:
             raise PolicyUnknown(f"its spacing policy is unknown: {exc}") from exc
         except (KeyError, TypeError, ValueError) as exc:
             raise PolicyUnknown(f"its status reply has no spacing policy ({exc!r})") from exc

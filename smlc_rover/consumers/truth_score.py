@@ -1,21 +1,26 @@
 """The service's spacing error judged by the simulator's truth, as a recording streams in.
 
 Under `smlc-sitl` with `truth.enabled`, the truth channel carries the world as it was
-stepped. For each vehicle that has both, every ACTIVE sample with a lead is paired with the
-truth at the sample's own time stamp (the vehicle's clock, the truth's `physics_time`,
-interpolated between its records): e = gap - d0 - h v from the sample (what the service
-believed) and from the truth (what happened), with h and d0 from the service's status.
-Running sums only, so a recording of any length costs the same memory.
+stepped. For each vehicle that has both, every ACTIVE sample of the follow regime (the one
+that controls the spacing) is paired with the truth at the sample's own time stamp (the
+vehicle's clock, the truth's `physics_time`, interpolated between its records):
+e = gap - d0 - h v from the sample (what the service believed) and from the truth (what
+happened), with h and d0 from the service's status. Running sums only, so a recording of
+any length costs the same memory.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from smlc_rover.consumers.feed import Batch
+
+POLICY_RETRY_S = 5.0
+"""After a status query failed, ask again at the next sample this many seconds later."""
 
 HELD_MAX = 30_000
 """Truth records held (the oldest go first) and samples waiting for the truth to reach their
@@ -46,7 +51,7 @@ class SpacingVerdict:
     def line(self) -> str:
         """The verdict as one line of the recording's report."""
         return (
-            f"  {self.vehicle}: spacing error over {self.samples} ACTIVE samples, judged by the "
+            f"  {self.vehicle}: spacing error over {self.samples} ACTIVE follow samples, judged by the "
             f"simulator's truth: believed rms {self.believed_rms:.4f} m, true rms {self.true_rms:.4f} m, "
             f"belief vs truth rms {self.belief_vs_truth_rms:.4f} m, smallest true gap "
             f"{self.min_true_gap:.3f} m (h {self.headway:g} s, d0 {self.standstill:g} m; "
@@ -65,11 +70,16 @@ class _Pairing:
         self.paired = self.unpaired = 0
         self.sum_believed = self.sum_true = self.sum_apart = 0.0
         self.min_gap = math.inf
+        self.last_sample = -math.inf
+        """The newest sample's time stamp: one going back is a restarted service."""
 
     def add_truth(self, time: float, gap: float, speed: float) -> None:
-        """One truth record; a time that goes back is a new run of the simulator."""
+        """One truth record; a time that goes back is a new run of the simulator, whose truth
+        the samples still waiting (of the old run) must not meet."""
         if self.truth and time < self.truth[-1][0]:
             self.truth.clear()
+            self.unpaired += len(self.pending)
+            self.pending.clear()
         self.truth.append((time, gap, speed))
         self._pair()
 
@@ -78,9 +88,10 @@ class _Pairing:
         if len(self.pending) >= HELD_MAX:
             self.unpaired += 1
             return
-        if self.pending and time < self.pending[-1][0]:  # the service restarted
+        if time < self.last_sample:  # the service restarted: its old samples go unpaired
             self.unpaired += len(self.pending)
             self.pending.clear()
+        self.last_sample = time
         self.pending.append((time, gap, speed))
         self._pair()
 
@@ -130,14 +141,18 @@ class _Pairing:
 
 class TruthScore:
     """Judges each vehicle whose truth is recorded; `policy_of(vehicle)` gives its (h, d0) or
-    raises PolicyUnknown with the reason (asked once, at its first ACTIVE sample after its
-    first truth record)."""
+    raises PolicyUnknown with the reason. It is asked at the vehicle's first ACTIVE follow
+    sample after its first truth record, and after a failure again POLICY_RETRY_S later
+    (`clock`, monotonic seconds); a service restart (its time going back) asks again."""
 
-    def __init__(self, policy_of: Callable[[str], SpacingPolicy]) -> None:
+    def __init__(
+        self, policy_of: Callable[[str], SpacingPolicy], clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self._policy_of = policy_of
+        self._clock = clock
         self._pairings: dict[str, _Pairing] = {}
-        self.problems: dict[str, str] = {}
-        """Vehicles with truth but no verdict, and why (e.g. their status did not answer)."""
+        self._failed: dict[str, tuple[str, float]] = {}  # vehicle -> (why, when)
+        self._before_truth: dict[str, int] = {}  # follow samples of vehicles without truth yet
 
     def add(self, batch: Batch) -> None:
         """The batch's truth records first, then its samples."""
@@ -145,26 +160,48 @@ class TruthScore:
             pairing = self._pairings.get(record["vehicle"])
             if pairing is None:
                 pairing = self._pairings[record["vehicle"]] = _Pairing()
+                pairing.unpaired = self._before_truth.pop(record["vehicle"], 0)
             pairing.add_truth(record["physics_time"], record["gap"], record["ego_speed"])
         for sample in batch.samples:
-            if sample["state"] != "ACTIVE" or sample["gap"] is None or sample["ego_speed"] is None:
+            if sample["state"] != "ACTIVE" or sample["regime"] != "follow":
                 continue
-            ready = self._ready(sample["vehicle"])
-            if ready is not None:
-                ready.add_sample(sample["time"], sample["gap"], sample["ego_speed"])
+            if sample["gap"] is None or sample["ego_speed"] is None:
+                continue
+            vehicle = sample["vehicle"]
+            pairing = self._pairings.get(vehicle)
+            if pairing is None:
+                self._before_truth[vehicle] = self._before_truth.get(vehicle, 0) + 1
+                continue
+            if sample["time"] < pairing.last_sample:
+                pairing.policy = None  # a restarted service may follow another policy
+            if self._known(vehicle, pairing):
+                pairing.add_sample(sample["time"], sample["gap"], sample["ego_speed"])
+            else:
+                pairing.unpaired += 1
 
-    def _ready(self, vehicle: str) -> _Pairing | None:
-        """The vehicle's pairing once its truth has been seen and its policy is known."""
-        pairing = self._pairings.get(vehicle)
-        if pairing is None or vehicle in self.problems:
-            return None
-        if pairing.policy is None:
-            try:
-                pairing.policy = self._policy_of(vehicle)
-            except PolicyUnknown as exc:
-                self.problems[vehicle] = str(exc)
-                return None
-        return pairing
+    def _known(self, vehicle: str, pairing: _Pairing) -> bool:
+        """Whether the vehicle's policy is known, asking for it if it is due."""
+        if pairing.policy is not None:
+            return True
+        failed = self._failed.get(vehicle)
+        if failed is not None and self._clock() - failed[1] < POLICY_RETRY_S:
+            return False
+        try:
+            pairing.policy = self._policy_of(vehicle)
+        except PolicyUnknown as exc:
+            self._failed[vehicle] = (str(exc), self._clock())
+            return False
+        self._failed.pop(vehicle, None)
+        return True
+
+    @property
+    def problems(self) -> dict[str, str]:
+        """Vehicles with truth but no verdict, and why."""
+        why = {v: reason for v, (reason, _) in self._failed.items() if self._pairings[v].policy is None}
+        for vehicle, pairing in self._pairings.items():
+            if pairing.policy is None and vehicle not in why:
+                why[vehicle] = "no ACTIVE follow sample of it (is truth.vehicle_id its telemetry.vehicle_id?)"
+        return dict(sorted(why.items()))
 
     def verdicts(self) -> list[SpacingVerdict]:
         """One verdict per vehicle judged, by vehicle id."""

@@ -7,7 +7,7 @@ white noise on its highest derivative. Gains are computed once per (dt, set of
 measured channels) and cached, so a step is a few small matrix products.
 
 An autopilot's speed can disagree with its own position (ArduPilot Rover SITL's vx
-reads about 1.3 % low while its position advances at the true rate): with
+reads 0.022 m/s low, at rest too, while its position advances at the true rate): with
 `speed_bias_psd > 0` the filter also estimates that offset, as a random walk the
 speed channel sees and the position channel does not, so the speed it reports follows
 the position's slope.
@@ -182,10 +182,11 @@ class KinematicFilter:
             self._x[:order] = _transition(order, dt) @ self._x[:order]
             return self.estimate()
         z = [z_all[i] for i in measured]
-        # The offset is learned only beside a position: the speed alone cannot tell an offset
-        # from a speed. Without one, the speed is corrected by the offset learned so far.
+        # The offset is learned from a position and a speed together: the speed alone cannot
+        # tell an offset from a speed (and a position alone says nothing of the offset).
+        # Otherwise the speed is corrected by the offset learned so far.
         has_bias = self.config.states > self.config.order
-        learns_bias = has_bias and 0 in measured
+        learns_bias = has_bias and 0 in measured and 1 in measured
         if has_bias and not learns_bias and 1 in measured:
             z[measured.index(1)] -= self._x[self.config.order]
         propagate, gain = self._model(dt, measured, learns_bias)

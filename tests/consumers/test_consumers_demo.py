@@ -101,7 +101,9 @@ def _the_truth_is_recorded_and_judged(messages: list, samples: list[dict], lines
     spacing = demo_service_config("paper-acc", "autopilot").spacing
     t = np.array([r["physics_time"] for r in truth])
     paired = [
-        s for s in samples if s["state"] == "ACTIVE" and s["gap"] is not None and t[0] <= s["time"] <= t[-1]
+        s
+        for s in samples
+        if s["state"] == "ACTIVE" and s["regime"] == "follow" and t[0] <= s["time"] <= t[-1]
     ]
     at = np.array([s["time"] for s in paired])
     believed = np.array([spacing.error(s["gap"], s["ego_speed"]) for s in paired])
@@ -109,7 +111,7 @@ def _the_truth_is_recorded_and_judged(messages: list, samples: list[dict], lines
         np.interp(at, t, [r["gap"] for r in truth]), np.interp(at, t, [r["ego_speed"] for r in truth])
     )
     verdict = next(line for line in lines if line.startswith(f"  {DEMO_VEHICLE}: spacing error"))
-    assert f"over {len(paired)} ACTIVE samples" in verdict, verdict
+    assert f"over {len(paired)} ACTIVE follow samples" in verdict, verdict
     assert f"believed rms {_rms(believed):.4f} m, true rms {_rms(true):.4f} m" in verdict, verdict
     assert f"belief vs truth rms {_rms(believed - true):.4f} m" in verdict, verdict
     assert 0 < _rms(believed - true) < 0.05  # the autopilot profile's noise, not a mismatch of clocks
