@@ -66,5 +66,9 @@ def test_mavproxy_shows_vehicle_mode_and_parameters(start_sitl, tmp_path) -> Non
     finally:
         proc.stdin.close()  # MAVProxy ends on SIGTERM once its input is closed
         proc.terminate()
-        proc.wait(timeout=10)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:  # it took longer once on a loaded runner: not our test
+            proc.kill()
+            proc.wait()
     assert ep.world.vehicle.mass == 12.0
