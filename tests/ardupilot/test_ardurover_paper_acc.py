@@ -57,7 +57,7 @@ def test_killing_the_service_returns_the_throttle_to_neutral(run) -> None:
 def test_the_service_believes_what_the_truth_shows(run) -> None:
     """Issue 10: believed spacing error within 0.01 m (rms) of the true one (was 0.09-0.11 m)."""
     _, figs, _ = run
-    assert figs.active_samples > 3000
+    assert figs.active_samples > 2500  # 40 s at 100 Hz less the slots ArduPilot skips: 3166-3885 seen
     assert figs.belief_vs_truth_rms <= 0.01, figs.line()
 
 

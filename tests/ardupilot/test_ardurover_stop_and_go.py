@@ -59,7 +59,7 @@ def test_the_service_stays_active_with_mavproxy_attached(run) -> None:
     first = next(i for i, tr in enumerate(transitions) if tr[1] == "ACTIVE")
     left = [tr for tr in transitions[first + 1 :] if tr[2] != "service stopping"]
     assert not left, f"left ACTIVE: {left}"
-    assert figs.active_samples > 3000
+    assert figs.active_samples > 2500  # 40 s at 100 Hz less the slots ArduPilot skips: 3166-3885 seen
 
 
 def test_no_collision_and_the_belief_near_the_truth(run) -> None:
