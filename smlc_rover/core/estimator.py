@@ -136,6 +136,7 @@ class KinematicFilter:
         self.config = config
         n = config.order
         self._n_meas = min(n, len(_CHANNELS))
+        self._has_bias = config.states > n  # a speed-offset state after the kinematics
         self._std = np.array([config.position_std, config.speed_std, config.accel_std])
         self._x: np.ndarray | None = None
         self._cache: dict[tuple[int, tuple[int, ...], bool], tuple[np.ndarray, np.ndarray]] = {}
@@ -185,9 +186,8 @@ class KinematicFilter:
         # The offset is learned from a position and a speed together: the speed alone cannot
         # tell an offset from a speed (and a position alone says nothing of the offset).
         # Otherwise the speed is corrected by the offset learned so far.
-        has_bias = self.config.states > self.config.order
-        learns_bias = has_bias and 0 in measured and 1 in measured
-        if has_bias and not learns_bias and 1 in measured:
+        learns_bias = self._has_bias and 0 in measured and 1 in measured
+        if self._has_bias and not learns_bias and 1 in measured:
             z[measured.index(1)] -= self._x[self.config.order]
         propagate, gain = self._model(dt, measured, learns_bias)
         n = len(propagate)
@@ -203,6 +203,6 @@ class KinematicFilter:
     @property
     def speed_bias(self) -> float:
         """The estimated offset of the speed channel [m/s] (0 when it is not estimated)."""
-        if self._x is None or self.config.states == self.config.order:
+        if self._x is None or not self._has_bias:
             return 0.0
         return float(self._x[self.config.order])
