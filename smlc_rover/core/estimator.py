@@ -134,7 +134,7 @@ class KinematicFilter:
 
     def __init__(self, config: FilterConfig) -> None:
         self.config = config
-        n = config.order
+        n = self._order = config.order
         self._n_meas = min(n, len(_CHANNELS))
         self._has_bias = config.states > n  # a speed-offset state after the kinematics
         self._std = np.array([config.position_std, config.speed_std, config.accel_std])
@@ -170,35 +170,42 @@ class KinematicFilter:
         """Predict over dt, correct with the finite channels of `measurement`, return the estimate."""
         z_all = measurement[: self._n_meas]  # (position, speed, accel): Measurement's order
         measured = tuple(compress(_INDICES, map(math.isfinite, z_all)))
-        if self._x is None:
+        x = self._x
+        if x is None:
             if not measured:
                 raise ValueError("the first measurement of a filter needs at least one channel")
-            self._x = np.zeros(self.config.states)
-            self._x[list(measured)] = [z_all[i] for i in measured]
+            x = self._x = np.zeros(self.config.states)
+            x[list(measured)] = [z_all[i] for i in measured]
             return self.estimate()
         if not dt > 0:
             raise ValueError(f"estimator dt must be > 0, got {dt}")
+        order = self._order
         if not measured:
-            order = self.config.order
-            self._x[:order] = _transition(order, dt) @ self._x[:order]
+            x[:order] = _transition(order, dt) @ x[:order]
             return self.estimate()
-        z = [z_all[i] for i in measured]
+        # Every channel measured, z is the measurement itself (and the offset, if there is
+        # one, is learned: no correction below).
+        z = z_all if len(measured) == len(z_all) else [z_all[i] for i in measured]
         # The offset is learned from a position and a speed together: the speed alone cannot
         # tell an offset from a speed (and a position alone says nothing of the offset).
         # Otherwise the speed is corrected by the offset learned so far.
         learns_bias = self._has_bias and 0 in measured and 1 in measured
         if self._has_bias and not learns_bias and 1 in measured:
-            z[measured.index(1)] -= self._x[self.config.order]
+            z = [v - x[order] if channel == 1 else v for channel, v in zip(measured, z)]
         propagate, gain = self._model(dt, measured, learns_bias)
-        n = len(propagate)
-        self._x[:n] = propagate @ self._x[:n] + gain @ z
+        # x+ = M x + K z; ndarray.dot is the @ of the same BLAS call, without the ufunc overhead.
+        if len(propagate) == len(x):
+            x = self._x = propagate.dot(x)
+            x += gain.dot(z)
+        else:  # the offset is held: only the kinematics are updated
+            x[:order] = propagate.dot(x[:order]) + gain.dot(z)
         return self.estimate()
 
     def estimate(self) -> Kinematics:
         """The current estimate (jerk 0 for an order-3 filter; without the speed offset)."""
         if self._x is None:
             raise ValueError("the filter has no measurement yet")
-        return Kinematics(*self._x[: self.config.order].tolist())
+        return Kinematics(*self._x.tolist()[: self._order])
 
     @property
     def speed_bias(self) -> float:
