@@ -17,7 +17,7 @@ from typing import Literal
 from smlc_rover.core.controller import Controller, ControllerConfig, make_controller
 from smlc_rover.core.presets import headway_controller
 from smlc_rover.core.spacing import SpacingPolicy, speed_errors
-from smlc_rover.core.types import ControlOutput, Kinematics
+from smlc_rover.core.types import ControlOutput, Evaluation, Kinematics
 from smlc_rover.settings import require, require_in
 
 Regime = Literal["follow", "cruise"]
@@ -102,16 +102,18 @@ class AdaptiveCruise:
         if cfg.cap_follow or not errors:
             errors["cruise"] = speed_errors(target, ego)
         applied_u = self.throttle * self.u_max
-        candidates = {}
+        candidates: dict[Regime, Evaluation] = {}
         for regime, errs in errors.items():
             controller = self.controllers[regime]
-            if regime != self.regime:
+            if regime == self.regime:
+                candidates[regime] = controller.evaluate(errs, dt)
+            else:
                 # Track the command in force: u_n of the idle regime follows the applied u.
-                controller.shift_output(applied_u - controller.step(errs, dt, learn=False).u_n)
-            candidates[regime] = controller.step(errs, dt, learn=False).throttle
-        regime = min(candidates, key=lambda r: (candidates[r], r != self.regime))
+                candidates[regime] = controller.evaluate_tracking(errs, dt, applied_u)
+        regime = min(candidates, key=lambda r: (candidates[r].output.throttle, r != self.regime))
         self.regime = regime
-        output = self.controllers[regime].step(errors[regime], dt, learn=True)
+        # The winner learns from its evaluation (its command is not computed again).
+        output = self.controllers[regime].learn(candidates[regime])
         self.throttle = self._reverse_cap(self._slew(output.throttle, dt), ego.speed)
         return AccStep(regime, errors[regime], output, self.throttle)
 

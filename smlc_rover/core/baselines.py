@@ -8,8 +8,35 @@ from dataclasses import dataclass
 from typing import Any
 
 from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
-from smlc_rover.core.types import ControlOutput, saturate
+from smlc_rover.core.types import ControlOutput, Evaluation, saturate
 from smlc_rover.settings import GAIN_MAX, require, require_in
+
+
+class Baseline:
+    """What the baselines share: `evaluate`, `evaluate_tracking` and `learn` (the Controller
+    interface AdaptiveCruise uses) as steps on the evaluation's input. A baseline's step costs
+    little, so its learning step need not reuse the evaluation's work."""
+
+    def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
+        """One control period; learn=False adapts nothing."""
+        raise NotImplementedError
+
+    def shift_output(self, delta: float) -> None:
+        """Bumpless transfer: move the state so that u changes by delta."""
+        raise NotImplementedError
+
+    def evaluate(self, derivatives: Sequence[float], dt: float) -> Evaluation:
+        """The command on `derivatives` from the current state, nothing learned."""
+        return Evaluation(derivatives, dt, self.step(derivatives, dt, learn=False))
+
+    def evaluate_tracking(self, derivatives: Sequence[float], dt: float, u: float) -> Evaluation:
+        """Shift the output so that u_n on `derivatives` equals u, then evaluate."""
+        self.shift_output(u - self.step(derivatives, dt, learn=False).u_n)
+        return self.evaluate(derivatives, dt)
+
+    def learn(self, evaluation: Evaluation) -> ControlOutput:
+        """The learning step on the evaluation's input (the state must not have changed since)."""
+        return self.step(evaluation.derivatives, evaluation.dt)
 
 
 @dataclass(frozen=True)
@@ -28,7 +55,7 @@ class PIDConfig:
             require_in(getattr(self, name), name, 0.0, GAIN_MAX)
 
 
-class PID:
+class PID(Baseline):
     """u = kp e + ki int(e) + kd e', with conditional integration while saturated."""
 
     def __init__(self, config: PIDConfig, u_max: float) -> None:
@@ -85,7 +112,7 @@ class SMCConfig:
         require(self.k_max >= self.k0, "k_max", "must be >= k0")
 
 
-class SMC:
+class SMC(Baseline):
     """Adaptive-gain sliding mode control without learning: the SMLC minus the T2NFC."""
 
     def __init__(self, config: SMCConfig, u_max: float) -> None:

@@ -8,7 +8,7 @@ from typing import Any, Literal, Protocol
 
 from smlc_rover.core.baselines import PID, SMC, PIDConfig, SMCConfig
 from smlc_rover.core.smlc import SMLC, SMLCConfig
-from smlc_rover.core.types import ControlOutput
+from smlc_rover.core.types import ControlOutput, Evaluation
 
 ControllerKind = Literal["smlc", "pid", "smc"]
 
@@ -21,6 +21,20 @@ class Controller(Protocol):
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput: ...
 
     def shift_output(self, delta: float) -> None: ...
+
+    def evaluate(self, derivatives: Sequence[float], dt: float) -> Evaluation:
+        """The command on `derivatives` from the current state, nothing learned."""
+        ...
+
+    def evaluate_tracking(self, derivatives: Sequence[float], dt: float, u: float) -> Evaluation:
+        """Shift the output (`shift_output`) so that u_n on `derivatives` equals u, then evaluate:
+        the command of a regime not in charge, whose u_n follows the command applied."""
+        ...
+
+    def learn(self, evaluation: Evaluation) -> ControlOutput:
+        """Adapt from `evaluation`, the last made on the current state, and return its output:
+        what step(derivatives, dt) on the evaluation's input gives, without evaluating again."""
+        ...
 
     def state_dict(self) -> dict[str, Any]: ...
 

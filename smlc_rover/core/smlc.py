@@ -14,7 +14,7 @@ import numpy as np
 
 from smlc_rover.core import t2nfc
 from smlc_rover.core.surface import sliding_surface, smooth_sign, surface_coefficients
-from smlc_rover.core.types import ControlOutput, saturate
+from smlc_rover.core.types import ControlOutput, Evaluation, saturate
 from smlc_rover.settings import GAIN_MAX, require, require_in
 
 Triple = tuple[float, float, float]
@@ -212,61 +212,57 @@ class SMLC:
             centre_offset_max=config.centre_offset_max,
             sigma_ratio_max=config.sigma_ratio_max,
         )
-        self._fired: tuple[tuple[Any, ...], _Firing] | None = None
-        """The firing of the last learn=False step and what it depended on (see `step`)."""
+        self._evaluation: Evaluation | None = None
+        """The last evaluation, while the state it was made on is unchanged (see `learn`)."""
 
     def step(self, derivatives: Sequence[float], dt: float, learn: bool = True) -> ControlOutput:
         """One control period: derivatives = (e, e', e'', ...) at least max(n, 3) long.
 
         learn=False computes the command from the current state without adapting anything
         (a regime whose command is not applied must not learn from it).
-
-        AdaptiveCruise evaluates a regime with learn=False, may shift its consequents
-        (`shift_output`) and evaluate it again, and steps it with learn=True if it is chosen,
-        all on the same input. The firing (eqs. 5-12 and 41) does not read the consequents:
-        a step after a learn=False one reuses its firing when the input and everything the
-        firing read (the centres, widths, q and the config) are equal to that call's, so the
-        result is the one a new evaluation gives. The output (eqs. 1, 2 and 10) is always
-        computed anew.
         """
-        cfg, st = self.config, self.state
-        values = list(map(float, derivatives))  # plain floats: numpy scalars are slow here
-        if len(values) < self._needed or not all(map(math.isfinite, values)):
-            raise ValueError(f"SMLC needs {self._needed} finite error derivatives, got {values}")
-        last, self._fired = self._fired, None
-        inputs = self._firing_inputs(values) if not learn or last is not None else ()
-        if last is not None and last[0] == inputs:
-            firing = last[1]
-        else:
-            firing = self._fire(values)
+        self._evaluation = None
+        values = self._checked(derivatives)
+        firing = self._fire(values)
         out = self._output(firing)
-        if not learn:
-            self._fired = (inputs, firing)
-            return out
-        sgn = firing.sgn
-        st.steps += 1
-        if cfg.freeze_when_saturated and out.saturated and out.u * sgn > 0:
-            # Anti-windup: learning would push u further into saturation; hold everything.
-            st.frozen_steps += 1
-            return out
-        e, de, dde = values[0], values[1], values[2]
-        self._learn(
-            (e, de),
-            firing.offsets,
-            (de, dde),
-            firing.w_lower,
-            firing.w_upper,
-            firing.blended,
-            out.s,
-            sgn,
-            dt,
-        )
+        if learn:
+            self._adapt(values, firing, out, dt)
         return out
 
-    def _firing_inputs(self, values: list[float]) -> tuple[Any, ...]:
-        """Everything `_fire` reads, by value (the lists copied: learning changes them)."""
-        net = self.state.net
-        return (values, net.q, tuple(net.centres), tuple(net.sigmas), self.config)
+    def evaluate(self, derivatives: Sequence[float], dt: float) -> Evaluation:
+        """The command on `derivatives` from the current state, nothing learned (`learn` may
+        follow, on the same state)."""
+        values = self._checked(derivatives)
+        firing = self._fire(values)
+        evaluation = self._evaluation = Evaluation(values, dt, self._output(firing), firing)
+        return evaluation
+
+    def evaluate_tracking(self, derivatives: Sequence[float], dt: float, u: float) -> Evaluation:
+        """Shift the consequents so that u_n on `derivatives` equals u (`shift_output`), then
+        evaluate. The firing (eqs. 5-12 and 41) does not read the consequents: the one the
+        shift is computed from gives the command after it too."""
+        values = self._checked(derivatives)
+        firing = self._fire(values)
+        self.shift_output(u - t2nfc.network_output(self.state.net, firing.blended))  # eq. 10
+        evaluation = self._evaluation = Evaluation(values, dt, self._output(firing), firing)
+        return evaluation
+
+    def learn(self, evaluation: Evaluation) -> ControlOutput:
+        """Adapt from `evaluation` and return its output: step(derivatives, dt) on its input,
+        without the second evaluation. It must be this controller's last evaluation, with
+        nothing changed since (ValueError otherwise: its firing and output would be stale)."""
+        if evaluation is not self._evaluation:
+            raise ValueError("SMLC.learn needs the controller's last evaluation, on an unchanged state")
+        self._evaluation = None
+        self._adapt(evaluation.derivatives, evaluation.detail, evaluation.output, evaluation.dt)
+        return evaluation.output
+
+    def _checked(self, derivatives: Sequence[float]) -> list[float]:
+        """The error derivatives as plain floats (numpy scalars are slow here), if enough and finite."""
+        values = list(map(float, derivatives))
+        if len(values) < self._needed or not all(map(math.isfinite, values)):
+            raise ValueError(f"SMLC needs {self._needed} finite error derivatives, got {values}")
+        return values
 
     def _fire(self, values: list[float]) -> _Firing:
         """The surface, its sign and the firing strengths for error derivatives `values`."""
@@ -281,29 +277,36 @@ class SMLC:
     def _output(self, firing: _Firing) -> ControlOutput:
         """The command at the current state from `firing` (nothing learned)."""
         st = self.state
-        u_n = t2nfc.network_output(st.net, firing.w_lower, firing.w_upper, firing.blended)  # eq. 10
+        u_n = t2nfc.network_output(st.net, firing.blended)  # eq. 10
         u_c = st.k * firing.sgn  # eq. 2
         u = u_c + u_n  # eq. 1
         throttle, saturated = saturate(u, self.u_max)
         return ControlOutput(firing.s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
 
-    def _learn(
-        self,
-        inputs: tuple[float, float],
-        offsets: list[float],
-        input_rates: tuple[float, float],
-        w_lower: list[float],
-        w_upper: list[float],
-        blended: list[float],
-        s: float,
-        sgn: float,
-        dt: float,
-    ) -> None:
-        """Euler step of the laws (eqs. 13-22), then of k (eq. 3) and alpha (eq. 23)."""
+    def _adapt(self, values: Sequence[float], firing: _Firing, out: ControlOutput, dt: float) -> None:
+        """The learning step after command `out`: Euler steps of the laws (eqs. 13-22), then
+        of k (eq. 3) and alpha (eq. 23), unless anti-windup holds them."""
         cfg, st = self.config, self.state
+        sgn = firing.sgn
+        st.steps += 1
+        if cfg.freeze_when_saturated and out.saturated and out.u * sgn > 0:
+            # Anti-windup: learning would push u further into saturation; hold everything.
+            st.frozen_steps += 1
+            return
+        e, de, dde = values[0], values[1], values[2]
         t2nfc.learn(
-            st.net, inputs, input_rates, offsets, w_lower, w_upper, st.alpha * sgn, dt, self._guards, blended
+            st.net,
+            (e, de),
+            (de, dde),
+            firing.offsets,
+            firing.w_lower,
+            firing.w_upper,
+            st.alpha * sgn,
+            dt,
+            self._guards,
+            firing.blended,
         )
+        s = firing.s
         if abs(s) >= cfg.dead_zone:  # the dead-zone freezes k and alpha
             st.k = min(cfg.k_max, st.k + dt * cfg.gamma_k * abs(s) / 2.0)  # eq. 3
             st.alpha = min(cfg.alpha_max, st.alpha + dt * cfg.gamma_alpha * abs(s))  # eq. 23
@@ -313,6 +316,7 @@ class SMLC:
 
         Used for bumpless transfer when the service hands control between regimes.
         """
+        self._evaluation = None
         self.state.net.f = [f + delta for f in self.state.net.f]
 
     def state_dict(self) -> dict[str, Any]:
@@ -325,6 +329,7 @@ class SMLC:
         problem = _beyond_caps(state, self.config)
         if problem:
             raise ValueError(f"SMLC state outside the configured caps: {problem}")
+        self._evaluation = None
         self.state = state
 
 

@@ -18,6 +18,7 @@ from operator import mul, sub, truediv
 from smlc_rover.settings import GAIN_MAX
 
 M = 3
+Triple = tuple[float, float, float]
 LOWER, UPPER = 0, 1
 GROUPS = 4  # (input, bound) pairs
 MF_COUNT = GROUPS * M
@@ -58,11 +59,21 @@ def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[f
     # N^2 is capped so that a diverged input gives a zero weight, never inf - inf = NaN
     # (min(r * r, N2_CAP) written out: the same value, NaN included, without a call per MF).
     n2 = [N2_CAP if (r2 := r * r) > N2_CAP else r2 for r in map(truediv, offsets, sigmas)]
-    # The groups' (input, bound) pairs in flat order: n2[g::M] is MF g of every group.
-    e_low, e_up, de_low, de_up = map(_group_factors, n2[0::M], n2[1::M], n2[2::M])
-    w_lower = [a * b for a in e_low for b in de_low]
-    w_upper = [a * b for a in e_up for b in de_up]
-    return w_lower, w_upper
+    # The groups (input, bound) in flat order, M = 3 MFs each (indices written out: cheaper
+    # than slicing here).
+    e_low = _group_factors(n2[0], n2[1], n2[2])
+    e_up = _group_factors(n2[3], n2[4], n2[5])
+    de_low = _group_factors(n2[6], n2[7], n2[8])
+    de_up = _group_factors(n2[9], n2[10], n2[11])
+    return _rule_products(e_low, de_low), _rule_products(e_up, de_up)
+
+
+def _rule_products(a: Triple, b: Triple) -> list[float]:
+    """a_i b_j of the M x M rules R_ij in rule order i * M + j (written out for M = 3: a
+    comprehension costs twice as much at this size)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a0 * b0, a0 * b1, a0 * b2, a1 * b0, a1 * b1, a1 * b2, a2 * b0, a2 * b1, a2 * b2]
 
 
 def blend(params: NetworkParams, w_lower: list[float], w_upper: list[float]) -> list[float]:
@@ -72,7 +83,7 @@ def blend(params: NetworkParams, w_lower: list[float], w_upper: list[float]) -> 
     return [q * a + p * b for a, b in zip(w_lower, w_upper)]
 
 
-def _group_factors(a: float, b: float, c: float) -> tuple[float, float, float]:
+def _group_factors(a: float, b: float, c: float) -> Triple:
     """One group's M = 3 factors exp(-N^2), shifted by the smallest N^2, normalised to sum 1."""
     # min(a, b, c) written out (the same value, NaN included, without the call)
     smallest = b if b < a else a
@@ -82,15 +93,9 @@ def _group_factors(a: float, b: float, c: float) -> tuple[float, float, float]:
     return ea / total, eb / total, ec / total
 
 
-def network_output(
-    params: NetworkParams, w_lower: list[float], w_upper: list[float], blended: list[float] | None = None
-) -> float:
-    """u_n = q sum f_ij w~_ij(lower) + (1 - q) sum f_ij w~_ij(upper) (eq. 10, BMM type reduction).
-
-    blended: `blend(params, w_lower, w_upper)` if the caller has it already.
-    """
-    if blended is None:
-        blended = blend(params, w_lower, w_upper)
+def network_output(params: NetworkParams, blended: list[float]) -> float:
+    """u_n = q sum f_ij w~_ij(lower) + (1 - q) sum f_ij w~_ij(upper) (eq. 10, BMM type reduction),
+    as sum f_ij b_ij with b = `blend(params, w_lower, w_upper)`."""
     return sum(map(mul, params.f, blended))
 
 

@@ -4,8 +4,9 @@ and the settings that bound them (the actuator's full scale, the vehicle state's
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from smlc_rover.settings import require_in
 
@@ -81,6 +82,19 @@ class ControlOutput(NamedTuple):
     k: float | None = None
     alpha: float | None = None
     q: float | None = None
+
+
+class Evaluation(NamedTuple):
+    """A controller's command on one input from its current state, nothing learned yet.
+
+    `Controller.learn` adapts from it, without computing the command again; `detail` is
+    whatever else the controller needs for that (SMLC: the firing of its network).
+    """
+
+    derivatives: Sequence[float]
+    dt: float
+    output: ControlOutput
+    detail: Any = None
 
 
 def saturate(u: float, u_max: float) -> tuple[float, bool]:

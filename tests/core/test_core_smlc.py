@@ -135,23 +135,39 @@ def test_shift_output_moves_u_n_by_exactly_delta():
     assert ctl.step(probe, 0.01).u_n == pytest.approx(before + 1.25)
 
 
-def test_a_reused_firing_gives_what_a_fresh_evaluation_gives():
-    """AdaptiveCruise's pattern (evaluate, shift, evaluate, learn on the same input) against
-    a twin that evaluates afresh every time: outputs and learned states are identical."""
+def test_evaluate_track_and_learn_give_what_steps_give():
+    """AdaptiveCruise's pattern (evaluate, or evaluate tracking an applied u, then learn from
+    the winner's evaluation) against a twin that steps: outputs and learned states identical."""
     ctl, twin = SMLC(SMLCConfig(), U_MAX), SMLC(SMLCConfig(), U_MAX)
-
-    def fresh(errors, learn):
-        twin._fired = None  # no firing to reuse
-        return twin.step(errors, 0.01, learn=learn)
-
     for i, errors in enumerate(hostile_sequence(random.Random(5), 400)):
-        assert ctl.step(errors, 0.01, learn=False) == fresh(errors, False)
-        ctl.shift_output(0.5)
-        twin.shift_output(0.5)
-        assert ctl.step(errors, 0.01, learn=False) == fresh(errors, False)
+        if i % 2:
+            evaluation = ctl.evaluate(errors, 0.01)
+        else:
+            applied = 0.5 * (i % 7) - 1.0
+            evaluation = ctl.evaluate_tracking(errors, 0.01, applied)
+            twin.shift_output(applied - twin.step(errors, 0.01, learn=False).u_n)
+        assert evaluation.output == twin.step(errors, 0.01, learn=False)
         if i % 3:  # and now and then a regime that stays idle for the next input
-            assert ctl.step(errors, 0.01) == fresh(errors, True)
+            assert ctl.learn(evaluation) == twin.step(errors, 0.01) == evaluation.output
         assert ctl.state.to_dict() == twin.state.to_dict()
+
+
+def test_learning_from_a_stale_evaluation_is_refused():
+    ctl = SMLC(SMLCConfig(), U_MAX)
+    errors = (0.1, 0.0, 0.0)
+    for change in (
+        lambda: ctl.shift_output(0.5),
+        lambda: ctl.step(errors, 0.01),
+        lambda: ctl.evaluate(errors, 0.01),
+    ):
+        evaluation = ctl.evaluate(errors, 0.01)
+        change()
+        with pytest.raises(ValueError, match="last evaluation"):
+            ctl.learn(evaluation)
+    evaluation = ctl.evaluate(errors, 0.01)
+    ctl.learn(evaluation)
+    with pytest.raises(ValueError, match="last evaluation"):  # an evaluation is learned from once
+        ctl.learn(evaluation)
 
 
 @pytest.mark.parametrize("bad", [(math.nan, 0.0, 0.0), (0.0, math.inf, 0.0), (0.0, 0.0)])

@@ -31,7 +31,7 @@ def random_network(rng: random.Random) -> t2nfc.NetworkParams:
 
 def output_at(net: t2nfc.NetworkParams, e: float, de: float) -> float:
     w_lower, w_upper = t2nfc.normalised_firing(t2nfc.input_offsets(net, e, de), net.sigmas)
-    return t2nfc.network_output(net, w_lower, w_upper)
+    return t2nfc.network_output(net, t2nfc.blend(net, w_lower, w_upper))
 
 
 def advance(net, e, de, dde, alpha_sgn, dt):
@@ -117,12 +117,9 @@ def test_output_is_the_bmm_blend_of_lower_and_upper():
     w_lower, w_upper = t2nfc.normalised_firing(t2nfc.input_offsets(net, 0.1, 0.2), net.sigmas)
     lower = sum(f * w for f, w in zip(net.f, w_lower))
     upper = sum(f * w for f, w in zip(net.f, w_upper))
-    net.q = 1.0
-    assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(lower)
-    net.q = 0.0
-    assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(upper)
-    net.q = 0.25
-    assert t2nfc.network_output(net, w_lower, w_upper) == pytest.approx(0.25 * lower + 0.75 * upper)
+    for q, expected in ((1.0, lower), (0.0, upper), (0.25, 0.25 * lower + 0.75 * upper)):
+        net.q = q
+        assert t2nfc.network_output(net, t2nfc.blend(net, w_lower, w_upper)) == pytest.approx(expected)
 
 
 @pytest.mark.parametrize("x, expected", [(0.0, 1e-3), (5e-4, 1e-3), (-5e-4, -1e-3), (0.2, 0.2), (-0.2, -0.2)])
