@@ -49,6 +49,24 @@ def rk4_step(f: Derivative, x: State, u: float, d: float, h: float) -> State:
     return tuple([xi + sixth * (a + 2.0 * (b + c) + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4)])
 
 
+def rk4_step_3(f: Derivative, x: State, u: float, d: float, h: float) -> State:
+    """`rk4_step` for a three-state plant, written out component by component: the same
+    operations in the same order (bit-identical, a test compares them), at a third of the
+    cost of the comprehensions at this size (the vehicle's, in the simulator and the SITL)."""
+    half = 0.5 * h
+    x0, x1, x2 = x
+    a0, a1, a2 = f(x, u, d)
+    b0, b1, b2 = f((x0 + half * a0, x1 + half * a1, x2 + half * a2), u, d)
+    c0, c1, c2 = f((x0 + half * b0, x1 + half * b1, x2 + half * b2), u, d)
+    e0, e1, e2 = f((x0 + h * c0, x1 + h * c1, x2 + h * c2), u, d)
+    sixth = h / 6.0
+    return (
+        x0 + sixth * (a0 + 2.0 * (b0 + c0) + e0),
+        x1 + sixth * (a1 + 2.0 * (b1 + c1) + e1),
+        x2 + sixth * (a2 + 2.0 * (b2 + c2) + e2),
+    )
+
+
 class Plant:
     """A chain-of-integrators plant x1' = x2, ..., xn' = f(x) + g u + d, stepped with RK4."""
 
@@ -70,8 +88,9 @@ class Plant:
         """
         h = dt / substeps
         x = self.state
+        step = rk4_step_3 if len(x) == 3 else rk4_step
         for i in range(substeps):
-            x = rk4_step(self.derivative, x, u, disturbance(t + (i + 0.5) * h), h)
+            x = step(self.derivative, x, u, disturbance(t + (i + 0.5) * h), h)
         self.state = x
 
 
@@ -89,11 +108,24 @@ class LongitudinalVehicle(Plant):
         super().__init__(initial)
         self.params = params
 
+    @property
+    def params(self) -> VehicleParams:
+        """The vehicle's parameters (settable: the SITL changes them at run time)."""
+        return self._params
+
+    @params.setter
+    def params(self, params: VehicleParams) -> None:
+        self._params = params
+        # The model's constants, computed once per parameter set (the values the equation
+        # would compute inline on every evaluation).
+        self._ka_m = params.drag / params.mass
+        self._tau = params.tau
+        self._m_tau = params.mass * params.tau
+
     def derivative(self, x: Sequence[float], u: float, d: float) -> State:
-        p = self.params
         _, v, a = x
-        ka_m = p.drag / p.mass
-        jerk = -2.0 * ka_m * abs(v) * a - (a + ka_m * v * abs(v)) / p.tau + u / (p.mass * p.tau) + d
+        ka_m = self._ka_m
+        jerk = -2.0 * ka_m * abs(v) * a - (a + ka_m * v * abs(v)) / self._tau + u / self._m_tau + d
         return (v, a, jerk)
 
 

@@ -1,6 +1,7 @@
 """The paper's plants, the lead trajectories, noise and the typed settings."""
 
 import math
+import random
 import statistics
 
 import pytest
@@ -8,7 +9,7 @@ import pytest
 from smlc_rover.settings import ConfigError, from_mapping, merge_overrides, parse_override
 from smlc_rover.world.disturbance import Disturbance
 from smlc_rover.world.noise import SnrNoise
-from smlc_rover.world.plant import LongitudinalVehicle, Scenario2Plant, VehicleParams
+from smlc_rover.world.plant import LongitudinalVehicle, Scenario2Plant, VehicleParams, rk4_step, rk4_step_3
 from smlc_rover.world.scenarios import SCENARIOS, CutInLead, PaperLead, TableLead
 
 NO_DISTURBANCE = Disturbance(offset=0.0, amplitude=0.0)
@@ -28,6 +29,26 @@ def test_disturbance_offset_shifts_the_equilibrium_by_m_tau_d():
     for i in range(6000):
         car.advance(2.0, i * 0.01, 0.01, Disturbance(offset=1.0, amplitude=0.0), 2)
     assert car.state[1] == pytest.approx(math.sqrt((2.0 + 9.0 * 0.1 * 1.0) / 0.26), rel=1e-3)
+
+
+def test_the_three_state_rk4_is_the_generic_one_bit_for_bit():
+    """rk4_step_3 writes rk4_step out for three states: the same floats, not merely close."""
+    rng = random.Random(3)
+    for _ in range(2000):
+        car = LongitudinalVehicle(VehicleParams(mass=rng.uniform(1, 50), drag=rng.uniform(0, 2)))
+        x = tuple(rng.uniform(-1, 1) * 10.0 ** rng.randint(-3, 3) for _ in range(3))
+        u, d, h = rng.uniform(-20, 20), rng.uniform(-2, 2), rng.choice((0.005, 0.01, 0.0033))
+        assert rk4_step_3(car.derivative, x, u, d, h) == rk4_step(car.derivative, x, u, d, h)
+
+
+def test_new_vehicle_parameters_apply_from_the_next_step():
+    """The SITL sets `params` at run time: the plant's precomputed constants follow them."""
+    heavy, changed = LongitudinalVehicle(VehicleParams(mass=30.0)), LongitudinalVehicle(VehicleParams())
+    changed.params = VehicleParams(mass=30.0)
+    for i in range(100):
+        heavy.advance(2.0, i * 0.01, 0.01, NO_DISTURBANCE, 2)
+        changed.advance(2.0, i * 0.01, 0.01, NO_DISTURBANCE, 2)
+    assert changed.state == heavy.state
 
 
 def test_rk4_with_two_substeps_matches_a_fine_reference():
