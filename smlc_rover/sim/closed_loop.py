@@ -59,12 +59,18 @@ def make_plant(config: RunConfig, scenario: Scenario) -> Plant:
     return LongitudinalVehicle(config.vehicle, scenario.ego_initial)
 
 
-def _measure(noise: SnrNoise, prefix: str, position: float, speed: float, accel: float) -> Measurement:
-    """A noisy measurement of one vehicle (accel NaN when the vehicle does not measure it)."""
+def _measure(
+    noise: SnrNoise, channels: tuple[str, str, str], position: float, speed: float, accel: float
+) -> Measurement:
+    """A noisy measurement of one vehicle on its noise `channels` (accel NaN when the vehicle
+    does not measure it)."""
+    if noise.snr_db is None:  # no noise: apply would return every value unchanged
+        return Measurement(position, speed, accel)
+    x, v, a = channels
     return Measurement(
-        noise.apply(prefix + "x", position),
-        noise.apply(prefix + "v", speed),
-        noise.apply(prefix + "a", accel) if math.isfinite(accel) else math.nan,
+        noise.apply(x, position),
+        noise.apply(v, speed),
+        noise.apply(a, accel) if math.isfinite(accel) else math.nan,
     )
 
 
@@ -84,32 +90,34 @@ def simulate(
     noise = SnrNoise(None if math.isinf(config.noise.snr_db) else config.noise.snr_db, config.seed)
     spacing, dt = config.spacing, config.control_period
     u_max = config.vehicle.u_max  # the plant's own force; the controller models it as actuator.u_max
-    disturbance = config.disturbance
+    disturbance, substeps = config.disturbance, config.vehicle.substeps
     steps = int(round(config.duration / dt))
     rows = []
     measures_accel = plant.order >= 3
+    ego_channels, lead_channels = ("ego_x", "ego_v", "ego_a"), ("lead_x", "lead_v", "lead_a")
     start = time.perf_counter()
     for i in range(steps):
         t = i * dt
         x = plant.state
+        ego_x, ego_v = x[0], x[1]
+        ego_a = x[2] if measures_accel else math.nan
         lx, lv, la = lead.state(t)
-        ego = ego_filter.update(_measure(noise, "ego_", x[0], x[1], x[2] if measures_accel else math.nan), dt)
-        lead_est = lead_filter.update(_measure(noise, "lead_", lx, lv, math.nan), dt)
+        ego = ego_filter.update(_measure(noise, ego_channels, ego_x, ego_v, ego_a), dt)
+        lead_est = lead_filter.update(_measure(noise, lead_channels, lx, lv, math.nan), dt)
         errors = spacing.errors(lead_est, ego)
         out = controller.step(errors, dt)
-        u_applied = out.throttle * u_max
-        gap = lx - x[0]
+        gap = lx - ego_x
         rows.append(
             (
                 t,
                 lx,
                 lv,
                 la,
-                x[0],
-                x[1],
-                x[2] if measures_accel else 0.0,
+                ego_x,
+                ego_v,
+                ego_a if measures_accel else 0.0,
                 gap,
-                spacing.error(gap, x[1]),
+                spacing.error(gap, ego_v),
                 *errors,
                 out.s,
                 out.u,
@@ -122,7 +130,7 @@ def simulate(
                 float(out.saturated),
             )
         )
-        plant.advance(u_applied, t, dt, disturbance, config.vehicle.substeps)
+        plant.advance(out.throttle * u_max, t, dt, disturbance, substeps)
     table = np.array(rows, dtype=float).reshape(steps, len(COLUMNS))
     columns = {name: table[:, j] for j, name in enumerate(COLUMNS)}
     # Jerk as the ZOH plant's mean rate of acceleration over each control period.
