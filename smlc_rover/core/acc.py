@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from smlc_rover.core.controller import Controller, ControllerConfig, make_controller
 from smlc_rover.core.presets import headway_controller
@@ -49,9 +49,9 @@ class CruiseConfig:
         require_in(self.follow_range, "follow_range", 0.1, 10_000.0, "m")
 
 
-@dataclass(frozen=True)
-class AccStep:
-    """One decision: the regime in charge, its errors and output, and the throttle to send."""
+class AccStep(NamedTuple):
+    """One decision: the regime in charge, its errors and output, and the throttle to send
+    (a named tuple, as ControlOutput: built every control period)."""
 
     regime: Regime
     errors: tuple[float, float, float]

@@ -42,9 +42,8 @@ class NetworkParams:
 
 def input_offsets(params: NetworkParams, e: float, de: float) -> list[float]:
     """x - c for every MF, with x = e for input 0's MFs and x = e' for input 1's."""
-    c = params.centres
-    half = 2 * M
-    return [e - ci for ci in c[:half]] + [de - ci for ci in c[half:]]
+    half = MF_COUNT // 2
+    return list(map(sub, (e,) * half + (de,) * half, params.centres))
 
 
 def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[float], list[float]]:
@@ -153,7 +152,9 @@ def learn(
     if blended is None:
         blended = blend(params, w_lower, w_upper)
     # eq. 22: q' = alpha sgn(s) / (F (W_lower - W_upper)^T), computed with the old F
-    q_dot = alpha_sgn / floor_magnitude(sum(map(mul, params.f, map(sub, w_lower, w_upper))), floor)
+    # (the divisor is floor_magnitude(d, floor) written out, as the widths' below)
+    d = sum(map(mul, params.f, map(sub, w_lower, w_upper)))
+    q_dot = alpha_sgn / (d if d >= floor or d <= -floor else (-floor if d < 0 else floor))
     centres, sigmas = params.centres, params.sigmas
     reach, lo, hi = guards.centre_offset_max, guards.sigma_min, guards.sigma_max
     ratio_max = guards.sigma_ratio_max
@@ -175,6 +176,10 @@ def learn(
             sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
             sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
-    scale = guards.consequent_gain * dt * alpha_sgn / max(sum(map(mul, blended, blended)), floor)
+    # (max(squares, floor) written out, and below min(q_max, max(q_min, q)): the same values)
+    squares = sum(map(mul, blended, blended))
+    scale = guards.consequent_gain * dt * alpha_sgn / (floor if floor > squares else squares)
     params.f = [f + b * scale for f, b in zip(params.f, blended)]
-    params.q = min(guards.q_max, max(guards.q_min, q + dt * q_dot))
+    q += dt * q_dot
+    q = q if q > guards.q_min else guards.q_min
+    params.q = q if q < guards.q_max else guards.q_max
