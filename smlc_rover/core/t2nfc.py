@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from math import exp
-from operator import mul, sub, truediv
+from operator import mul, sub
 
 from smlc_rover.settings import GAIN_MAX
 
@@ -55,15 +55,11 @@ def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[f
     largest factor is exactly 1 and the sums never underflow to 0/0, however far the
     inputs are from the centres.
     """
-    # N^2 is capped so that a diverged input gives a zero weight, never inf - inf = NaN
-    # (min(r * r, N2_CAP) written out: the same value, NaN included, without a call per MF).
-    n2 = [N2_CAP if (r2 := r * r) > N2_CAP else r2 for r in map(truediv, offsets, sigmas)]
-    # The groups (input, bound) in flat order, M = 3 MFs each (indices written out: cheaper
-    # than slicing here).
-    e_low = _group_factors(n2[0], n2[1], n2[2])
-    e_up = _group_factors(n2[3], n2[4], n2[5])
-    de_low = _group_factors(n2[6], n2[7], n2[8])
-    de_up = _group_factors(n2[9], n2[10], n2[11])
+    # The groups (input, bound) in flat order, M = 3 MFs each.
+    e_low = _group_factors(offsets, sigmas, 0)
+    e_up = _group_factors(offsets, sigmas, M)
+    de_low = _group_factors(offsets, sigmas, 2 * M)
+    de_up = _group_factors(offsets, sigmas, 3 * M)
     return _rule_products(e_low, de_low), _rule_products(e_up, de_up)
 
 
@@ -76,14 +72,53 @@ def _rule_products(a: Triple, b: Triple) -> list[float]:
 
 
 def blend(params: NetworkParams, w_lower: list[float], w_upper: list[float]) -> list[float]:
-    """q w~_ij(lower) + (1 - q) w~_ij(upper) of every rule: eq. 10's type-reduced firing."""
+    """q w~_ij(lower) + (1 - q) w~_ij(upper) of every rule: eq. 10's type-reduced firing
+    (written out for the M x M = 9 rules, as `_rule_products`)."""
     q = params.q
     p = 1.0 - q
-    return [q * a + p * b for a, b in zip(w_lower, w_upper)]
+    lo0, lo1, lo2, lo3, lo4, lo5, lo6, lo7, lo8 = w_lower
+    up0, up1, up2, up3, up4, up5, up6, up7, up8 = w_upper
+    return [
+        q * lo0 + p * up0,
+        q * lo1 + p * up1,
+        q * lo2 + p * up2,
+        q * lo3 + p * up3,
+        q * lo4 + p * up4,
+        q * lo5 + p * up5,
+        q * lo6 + p * up6,
+        q * lo7 + p * up7,
+        q * lo8 + p * up8,
+    ]
 
 
-def _group_factors(a: float, b: float, c: float) -> Triple:
-    """One group's M = 3 factors exp(-N^2), shifted by the smallest N^2, normalised to sum 1."""
+def _plus_scaled(y: list[float], x: list[float], a: float) -> list[float]:
+    """y_k + x_k a for the M x M = 9 rules (written out, as `_rule_products`)."""
+    y0, y1, y2, y3, y4, y5, y6, y7, y8 = y
+    x0, x1, x2, x3, x4, x5, x6, x7, x8 = x
+    return [
+        y0 + x0 * a,
+        y1 + x1 * a,
+        y2 + x2 * a,
+        y3 + x3 * a,
+        y4 + x4 * a,
+        y5 + x5 * a,
+        y6 + x6 * a,
+        y7 + x7 * a,
+        y8 + x8 * a,
+    ]
+
+
+def _group_factors(offsets: list[float], sigmas: list[float], first: int) -> Triple:
+    """The M = 3 factors exp(-N^2) of the group whose MFs start at flat index `first`,
+    shifted by the group's smallest N^2 and normalised to sum 1 (written out for M = 3)."""
+    i, j, k = first, first + 1, first + 2
+    a, b, c = offsets[i] / sigmas[i], offsets[j] / sigmas[j], offsets[k] / sigmas[k]  # N
+    a, b, c = a * a, b * b, c * c
+    # N^2 is capped so that a diverged input gives a zero weight, never inf - inf = NaN
+    # (min(N^2, N2_CAP) written out: the same value, NaN included, without a call per MF).
+    a = N2_CAP if a > N2_CAP else a
+    b = N2_CAP if b > N2_CAP else b
+    c = N2_CAP if c > N2_CAP else c
     # min(a, b, c) written out (the same value, NaN included, without the call)
     smallest = b if b < a else a
     smallest = c if c < smallest else smallest
@@ -179,7 +214,7 @@ def learn(
     # (max(squares, floor) written out, and below min(q_max, max(q_min, q)): the same values)
     squares = sum(map(mul, blended, blended))
     scale = guards.consequent_gain * dt * alpha_sgn / (floor if floor > squares else squares)
-    params.f = [f + b * scale for f, b in zip(params.f, blended)]
+    params.f = _plus_scaled(params.f, blended, scale)
     q += dt * q_dot
     q = q if q > guards.q_min else guards.q_min
     params.q = q if q < guards.q_max else guards.q_max
