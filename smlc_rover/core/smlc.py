@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -182,16 +182,11 @@ def _nest(flat: list[float], shape: tuple[int, ...]) -> list:
     return np.asarray(flat).reshape(shape).tolist()
 
 
-class _Firing(NamedTuple):
-    """What the law computes from the input before the consequents f: the surface, its
-    smoothed sign and the network's firing strengths (learning needs them all)."""
-
-    s: float
-    sgn: float
-    offsets: list[float]
-    w_lower: list[float]
-    w_upper: list[float]
-    blended: list[float]
+_Firing = tuple[float, float, list[float], list[float], list[float], list[float]]
+"""What the law computes from the input before the consequents f, which learning needs too:
+(s, sgn(s), offsets x - c, w_lower, w_upper, blended), the surface, its smoothed sign and the
+network's firing strengths. A plain tuple: it is built every step, a named tuple costs 8 times
+as much."""
 
 
 class SMLC:
@@ -243,7 +238,8 @@ class SMLC:
         shift is computed from gives the command after it too."""
         values = self._checked(derivatives)
         firing = self._fire(values)
-        self.shift_output(u - t2nfc.network_output(self.state.net, firing.blended))  # eq. 10
+        blended = firing[5]
+        self.shift_output(u - t2nfc.network_output(self.state.net, blended))  # eq. 10
         evaluation = self._evaluation = Evaluation(values, dt, self._output(firing), firing)
         return evaluation
 
@@ -272,41 +268,33 @@ class SMLC:
         offsets = t2nfc.input_offsets(net, values[0], values[1])
         w_lower, w_upper = t2nfc.normalised_firing(offsets, net.sigmas)  # eqs. 5-9, 11
         blended = t2nfc.blend(net, w_lower, w_upper)
-        return _Firing(s, sgn, offsets, w_lower, w_upper, blended)
+        return (s, sgn, offsets, w_lower, w_upper, blended)
 
     def _output(self, firing: _Firing) -> ControlOutput:
         """The command at the current state from `firing` (nothing learned)."""
         st = self.state
-        u_n = t2nfc.network_output(st.net, firing.blended)  # eq. 10
-        u_c = st.k * firing.sgn  # eq. 2
+        s, sgn, _, _, _, blended = firing
+        u_n = t2nfc.network_output(st.net, blended)  # eq. 10
+        u_c = st.k * sgn  # eq. 2
         u = u_c + u_n  # eq. 1
         throttle, saturated = saturate(u, self.u_max)
-        return ControlOutput(firing.s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
+        return ControlOutput(s, u, u_c, u_n, throttle, saturated, st.k, st.alpha, st.net.q)
 
     def _adapt(self, values: Sequence[float], firing: _Firing, out: ControlOutput, dt: float) -> None:
         """The learning step after command `out`: Euler steps of the laws (eqs. 13-22), then
         of k (eq. 3) and alpha (eq. 23), unless anti-windup holds them."""
         cfg, st = self.config, self.state
-        sgn = firing.sgn
+        s, sgn, offsets, w_lower, w_upper, blended = firing
         st.steps += 1
         if cfg.freeze_when_saturated and out.saturated and out.u * sgn > 0:
             # Anti-windup: learning would push u further into saturation; hold everything.
             st.frozen_steps += 1
             return
         e, de, dde = values[0], values[1], values[2]
+        alpha_sgn = st.alpha * sgn
         t2nfc.learn(
-            st.net,
-            (e, de),
-            (de, dde),
-            firing.offsets,
-            firing.w_lower,
-            firing.w_upper,
-            st.alpha * sgn,
-            dt,
-            self._guards,
-            firing.blended,
+            st.net, (e, de), (de, dde), offsets, w_lower, w_upper, alpha_sgn, dt, self._guards, blended
         )
-        s = firing.s
         if abs(s) >= cfg.dead_zone:  # the dead-zone freezes k and alpha
             st.k = min(cfg.k_max, st.k + dt * cfg.gamma_k * abs(s) / 2.0)  # eq. 3
             st.alpha = min(cfg.alpha_max, st.alpha + dt * cfg.gamma_alpha * abs(s))  # eq. 23
