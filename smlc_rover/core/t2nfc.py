@@ -41,9 +41,23 @@ class NetworkParams:
 
 
 def input_offsets(params: NetworkParams, e: float, de: float) -> list[float]:
-    """x - c for every MF, with x = e for input 0's MFs and x = e' for input 1's."""
-    half = MF_COUNT // 2
-    return list(map(sub, (e,) * half + (de,) * half, params.centres))
+    """x - c for every MF, with x = e for input 0's six MFs and x = e' for input 1's (written
+    out for the 12 MFs: a comprehension or a map costs twice as much at this size)."""
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = params.centres
+    return [
+        e - c0,
+        e - c1,
+        e - c2,
+        e - c3,
+        e - c4,
+        e - c5,
+        de - c6,
+        de - c7,
+        de - c8,
+        de - c9,
+        de - c10,
+        de - c11,
+    ]
 
 
 def normalised_firing(offsets: list[float], sigmas: list[float]) -> tuple[list[float], list[float]]:
