@@ -238,8 +238,8 @@ class SMLC:
         shift is computed from gives the command after it too."""
         values = self._checked(derivatives)
         firing = self._fire(values)
-        blended = firing[5]
-        self.shift_output(u - t2nfc.network_output(self.state.net, blended))  # eq. 10
+        blended = firing[-1]  # the type-reduced firing: u_n before the shift (eq. 10)
+        self.shift_output(u - t2nfc.network_output(self.state.net, blended))
         evaluation = self._evaluation = Evaluation(values, dt, self._output(firing), firing)
         return evaluation
 
