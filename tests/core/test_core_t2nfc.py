@@ -147,3 +147,35 @@ def test_the_ratio_cap_keeps_one_step_from_collapsing_a_width():
     assert uncapped == 1e-6  # collapsed onto sigma_min in one step
     before, capped = _width_after_one_step(1.0)
     assert capped == pytest.approx(before * (1.0 - 2.0 * 0.02 * 0.01))
+
+
+def _reference_firing(offsets, sigmas):
+    """Eqs. 5-11 as plainly as they read: N^2 per MF (capped), each group shifted by its
+    smallest N^2, normalised, then the products of the two inputs' factors."""
+    n2 = [min(n * n, t2nfc.N2_CAP) for n in (o / s for o, s in zip(offsets, sigmas))]  # N * N, not N**2
+    groups = []
+    for g in range(t2nfc.GROUPS):
+        group = n2[g * t2nfc.M : (g + 1) * t2nfc.M]
+        raw = [math.exp(min(group) - v) for v in group]
+        groups.append([r / sum(raw) for r in raw])
+    e_low, e_up, de_low, de_up = groups
+    return [a * b for a in e_low for b in de_low], [a * b for a in e_up for b in de_up]
+
+
+def test_the_written_out_network_pieces_equal_plain_comprehensions_bit_for_bit():
+    """input_offsets, normalised_firing, blend and the consequent update are written out for
+    M = 3 (speed): they must give the very floats of the plain formulation, far inputs too."""
+    rng = random.Random(11)
+    for _ in range(1000):
+        net = random_network(rng)
+        reach = rng.choice((1.0, 10.0, 1e4))
+        e, de = rng.uniform(-reach, reach), rng.uniform(-reach, reach)
+        offsets = t2nfc.input_offsets(net, e, de)
+        assert offsets == [e - c for c in net.centres[:6]] + [de - c for c in net.centres[6:]]
+        w_lower, w_upper = t2nfc.normalised_firing(offsets, net.sigmas)
+        assert (w_lower, w_upper) == _reference_firing(offsets, net.sigmas)
+        q = net.q
+        blended = t2nfc.blend(net, w_lower, w_upper)
+        assert blended == [q * a + (1.0 - q) * b for a, b in zip(w_lower, w_upper)]
+        before, scale = list(net.f), rng.uniform(-2, 2)
+        assert t2nfc._plus_scaled(net.f, blended, scale) == [f + b * scale for f, b in zip(before, blended)]
