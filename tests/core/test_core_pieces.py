@@ -163,3 +163,23 @@ def test_steady_state_gain_is_the_limit_of_the_riccati_recursion(order, measured
         gain = prior @ h.T @ np.linalg.inv(h @ prior @ h.T + r)
         p = (np.eye(order) - gain @ h) @ prior
     assert np.allclose(steady_state_gain(a, q, h, r), gain, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("make", [lambda: PID(PIDConfig(ki=3.0), 18.0), lambda: SMC(SMCConfig(), 18.0)])
+def test_baselines_evaluate_track_and_learn_as_their_steps(make):
+    """AdaptiveCruise's interface on a baseline: evaluate, evaluate tracking an applied u, then
+    learn, against a twin that steps; outputs and states identical."""
+    ctl, twin = make(), make()
+    rng = random.Random(4)
+    for i in range(300):
+        errors = (rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))
+        if i % 2:
+            evaluation = ctl.evaluate(errors, 0.01)
+        else:
+            applied = rng.uniform(-5, 5)
+            evaluation = ctl.evaluate_tracking(errors, 0.01, applied)
+            twin.shift_output(applied - twin.step(errors, 0.01, learn=False).u_n)
+        assert evaluation.output == twin.step(errors, 0.01, learn=False)
+        if i % 3:
+            assert ctl.learn(evaluation) == twin.step(errors, 0.01)
+        assert ctl.state_dict() == twin.state_dict()
