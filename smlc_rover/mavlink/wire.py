@@ -1,0 +1,249 @@
+"""A lean MAVLink 2 codec for the few message types the service and the SITL exchange every period.
+
+pymavlink spends ~6.5 us encoding a message (header and CRC objects, bytearray copies) and
+~7-9 us decoding one (a byte-at-a-time parser state machine, then `decode`); at 100 Hz
+with a dozen messages a period that is most of a lockstep period. This module does the
+same work for `HOT_MESSAGES` in ~1 us each, and nothing else:
+
+- Every layout comes from pymavlink's own generated class (msgid, crc_extra, the wire-order
+  struct, the field orders, array lengths, extension fields): no byte layout is written here.
+- Encoding (`frame`, `send`) is MAVLink 2 as pymavlink's `MAVLink_message._pack` writes it:
+  trailing zero bytes of the payload truncated (one byte kept), the sequence number taken
+  from and advanced on the pymavlink encoder's own `mav.seq` (the two can be mixed on one
+  encoder), the x25 CRC with crc_extra by the fastcrc function pymavlink uses, and, when
+  the encoder signs, the signature exactly as `sign_packet` makes it (the encoder's link id,
+  timestamp and key; the timestamp advances by one per frame). Any other message type is
+  packed by pymavlink.
+- Decoding (`parse_datagram`) takes the datagram's leading run of whole, unsigned,
+  CRC-valid MAVLink 2 frames of a hot type and builds the same message objects pymavlink's
+  `decode` builds; everything from the first other byte on (other ids, MAVLink 1, signed
+  frames, bad CRC, truncated frames, junk) goes to pymavlink's parser exactly as before, as
+  does the whole datagram when the parser has a partial frame buffered, checks signatures,
+  or has a callback. Signed input is pymavlink's alone: its acceptance rules (per-stream
+  timestamps, the unsigned-message callback, the counters) are policy, not layout.
+
+tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import operator
+import struct
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from pymavlink import mavutil
+
+from smlc_rover.mavlink.untyped import Codec, Message
+
+mavlink = mavutil.mavlink
+
+
+def _crc16_python(data: bytes, crc: int) -> int:
+    """pymavlink's pure-Python x25 CRC, for a pymavlink without fastcrc."""
+    accumulator = mavlink.x25crc()
+    accumulator.crc = crc
+    accumulator.accumulate(data)
+    return accumulator.crc
+
+
+crc16: Callable[[bytes, int], int] = mavlink.mcrf4xx or _crc16_python
+"""The CRC-16/MCRF4XX (x25) function pymavlink's dialect uses: fastcrc's (else its own)."""
+
+HOT_MESSAGES = (
+    "HEARTBEAT",
+    "SYS_STATUS",
+    "SYSTEM_TIME",
+    "GPS_GLOBAL_ORIGIN",
+    "HOME_POSITION",
+    "ATTITUDE",
+    "HIGHRES_IMU",
+    "SCALED_IMU",
+    "GLOBAL_POSITION_INT",
+    "LOCAL_POSITION_NED",
+    "VFR_HUD",
+    "DISTANCE_SENSOR",
+    "EKF_STATUS_REPORT",
+    "FOLLOW_TARGET",
+    "MANUAL_CONTROL",
+    "RC_CHANNELS_OVERRIDE",
+    "COMMAND_LONG",
+    "COMMAND_ACK",
+)
+"""What the SITL streams and the service sends or decodes each period (no text fields: those
+pymavlink packs through per-message special cases)."""
+
+MAGIC = mavlink.PROTOCOL_MARKER_V2
+HEADER = struct.Struct("<BBBBBBHB")
+"""The MAVLink 2 header after its magic byte: length, incompat and compat flags, sequence,
+system, component, message id (low 16 bits, high 8 bits)."""
+HEADER_LEN = 1 + HEADER.size
+CRC_LEN = 2
+SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+SIGNATURE_STAMP = struct.Struct("<BQ")
+"""Link id and 48-bit timestamp of a signature (the first 7 bytes of this struct)."""
+
+
+def _picker(indices: Sequence[int]) -> Callable[[Sequence[Any]], tuple[Any, ...]]:
+    """A function returning the items at `indices` of a sequence, always as a tuple."""
+    if len(indices) == 1:
+        (index,) = indices
+        return lambda values: (values[index],)
+    return operator.itemgetter(*indices)
+
+
+class Layout:
+    """One message type's wire layout, read off pymavlink's generated class `cls`."""
+
+    def __init__(self, cls: Any) -> None:
+        self.cls: Any = cls
+        self.msgid: int = cls.id
+        self.struct: struct.Struct = cls.unpacker
+        if "s" in self.struct.format:
+            raise ValueError(f"{cls.msgname}: text fields are packed by pymavlink's special cases")
+        self.crc_extra = bytes([cls.crc_extra])
+        self.size = self.struct.size
+        self.id_low, self.id_high = self.msgid & 0xFFFF, self.msgid >> 16
+        lengths: list[int] = cls.lengths  # per wire-order field; > 1 for an array
+        self.flat = sum(lengths) == len(lengths)
+        self.elements = [None if length == 1 else _picker(range(length)) for length in lengths]
+        """Per wire-order field: None for a scalar, else what pymavlink's `pack` takes of the
+        array (its first `length` items, by index)."""
+        self.fields = operator.attrgetter(*cls.ordered_fieldnames)
+        """The field values of a message in wire order (arrays as their sequences)."""
+        # decode's reordering, computed as pymavlink's `decode` does per message: the
+        # constructor takes fields in declared order, `orders` maps each to its wire index.
+        self.declared = _picker(cls.orders)
+        self.items = [(sum(lengths[:order]), lengths[order]) for order in cls.orders]
+        """Declared-order (first struct item, length) of every field, for messages with arrays."""
+
+    def payload(self, msg: Message) -> bytes:
+        """The full (untruncated) payload of `msg`, as its pymavlink `pack` would build it."""
+        values = self.fields(msg)
+        if self.flat:
+            return self.struct.pack(*values)
+        flat: list[Any] = []
+        for value, elements in zip(values, self.elements):
+            if elements is None:
+                flat.append(value)
+            else:
+                flat.extend(elements(value))
+        return self.struct.pack(*flat)
+
+    def message(self, payload: bytes, offset: int = 0) -> Message:
+        """The message object pymavlink's `decode` constructs from the payload at `offset`
+        (at least `size` bytes; pymavlink ignores what lies beyond)."""
+        t = self.struct.unpack_from(payload, offset)
+        if self.flat:
+            return self.cls(*self.declared(t))
+        return self.cls(
+            *[t[tip] if length == 1 else list(t[tip : tip + length]) for tip, length in self.items]
+        )
+
+
+LAYOUTS: dict[int, Layout] = {
+    layout.msgid: layout
+    for layout in (
+        Layout(mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{name}")]) for name in HOT_MESSAGES
+    )
+}
+"""The hot message types by id."""
+BY_CLASS: dict[type, Layout] = {layout.cls: layout for layout in LAYOUTS.values()}
+"""The same by pymavlink class (a message's `id` attribute may be a field: HIGHRES_IMU's)."""
+
+
+def frame(mav: Codec, msg: Message) -> bytes:
+    """The frame `mav.send(msg)` would write (MAVLink 2), advancing `mav.seq` as it does.
+
+    Unlike pymavlink's `pack`, a hot message object is left as it was built (pymavlink also
+    records the frame's header, payload and CRC on it; nothing here reads them back).
+    """
+    layout = BY_CLASS.get(type(msg))
+    if layout is None:
+        data = msg.pack(mav)
+    else:
+        payload = layout.payload(msg).rstrip(b"\x00") or b"\x00"
+        signing = mav.signing
+        header = HEADER.pack(
+            len(payload),
+            SIGNED if signing.sign_outgoing else 0,
+            0,
+            mav.seq,
+            mav.srcSystem,
+            mav.srcComponent,
+            layout.id_low,
+            layout.id_high,
+        )
+        body = header + payload
+        crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
+        data = b"\xfd" + body + crc.to_bytes(2, "little")
+        if signing.sign_outgoing:
+            data = _signed(signing, data)
+    mav.seq = (mav.seq + 1) % 256
+    return data
+
+
+def _signed(signing: Any, data: bytes) -> bytes:
+    """`data` with its signature appended, as pymavlink's `sign_packet` makes it."""
+    data += SIGNATURE_STAMP.pack(signing.link_id, signing.timestamp)[:7]
+    signature = hashlib.sha256(signing.secret_key + data).digest()[:6]
+    signing.timestamp += 1
+    return data + signature
+
+
+def send(mav: Codec, msg: Message) -> None:
+    """`mav.send(msg)`: write the frame to mav.file and count it as pymavlink does."""
+    data = frame(mav, msg)
+    mav.file.write(data)
+    mav.total_packets_sent += 1
+    mav.total_bytes_sent += len(data)
+    callback, args, kwargs = mav.send_callback, mav.send_callback_args, mav.send_callback_kwargs
+    if callback is not None and args is not None and kwargs is not None:
+        callback(msg, *args, **kwargs)
+
+
+def _lean(mav: Codec) -> bool:
+    """Whether `mav`'s parser is in the state the lean decoder assumes: nothing buffered, no
+    signature checks, no callback."""
+    return not mav.buf and mav.signing.secret_key is None and mav.callback is None
+
+
+def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
+    """The messages `mav.parse_buffer(data)` returns (as a list), parser state included.
+
+    Whole hot frames at the start of `data` are decoded here; the rest goes to pymavlink.
+    """
+    if not _lean(mav):
+        return mav.parse_buffer(data) or []
+    out: list[Message] = []
+    start, end = 0, len(data)
+    while end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
+        mlen, incompat, compat, seq, system, component, id_low, id_high = HEADER.unpack_from(data, start + 1)
+        layout = LAYOUTS.get(id_low | id_high << 16)
+        stop = start + HEADER_LEN + mlen + CRC_LEN
+        if layout is None or incompat or stop > end:
+            break
+        body = data[start + 1 : stop - CRC_LEN]
+        crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
+        if crc != data[stop - 2] | data[stop - 1] << 8:
+            break
+        if mlen < layout.size:  # truncated trailing zeros, as pymavlink pads them back
+            msg = layout.message(body[HEADER_LEN - 1 :] + bytes(layout.size - mlen))
+        else:
+            msg = layout.message(data, start + HEADER_LEN)
+        msgbuf = bytearray(data[start:stop])
+        msg._msgbuf = msgbuf
+        msg._payload = msgbuf[6:-CRC_LEN]  # sic: pymavlink's decode slices a v1 header's length
+        msg._crc = crc
+        msg._header = mavlink.MAVLink_header(layout.msgid, incompat, compat, mlen, seq, system, component)
+        out.append(msg)
+        start = stop
+    if out:  # the parser's bookkeeping, as parse_char and its state machine leave it
+        mav.total_bytes_received += start
+        mav.total_packets_received += len(out)
+        mav.expected_length = HEADER_LEN + CRC_LEN
+        mav.have_prefix_error = False
+    if start < end:
+        out.extend(mav.parse_buffer(data[start:] if start else data) or [])
+    return out
