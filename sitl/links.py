@@ -14,6 +14,7 @@ import time
 from pymavlink import mavutil
 
 from sitl.counters import TRUNCATED
+from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.config import parse_endpoint
 from smlc_rover.mavlink.connection import SigningKeyError, read_signing_key
 from smlc_rover.mavlink.pinning import PeerPins
@@ -125,7 +126,7 @@ class Link:
                 if not out and not accepting:
                     self._drop_closed_tcp_peer()
                 break
-            messages = self.conn.mav.parse_buffer(data) or []
+            messages = wire.parse_datagram(self.conn.mav, data)
             if self.datagram and self.conn.mav.buf_len() > 0:
                 messages.append(self._discard_partial())
             sender = getattr(self.conn, "last_sender", None)
@@ -179,10 +180,7 @@ class Link:
 
         `marker` tags the frame that a lockstep controller must acknowledge once written.
         """
-        encoder = self.encoders[sysid]
-        frame = msg.pack(encoder)
-        encoder.seq = (encoder.seq + 1) % 256
-        self._pending.append((release, frame, marker))
+        self._pending.append((release, wire.frame(self.encoders[sysid], msg), marker))
 
     def new_period(self) -> None:
         """Forget what the last period wrote (its marker and frames)."""

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 
 from sitl.autopilot import MANUAL
+from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.untyped import Message
 
 mavlink = mavutil.mavlink
@@ -77,7 +78,7 @@ class LockstepClient:
                     continue
                 if self.conn.first_byte:  # answer in the endpoint's MAVLink version
                     self.conn.auto_mavlink_version(data)
-                self._inbox.extend(self.conn.mav.parse_buffer(data) or ())
+                self._inbox.extend(wire.parse_datagram(self.conn.mav, data))
                 continue
             msg = self._inbox.popleft()
             self._latest[(msg.get_srcSystem(), msg.get_type())] = msg
@@ -143,19 +144,18 @@ class LockstepClient:
 
     def send_throttle(self, throttle: float) -> None:
         """The period's command: MANUAL_CONTROL with z = throttle * 1000."""
-        self.conn.mav.send(self._throttle_message(throttle))
+        wire.send(self.conn.mav, self._throttle_message(throttle))
 
     def acknowledge(self) -> None:
         """End the period: SYSTEM_TIME with the time_boot_ms of the position just answered."""
-        self.conn.mav.send(self._acknowledgement())
+        wire.send(self.conn.mav, self._acknowledgement())
 
     def answer(self, throttle: float) -> None:
         """send_throttle then acknowledge, in one datagram: the endpoint wakes once a period."""
-        mav, frames = self.conn.mav, []
-        for msg in (self._throttle_message(throttle), self._acknowledgement()):
-            frames.append(msg.pack(mav))
-            mav.seq = (mav.seq + 1) % 256  # as mav.send does after packing
-        self.conn.write(b"".join(frames))
+        mav = self.conn.mav
+        self.conn.write(
+            wire.frame(mav, self._throttle_message(throttle)) + wire.frame(mav, self._acknowledgement())
+        )
 
     def run(self, controller: Callable[[PeriodState], float], duration: float) -> list[PeriodState]:
         """Answer every period with controller(state) until `duration` s; return the states."""
