@@ -32,6 +32,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from smlc_rover.core.types import StateLimits
+from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.config import MavlinkSettings
 from smlc_rover.mavlink.connection import open_connection
 from smlc_rover.mavlink.encoders import (
@@ -177,7 +178,7 @@ class VehicleLink:
         """Send one message; transport errors are counted, never raised. True if it left."""
         unsent = getattr(self._conn, "unsent", 0)
         try:
-            self._conn.mav.send(msg)
+            wire.send(self._conn.mav, msg)
         except OSError as exc:
             self._errors["send"] += 1
             log.warning("MAVLink send of %s failed: %s", msg.get_type(), exc)
@@ -397,10 +398,11 @@ class VehicleLink:
 
     def _parse(self, data: bytes) -> list[Any]:
         """Feed bytes to pymavlink's parser; on a datagram link a leftover partial frame is
-        dropped so it cannot swallow the start of the next datagram."""
+        dropped so it cannot swallow the start of the next datagram, and the datagram's
+        leading hot frames are decoded by mavlink.wire (the same messages, faster)."""
         mav = self._conn.mav
         try:
-            messages = mav.parse_buffer(data) or []
+            messages = wire.parse_datagram(mav, data) if self._datagram else mav.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raises on some malformed input even when robust
             log.debug("MAVLink parser rejected input: %s", exc)
             self._errors["bad_data"] += 1
