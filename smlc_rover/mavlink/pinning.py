@@ -36,14 +36,16 @@ class PeerPins:
         self.heard_at: dict[str, float] = {name: -math.inf for name in fixed}
         self.pinned = 0
         self.released = 0
+        self._names: dict[Address, str] = {}
+        """Peer name by address, kept by `_apply` (looked up for every message received)."""
         if conn.destination is not None:  # udpout: the configured destination is the peer
             self.fixed.setdefault(destination, conn.destination)
             self.addresses[destination] = self.fixed[destination]
         self._apply()
 
     def name_of(self, sender: Address) -> str | None:
-        """The peer `sender` is, if any."""
-        return next((n for n, a in self.addresses.items() if a == sender), None)
+        """The peer `sender` is, if any (the first named, when peers share an address)."""
+        return self._names.get(sender)
 
     def pin(self, name: str, sender: Address, now: float) -> None:
         """Pin peer `name` to `sender` (if it is still unpinned)."""
@@ -89,6 +91,8 @@ class PeerPins:
     def _apply(self) -> None:
         """Point the transport at the destination peer; read strangers while one is unpinned."""
         conn = self.conn
+        pinned = [(n, a) for n, a in self.addresses.items() if a is not None]
+        self._names = {a: n for n, a in reversed(pinned)}  # the first name of an address wins
         conn.destination = self.addresses[self.destination]
         conn.admitted = {a for a in self.addresses.values() if a is not None}
         conn.open = any(a is None for a in self.addresses.values())
