@@ -218,25 +218,25 @@ def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
         return mav.parse_buffer(data) or []
     out: list[Message] = []
     start, end = 0, len(data)
+    unpack_header, layouts, new_header = HEADER.unpack_from, LAYOUTS, mavlink.MAVLink_header
     while end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
-        mlen, incompat, compat, seq, system, component, id_low, id_high = HEADER.unpack_from(data, start + 1)
-        layout = LAYOUTS.get(id_low | id_high << 16)
+        mlen, incompat, compat, seq, system, component, id_low, id_high = unpack_header(data, start + 1)
+        layout = layouts.get(id_low | id_high << 16)
         stop = start + HEADER_LEN + mlen + CRC_LEN
         if layout is None or incompat or stop > end:
             break
-        body = data[start + 1 : stop - CRC_LEN]
-        crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
-        if crc != data[stop - 2] | data[stop - 1] << 8:
+        msgbuf = bytearray(data[start:stop])
+        crc = crc16(layout.crc_extra, crc16(msgbuf[1:-CRC_LEN], 0xFFFF))
+        if crc != msgbuf[-2] | msgbuf[-1] << 8:
             break
         if mlen < layout.size:  # truncated trailing zeros, as pymavlink pads them back
-            msg = layout.message(body[HEADER_LEN - 1 :] + bytes(layout.size - mlen))
+            msg = layout.message(msgbuf[HEADER_LEN:-CRC_LEN] + bytes(layout.size - mlen))
         else:
             msg = layout.message(data, start + HEADER_LEN)
-        msgbuf = bytearray(data[start:stop])
         msg._msgbuf = msgbuf
         msg._payload = msgbuf[6:-CRC_LEN]  # sic: pymavlink's decode slices a v1 header's length
         msg._crc = crc
-        msg._header = mavlink.MAVLink_header(layout.msgid, incompat, compat, mlen, seq, system, component)
+        msg._header = new_header(layout.msgid, incompat, compat, mlen, seq, system, component)
         out.append(msg)
         start = stop
     if out:  # the parser's bookkeeping, as parse_char and its state machine leave it
