@@ -40,7 +40,7 @@ from smlc_rover.mavlink.untyped import Codec, Message
 mavlink = mavutil.mavlink
 
 
-def _crc16_python(data: bytes, crc: int) -> int:
+def _crc16_python(data: bytes | bytearray, crc: int) -> int:
     """pymavlink's pure-Python x25 CRC, for a pymavlink without fastcrc."""
     accumulator = mavlink.x25crc()
     accumulator.crc = crc
@@ -48,7 +48,7 @@ def _crc16_python(data: bytes, crc: int) -> int:
     return accumulator.crc
 
 
-crc16: Callable[[bytes, int], int] = mavlink.mcrf4xx or _crc16_python
+crc16: Callable[[bytes | bytearray, int], int] = mavlink.mcrf4xx or _crc16_python
 """The CRC-16/MCRF4XX (x25) function pymavlink's dialect uses: fastcrc's (else its own)."""
 
 HOT_MESSAGES = (
@@ -131,7 +131,7 @@ class Layout:
                 flat.extend(elements(value))
         return self.struct.pack(*flat)
 
-    def message(self, payload: bytes, offset: int = 0) -> Message:
+    def message(self, payload: bytes | bytearray, offset: int = 0) -> Message:
         """The message object pymavlink's `decode` constructs from the payload at `offset`
         (at least `size` bytes; pymavlink ignores what lies beyond)."""
         t = self.struct.unpack_from(payload, offset)
