@@ -142,13 +142,16 @@ class Layout:
         )
 
 
+MAVLINK2 = mavlink.WIRE_PROTOCOL_VERSION == "2.0"
 LAYOUTS: dict[int, Layout] = {
     layout.msgid: layout
     for layout in (
         Layout(mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{name}")]) for name in HOT_MESSAGES
     )
+    if MAVLINK2
 }
-"""The hot message types by id."""
+"""The hot message types by id; none when pymavlink was imported speaking MAVLink 1 (it then
+frames and parses everything itself, as it would without this module)."""
 BY_CLASS: dict[type, Layout] = {layout.cls: layout for layout in LAYOUTS.values()}
 """The same by pymavlink class (a message's `id` attribute may be a field: HIGHRES_IMU's)."""
 
