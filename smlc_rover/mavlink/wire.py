@@ -3,7 +3,7 @@
 pymavlink spends ~6.5 us encoding a message (header and CRC objects, bytearray copies) and
 ~7-9 us decoding one (a byte-at-a-time parser state machine, then `decode`); at 100 Hz
 with a dozen messages a period that is most of a lockstep period. This module does the
-same work for `HOT_MESSAGES` in ~1 us each, and nothing else:
+same work for `HOT_MESSAGES` in ~1 us to encode and ~2.5 us to decode, and nothing else:
 
 - Every layout comes from pymavlink's own generated class (msgid, crc_extra, the wire-order
   struct, the field orders, array lengths, extension fields): no byte layout is written here.
@@ -22,7 +22,8 @@ same work for `HOT_MESSAGES` in ~1 us each, and nothing else:
   or has a callback. Signed input is pymavlink's alone: its acceptance rules (per-stream
   timestamps, the unsigned-message callback, the counters) are policy, not layout.
 
-tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame.
+tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame,
+tests/hardening/test_hardening_wire.py under the fuzz command's hostile datagrams.
 """
 
 from __future__ import annotations
