@@ -31,8 +31,50 @@ def controller_step_times(kind: str, repeats: int = 3) -> dict[str, float]:
             start = time.perf_counter_ns()
             controller.step(errors, dt)
             samples.append(time.perf_counter_ns() - start)
-    ns = np.array(samples) / 1000.0
-    return {"median_us": float(np.median(ns)), "p99_us": float(np.percentile(ns, 99)), "steps": len(samples)}
+    return _median_p99(samples)
+
+
+def acc_step_times(scenario_name: str = "stop-and-go", repeats: int = 3) -> dict[str, float]:
+    """Median and p99 [us] of `AdaptiveCruise.step` with the service's defaults (both regimes,
+    learning) in a closed loop on the scenario's true states: the step the service runs
+    every control period, on inputs it sees (the plant's, without noise or estimator)."""
+    from smlc_rover.core.acc import AdaptiveCruise
+    from smlc_rover.core.types import Kinematics
+    from smlc_rover.service.config import ServiceConfig
+    from smlc_rover.sim.closed_loop import make_plant
+    from smlc_rover.world.scenarios import get_scenario
+
+    service, run = ServiceConfig(), build_run_config(scenario_name, [])
+    scenario, dt = get_scenario(scenario_name), service.control.period
+    samples = []
+    for _ in range(repeats):
+        acc = AdaptiveCruise(
+            service.controller,
+            service.cruise,
+            service.spacing,
+            service.actuator.u_max,
+            service.control.slew_rate,
+        )
+        lead, plant = scenario.make_lead(), make_plant(run, scenario)
+        for i in range(int(round(run.duration / dt))):
+            t = i * dt
+            x, lead_state = plant.state, lead.state(t)
+            ego = Kinematics(x[0], x[1], x[2])
+            start = time.perf_counter_ns()
+            step = acc.step(ego, Kinematics(*lead_state), dt)
+            samples.append(time.perf_counter_ns() - start)
+            plant.advance(step.throttle * run.vehicle.u_max, t, dt, run.disturbance, run.vehicle.substeps)
+    return _median_p99(samples)
+
+
+def _median_p99(samples_ns: list[int]) -> dict[str, float]:
+    """Median and p99 [us] of step times [ns], and how many there were."""
+    us = np.array(samples_ns) / 1000.0
+    return {
+        "median_us": float(np.median(us)),
+        "p99_us": float(np.percentile(us, 99)),
+        "steps": len(samples_ns),
+    }
 
 
 def simulate_speed(repeats: int = 3) -> dict[str, float]:
@@ -108,6 +150,7 @@ def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:
 
     results: dict[str, dict[str, Any]] = {"machine": machine()}
     results.update({f"step_{kind}": controller_step_times(kind) for kind in ("smlc", "pid", "smc")})
+    results["step_acc"] = acc_step_times()
     results["simulate_paper_acc"] = simulate_speed()
     results["sitl_lockstep_paper_acc"] = bench_lockstep("paper-acc")
     results["demo_paper_acc"] = demo_speed()
