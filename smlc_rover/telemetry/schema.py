@@ -134,8 +134,18 @@ class UnknownSchemaError(SchemaError):
     """A payload carries a schema version this code does not know."""
 
 
+_PLAIN_TYPES = frozenset({str, int, bool, type(None)})
+"""Types `_finite` passes through on an exact type test: most of a sample's values are these
+or a float, and the isinstance checks below (Mapping is an ABC) cost several times more."""
+
+
 def _finite(value: Any) -> Any:
     """`value` with non-finite floats replaced by None and numpy scalars made plain, recursively."""
+    kind = type(value)
+    if kind is float:
+        return value if math.isfinite(value) else None
+    if kind in _PLAIN_TYPES:
+        return value
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, Mapping):
@@ -147,9 +157,13 @@ def _finite(value: Any) -> Any:
     return value
 
 
+_ENCODER = json.JSONEncoder(separators=(",", ":"), default=str)
+"""One encoder for every payload: json.dumps with arguments builds a new one per call."""
+
+
 def encode(payload: Mapping[str, Any]) -> bytes:
     """Compact UTF-8 JSON for `payload`, with NaN and infinities as null."""
-    return json.dumps(_finite(payload), separators=(",", ":"), default=str).encode()
+    return _ENCODER.encode(_finite(payload)).encode()
 
 
 def _parse(payload: bytes | str | Mapping[str, Any]) -> dict[str, Any]:
