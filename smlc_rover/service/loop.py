@@ -10,6 +10,7 @@ network). checkpoint.Checkpointer keeps the learned state on disk.
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import math
@@ -65,6 +66,19 @@ def requested_rates(config: ServiceConfig) -> dict[int, float]:
     if config.autopilot.ekf_flags:
         rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = config.autopilot.ekf_rate_hz
     return rates
+
+
+def freeze_start_up_objects() -> None:
+    """Collect the start-up garbage, then exempt what is left from the cyclic collector.
+
+    Everything alive when the loop starts (the imported modules, pymavlink's tables, Zenoh,
+    the latency histogram's bins) lives until the process ends; without gc.freeze() every
+    generation-1 and -2 collection traverses it again: 1 to 4 ms, and 15 ms for a full one,
+    measured inside the service's 10 ms period. Frozen, a collection looks only at what the
+    run allocated since.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 class ControlService:
@@ -179,6 +193,7 @@ class ControlService:
             cfg.mavlink.vehicle_system,
         )
         code = 0
+        freeze_start_up_objects()
         try:
             self._loop()
         except Exception:  # a bug must still end in throttle 0 and a restart by systemd
@@ -235,6 +250,7 @@ class ControlService:
         if self._instance is not None:
             self._instance.release()
         self.notifier.close()
+        gc.unfreeze()  # what the run left is garbage to collect again (tests run many services)
         summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
         log.info(
             "stopped; step latency %s",  # valid JSON: NaN (no step) as null
