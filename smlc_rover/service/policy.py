@@ -4,7 +4,6 @@ throttle delivery, and the cruise limit when the lead is lost (no I/O: the loop 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 from smlc_rover.core.types import Kinematics
@@ -62,10 +61,10 @@ class PolicyEvent(NamedTuple):
     message: str
 
 
-@dataclass(frozen=True)
-class LeadUpdate:
+class LeadUpdate(NamedTuple):
     """What the lead-loss policy makes of a step: the lead to control on (None: cruise),
-    whether it was lost at this step (its estimate is then forgotten), and an event."""
+    whether it was lost at this step (its estimate is then forgotten), and an event (a
+    named tuple, as it is built at every step before the throttle goes out)."""
 
     lead: Kinematics | None
     lost: bool = False

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from smlc_rover.core.types import StateLimits
 from smlc_rover.service.config import FailsafeConfig
@@ -29,9 +29,9 @@ class State(enum.StrEnum):
     FAILSAFE = "FAILSAFE"
 
 
-@dataclass(frozen=True)
-class Decision:
-    """The state for this step and why (the reason goes into the transition event)."""
+class Decision(NamedTuple):
+    """The state for this step and why (the reason goes into the transition event); a named
+    tuple, as it is built at every step before the throttle goes out."""
 
     state: State
     reason: str

@@ -10,7 +10,7 @@ judged on the companion's clock, from when a sample carrying a *newer* position 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from smlc_rover.core.estimator import EstimatorConfig, FilterConfig, KinematicFilter
 from smlc_rover.core.types import Kinematics, Measurement
@@ -38,10 +38,12 @@ EGO_MESSAGES = frozenset({"LOCAL_POSITION_NED", "HIGHRES_IMU", "SCALED_IMU", "AT
 
 
 def _merge(pending: tuple[float, float, float], new: Measurement) -> tuple[float, float, float]:
-    """Newest finite value of each channel."""
-    return tuple(
-        n if math.isfinite(n) else p  # type: ignore[return-value]
-        for p, n in zip(pending, (new.position, new.speed, new.accel))
+    """Newest finite value of each channel (spelled out: a generator costs more than the work)."""
+    position, speed, accel, isfinite = new.position, new.speed, new.accel, math.isfinite
+    return (
+        position if isfinite(position) else pending[0],
+        speed if isfinite(speed) else pending[1],
+        accel if isfinite(accel) else pending[2],
     )
 
 
@@ -135,9 +137,9 @@ class _Track:
         return math.inf if self.fresh_at is None else now - self.fresh_at
 
 
-@dataclass(frozen=True)
-class Snapshot:
-    """The estimates and their health at one control step."""
+class Snapshot(NamedTuple):
+    """The estimates and their health at one control step (a named tuple: immutable, and
+    built several times faster than a frozen dataclass, once per step before the throttle)."""
 
     time: float | None
     ego: Kinematics | None
@@ -200,8 +202,15 @@ class VehicleState:
         self.new_ego_position = False
 
     def ingest(self, event: object, now: float) -> None:
-        """Take one decoded event from the link."""
-        if isinstance(event, VehicleStatus):
+        """Take one decoded event from the link (the commonest kinds are tested first)."""
+        if isinstance(event, EgoSample):
+            if self.faults:
+                self.faults.pop(event.message, None)
+            last = self.ego.last_time
+            self.ego.add(event.time, event.measurement, event.message, now)
+            if event.message == "LOCAL_POSITION_NED" and (last is None or event.time > last):
+                self.new_ego_position = True
+        elif isinstance(event, VehicleStatus):
             # A camera or gimbal on the vehicle's system id must not arm or disarm us.
             if (event.system_id, event.component_id) == (self.vehicle_system, self.vehicle_component):
                 self.status, self.status_at = event, now
@@ -210,12 +219,6 @@ class VehicleState:
         elif isinstance(event, EstimatorReport):
             if event.system_id == self.vehicle_system:
                 self.ekf = EkfReport(event.flags, now)
-        elif isinstance(event, EgoSample):
-            self.faults.pop(event.message, None)
-            last = self.ego.last_time
-            self.ego.add(event.time, event.measurement, event.message, now)
-            if event.message == "LOCAL_POSITION_NED" and (last is None or event.time > last):
-                self.new_ego_position = True
         elif isinstance(event, LeadSample) and not self.lead_from_range:
             self.lead.add(event.time, event.measurement, event.message, now)
         elif isinstance(event, RangeSample) and self.lead_from_range:
@@ -245,8 +248,7 @@ class VehicleState:
         had_lead = self.lead.estimate is not None
         self.lead.update()
         self._check_appearance(had_lead)
-        hold = self.state_timeout
-        invalid = next((reason for reason, at in self.faults.values() if now - at <= hold), None)
+        invalid = self._open_fault(now) if self.faults else None
         if self.lead_inside is not None:
             invalid = (
                 f"lead appeared {self.lead_inside:.2f} m ahead, inside the standstill "
@@ -269,6 +271,11 @@ class VehicleState:
             estimate_problem(self.autopilot, self.status, self.ekf, now),
             math.inf if self.first_status_at is None else now - self.first_status_at,
         )
+
+    def _open_fault(self, now: float) -> str | None:
+        """The reason of the first fault seen within state_timeout of `now` (None: none open)."""
+        hold = self.state_timeout
+        return next((reason for reason, at in self.faults.values() if now - at <= hold), None)
 
     def _aligned(self, track: _Track, now: float, delay: float) -> Kinematics | None:
         """The track's estimate predicted to `now` (alignment off: as it stands)."""
