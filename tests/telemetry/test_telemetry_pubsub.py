@@ -198,6 +198,33 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
         tel.close()
 
 
+def test_close_puts_every_sample_queued_before_it(endpoint):
+    """The worker ends on the item close() queues last: what was queued before is put first."""
+    entered, release = threading.Event(), threading.Event()
+
+    def stuck_status() -> dict:
+        entered.set()
+        release.wait(5.0)
+        return {"state": "ACTIVE"}
+
+    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status)
+    assert tel.start()
+    sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
+    asker = threading.Thread(target=lambda: sub.query_status(VEHICLE, 10.0))
+    try:
+        asker.start()
+        assert entered.wait(5.0), "the status query never reached the provider"
+        assert all(tel.publish_sample(full_sample(i)) for i in range(20))  # behind the query
+        release.set()
+        tel.close()
+        assert tel.stats()["published"] == 20 and tel.stats()["failures"] == 0
+    finally:
+        release.set()
+        asker.join(10.0)
+        sub.close()
+        tel.close()
+
+
 def test_bad_config_file_gives_a_noop_telemetry(tmp_path: Path, caplog):
     bad = tmp_path / "broken.json5"
     bad.write_text("{ mode: 'peer', listen: { endpoints: [ 42 ] ")
