@@ -178,6 +178,7 @@ class ControlService:
             return 1
         if cfg.telemetry.enabled:
             self._start_telemetry()
+        freeze_start_up_objects()
         self.started.set()
         bound = self._link.local_address
         if self.lockstep:
@@ -193,7 +194,6 @@ class ControlService:
             cfg.mavlink.vehicle_system,
         )
         code = 0
-        freeze_start_up_objects()
         try:
             self._loop()
         except Exception:  # a bug must still end in throttle 0 and a restart by systemd
