@@ -462,13 +462,16 @@ class ControlService:
     def _publish(
         self, snap: Snapshot, acc_step: AccStep | None, throttle: float | None, latency_us: float
     ) -> None:
-        """Refresh the status/params answers and publish this step's sample (decimated)."""
+        """Refresh the status/params answers and publish this step's sample (decimated); both
+        only with telemetry, the only one to ask for the answers."""
         self.counters["samples"] += 1
+        if self._telemetry is None:
+            return
         n = self.counters["samples"]
         if n % SNAPSHOT_REFRESH_STEPS == 1 or self.state is not State.ACTIVE:
             self._status = self._status_body()
             self._params = self.learned_states()
-        if self._telemetry is None or snap.time is None or n % self.config.telemetry.decimation:
+        if snap.time is None or n % self.config.telemetry.decimation:
             return
         self._telemetry.publish_sample(
             sample_fields(snap, acc_step, throttle, self.state, self.acc.regime, latency_us)
