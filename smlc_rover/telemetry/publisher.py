@@ -1,16 +1,13 @@
 """The service's Zenoh edge: samples and events out, liveliness, status and params queryables.
 
-The control loop only ever touches a bounded queue: `publish_sample` stamps the
-sample and puts it (dropping, and counting, when full). A worker thread blocks on
-the queue and owns every data-plane Zenoh call: it encodes and puts samples and
-events, and answers queries. The worker wakes when a sample is put, that is right
-after the control step has sent its throttle, and is done long before the next
-step is due: its Python (the encoding) never holds the GIL when the control thread
-wakes for a deadline, as a worker polling on its own timer did at random phases
-(and twice per period). Queryable callbacks only put the query, so they never
-block Zenoh's threads, and the provider callables run on the worker, one at a
-time. If Zenoh cannot start, the object logs why and stays a no-op with
-`available = False`.
+The control loop only ever touches a bounded deque: `publish_sample` stamps the
+sample and appends it (dropping, and counting, when full). A worker thread wakes
+every `poll_interval` (5 ms), drains the deque and owns every data-plane Zenoh
+call: it encodes and puts samples and events, and answers queries. Polling,
+rather than a blocking queue, spares the loop a thread wake-up (a syscall) per
+sample. Queryable callbacks only append the query, so they never block Zenoh's
+threads, and the provider callables run on the worker, one at a time. If Zenoh
+cannot start, the object logs why and stays a no-op with `available = False`.
 
 Samples and events go out through zenoh-ext's advanced publishers (advanced.py):
 a late joiner gets the recent samples and the run's events from their caches, and a
@@ -23,9 +20,9 @@ from __future__ import annotations
 
 import itertools
 import logging
-import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -43,7 +40,6 @@ log = logging.getLogger(__name__)
 Provider = Callable[[], Mapping[str, Any]]
 
 _SAMPLE, _EVENT, _STATUS, _PARAMS = "sample", "event", "status", "params"
-_STOP = "stop"  # the worker's last item: what was queued before it is flushed, then it ends
 
 
 class Telemetry:
@@ -58,6 +54,7 @@ class Telemetry:
         status: Provider | None = None,
         params: Provider | None = None,
         queue_size: int = 256,
+        poll_interval: float = 0.005,
         close_timeout: float = 1.0,
         history: PublisherHistory | None = None,
     ) -> None:
@@ -76,8 +73,10 @@ class Telemetry:
         self.history = history or PublisherHistory()
         self._providers: dict[str, Provider | None] = {_STATUS: status, _PARAMS: params}
         self._close_timeout = close_timeout
-        self._pending: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self._pending: deque[tuple[str, Any]] = deque()
         self._capacity = queue_size
+        self._poll_interval = poll_interval
+        self._stop = threading.Event()
         self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
         self._stamped = {_SAMPLE: 0, _EVENT: 0}  # payloads stamped per stream (the next seq)
         self._warned: set[str] = set()
@@ -156,10 +155,10 @@ class Telemetry:
         return on_query
 
     def _offer(self, item: tuple[str, Any]) -> bool:
-        """Hand `item` to the worker without waiting (SimpleQueue.put never blocks); False if full."""
-        if self._pending.qsize() >= self._capacity:
+        """Hand `item` to the worker without waiting (deque appends are atomic); False if full."""
+        if len(self._pending) >= self._capacity:
             return False
-        self._pending.put(item)
+        self._pending.append(item)
         return True
 
     def _publish(self, kind: str, data: Mapping[str, Any]) -> bool:
@@ -192,18 +191,19 @@ class Telemetry:
             "published": self.published,
             "dropped": self.dropped,
             "failures": self.failures,
-            "queued": self._pending.qsize(),
+            "queued": len(self._pending),
             "samples": self._stamped[_SAMPLE],
             "events": self._stamped[_EVENT],
         }
 
     def _run(self) -> None:
-        """Worker: handle each item as it is queued, until the stop item (queued by close)."""
+        """Worker: drain the deque every poll_interval until stopped, then flush what is left."""
         while True:
-            kind, data = self._pending.get()
-            if kind == _STOP:
+            stopping = self._stop.wait(self._poll_interval)
+            while self._pending:
+                self._handle(*self._pending.popleft())
+            if stopping:
                 return
-            self._handle(kind, data)
 
     def _handle(self, kind: str, data: Any) -> None:
         """Put one payload or answer one query; every data-plane Zenoh call happens here."""
@@ -256,7 +256,7 @@ class Telemetry:
         self.available = False
         self.matched = False
         deadline = time.monotonic() + self._close_timeout
-        self._pending.put((_STOP, None))  # past the capacity: the worker must see it
+        self._stop.set()
         if self._worker is not None:
             self._worker.join(self._close_timeout / 2)  # the other half is for the session
             if self._worker.is_alive():

@@ -199,7 +199,7 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
 
 
 def test_close_puts_every_sample_queued_before_it(endpoint):
-    """The worker ends on the item close() queues last: what was queued before is put first."""
+    """close() flushes: every sample queued before it is put, even behind a slow query."""
     entered, release = threading.Event(), threading.Event()
 
     def stuck_status() -> dict:
