@@ -10,6 +10,7 @@ network). checkpoint.Checkpointer keeps the learned state on disk.
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import math
@@ -65,6 +66,19 @@ def requested_rates(config: ServiceConfig) -> dict[int, float]:
     if config.autopilot.ekf_flags:
         rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = config.autopilot.ekf_rate_hz
     return rates
+
+
+def freeze_start_up_objects() -> None:
+    """Collect the start-up garbage, then exempt what is left from the cyclic collector.
+
+    Everything alive when the loop starts (the imported modules, pymavlink's tables, Zenoh,
+    the latency histogram's bins) lives until the process ends; without gc.freeze() every
+    generation-1 and -2 collection traverses it again: 1 to 4 ms, and 15 ms for a full one,
+    measured inside the service's 10 ms period. Frozen, a collection looks only at what the
+    run allocated since.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 class ControlService:
@@ -164,6 +178,7 @@ class ControlService:
             return 1
         if cfg.telemetry.enabled:
             self._start_telemetry()
+        freeze_start_up_objects()
         self.started.set()
         bound = self._link.local_address
         if self.lockstep:
@@ -235,6 +250,7 @@ class ControlService:
         if self._instance is not None:
             self._instance.release()
         self.notifier.close()
+        gc.unfreeze()  # what the run left is garbage to collect again (tests run many services)
         summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
         log.info(
             "stopped; step latency %s",  # valid JSON: NaN (no step) as null
@@ -446,13 +462,16 @@ class ControlService:
     def _publish(
         self, snap: Snapshot, acc_step: AccStep | None, throttle: float | None, latency_us: float
     ) -> None:
-        """Refresh the status/params answers and publish this step's sample (decimated)."""
+        """Refresh the status/params answers and publish this step's sample (decimated); both
+        only with telemetry, the only one to ask for the answers."""
         self.counters["samples"] += 1
+        if self._telemetry is None:
+            return
         n = self.counters["samples"]
         if n % SNAPSHOT_REFRESH_STEPS == 1 or self.state is not State.ACTIVE:
             self._status = self._status_body()
             self._params = self.learned_states()
-        if self._telemetry is None or snap.time is None or n % self.config.telemetry.decimation:
+        if snap.time is None or n % self.config.telemetry.decimation:
             return
         self._telemetry.publish_sample(
             sample_fields(snap, acc_step, throttle, self.state, self.acc.regime, latency_us)
