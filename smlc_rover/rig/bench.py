@@ -94,6 +94,44 @@ def simulate_speed(repeats: int = 3) -> dict[str, float]:
     }
 
 
+def wakeup_cost(periods: int = 300, period: float = 0.01) -> dict[str, float]:
+    """What this machine charges for waking up, as a 100 Hz service does (medians, us): one
+    loopback `sendto` (the throttle's system call) and a fixed piece of Python work (a 200
+    step float loop), each right after sleeping `period`, against the same back to back.
+
+    On a VM whose idle vCPU the host deschedules, both cost several times more after a
+    sleep: a floor under the service's step latency that no code change removes.
+    """
+    import socket
+
+    def loop() -> None:
+        total = 0.0
+        for i in range(200):
+            total += i * 0.5
+
+    figures = {}
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender,
+    ):
+        sink.bind(("127.0.0.1", 0))
+        address = sink.getsockname()
+        datagram = bytes(20)
+        for name, work in (("sendto", lambda: sender.sendto(datagram, address)), ("python_loop", loop)):
+            for label, pause in (("after_sleep", period), ("back_to_back", 0.0)):
+                samples = []
+                for _ in range(periods):
+                    if pause:
+                        time.sleep(pause)  # the idle period being measured, on purpose
+                    start = time.perf_counter_ns()
+                    work()
+                    samples.append(time.perf_counter_ns() - start)
+                    if name == "sendto":
+                        sink.recv(64)  # the sink's buffer never fills (outside the timing)
+                figures[f"{name}_{label}_us"] = float(np.median(samples)) / 1000.0
+    return figures
+
+
 def machine() -> dict[str, Any]:
     """What the figures were measured on: CPU model, cores, Python, and the load then."""
     model = (
@@ -148,7 +186,7 @@ def run_benchmarks(service_seconds: float = 60.0) -> dict[str, dict[str, Any]]:
     from sitl.bench import bench_lockstep
     from smlc_rover.rig.service_bench import service_run
 
-    results: dict[str, dict[str, Any]] = {"machine": machine()}
+    results: dict[str, dict[str, Any]] = {"machine": machine(), "wakeup": wakeup_cost()}
     results.update({f"step_{kind}": controller_step_times(kind) for kind in ("smlc", "pid", "smc")})
     results["step_acc"] = acc_step_times()
     results["simulate_paper_acc"] = simulate_speed()
