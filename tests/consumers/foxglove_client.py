@@ -13,6 +13,11 @@ from websockets.sync.client import ClientConnection, connect
 CLASSIC = "foxglove.websocket.v1"  # @foxglove/ws-protocol's default, older Foxglove Studio
 CURRENT = "foxglove.sdk.v1"  # what foxglove-sdk's server speaks
 MESSAGE_DATA = 1  # binary opcode: uint32 subscription id, uint64 log time, payload
+UNKNOWN_CHANNEL = "Unknown channel ID: "
+"""foxglove-sdk's error status to a subscription of a channel it has not registered for the
+client. Its server sends a channel's advertisement before it registers the channel
+(ConnectedClient::advertise_channels), so a client that subscribes at once can be told
+this about a channel it was just advertised: the client subscribes again."""
 
 
 def until(
@@ -57,10 +62,28 @@ class FoxgloveClient:
         self.ws = self._stack.enter_context(connect(url, subprotocols=[subprotocol], open_timeout=10))
         self.frames: list = []
         self.topics: dict[int, str] = {}  # subscription id -> topic
+        self._channel_ids: dict[int, int] = {}  # subscription id -> channel id
+        self._checked = 0  # frames looked at for refused subscriptions
 
     def wait(self, done: Callable[[FoxgloveClient], bool], timeout: float = 10.0) -> None:
-        """Receive frames until `done(self)` holds."""
-        until(self.ws, lambda _: done(self), timeout, self.frames)
+        """Receive frames until `done(self)` holds (subscribing again where the server refused
+        a channel it had advertised: see UNKNOWN_CHANNEL)."""
+
+        def check(_: list) -> bool:
+            self._subscribe_refused_again()
+            return done(self)
+
+        until(self.ws, check, timeout, self.frames)
+
+    def _subscribe_refused_again(self) -> None:
+        """Send again each subscription the server refused as an unknown channel since the
+        last look."""
+        for frame in self.frames[self._checked :]:
+            if isinstance(frame, dict) and frame["op"] == "status":
+                if frame["message"].startswith(UNKNOWN_CHANNEL):
+                    channel = int(frame["message"][len(UNKNOWN_CHANNEL) :])
+                    self._send_subscriptions({i: c for i, c in self._channel_ids.items() if c == channel})
+        self._checked = len(self.frames)
 
     def subscribe(self, *topics: str) -> None:
         """Subscribe to advertised `topics`, numbering the subscriptions from 0."""
@@ -68,16 +91,15 @@ class FoxgloveClient:
         first = len(self.topics)
         new = {first + i: topic for i, topic in enumerate(topics)}
         self.topics.update(new)
-        self.ws.send(
-            json.dumps(
-                {
-                    "op": "subscribe",
-                    "subscriptions": [
-                        {"id": i, "channelId": channels[topic]["id"]} for i, topic in new.items()
-                    ],
-                }
-            )
-        )
+        ids = {i: channels[topic]["id"] for i, topic in new.items()}
+        self._channel_ids.update(ids)
+        self._send_subscriptions(ids)
+
+    def _send_subscriptions(self, channel_ids: dict[int, int]) -> None:
+        """One subscribe op for {subscription id: channel id} (nothing if empty)."""
+        if channel_ids:
+            subscriptions = [{"id": i, "channelId": c} for i, c in channel_ids.items()]
+            self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
 
     def advertised(self) -> dict[str, dict]:
         """The channels advertised to this client so far, by topic."""
@@ -97,8 +119,13 @@ class FoxgloveClient:
         return [json.loads(m[3]) for m in messages(frames) if self.topics.get(m[1]) == topic]
 
     def statuses(self) -> list[str]:
-        """The status messages received, in order."""
-        return [f["message"] for f in self.frames if isinstance(f, dict) and f["op"] == "status"]
+        """The status messages received, in order (not the server's refusals of a
+        subscription, which `wait` answers: see UNKNOWN_CHANNEL)."""
+        return [
+            f["message"]
+            for f in self.frames
+            if isinstance(f, dict) and f["op"] == "status" and not f["message"].startswith(UNKNOWN_CHANNEL)
+        ]
 
     def close(self) -> None:
         self._stack.close()

@@ -8,8 +8,7 @@ import signal
 import time
 
 from consumer_helpers import PREFIX, VEHICLE, Cli, Publisher, full_sample, wait_for
-from foxglove_client import CURRENT, advertised, messages, until
-from websockets.sync.client import connect
+from foxglove_client import CURRENT, FoxgloveClient, messages
 
 from smlc_rover.consumers.foxglove_bridge import EVENTS, SIGNAL_GROUPS
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS
@@ -23,43 +22,37 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
         banner = cli.wait_line(lambda line: line.startswith("Foxglove WebSocket on"), timeout=30)
         url = re.search(r"ws://127\.0\.0\.1:\d+", banner).group(0)
         assert wait_for(lambda: telemetry.matched, timeout=10)
-        with connect(url, subprotocols=[CURRENT], open_timeout=10) as ws:
-            assert ws.subprotocol == CURRENT
+        client = FoxgloveClient(url, CURRENT)
+        try:
+            assert client.ws.subprotocol == CURRENT
             telemetry.publish_event({"kind": "log", "level": "info", "message": "hello fox"})
             publisher.start()
             topics = {f"/{VEHICLE}/{group}" for group in (*SIGNAL_GROUPS, EVENTS)}
-            frames = until(ws, lambda got: topics <= advertised(got).keys())
-            assert frames[0]["op"] == "serverInfo"
-            channels = advertised(frames)
-            for name, channel in channels.items():
+            client.wait(lambda c: topics <= c.advertised().keys())
+            assert client.frames[0]["op"] == "serverInfo"
+            for name, channel in client.advertised().items():
                 assert (channel["encoding"], channel["schemaEncoding"]) == ("json", "jsonschema")
                 group = name.rsplit("/", 1)[1]
                 if group != EVENTS:
                     assert set(json.loads(channel["schema"])["properties"]) == set(SIGNAL_GROUPS[group])
-            subscriptions = {i: name for i, name in enumerate(sorted(topics))}
-            ws.send(
-                json.dumps(
-                    {
-                        "op": "subscribe",
-                        "subscriptions": [
-                            {"id": i, "channelId": channels[name]["id"]} for i, name in subscriptions.items()
-                        ],
-                    }
-                )
-            )
+            client.subscribe(*sorted(topics))
+            subscriptions = client.topics
             # Samples of every signal group arriving show the subscription in force; the event
             # sent before it is replayed on subscribing, this one arrives live.
-            frames = until(ws, lambda got: len({data[1] for data in messages(got)}) == len(topics) - 1)
+            client.wait(lambda c: len({data[1] for data in messages(c.frames)}) == len(topics) - 1)
             telemetry.publish_event({"kind": "log", "level": "warning", "message": "fox 2"})
-            frames += until(
-                ws,
-                lambda got: any(
-                    subscriptions[m[1]].endswith(EVENTS) and b"fox 2" in m[3] for m in messages(got)
-                ),
+            client.wait(
+                lambda c: any(
+                    subscriptions[m[1]].endswith(EVENTS) and b"fox 2" in m[3] for m in messages(c.frames)
+                )
             )
             publisher.stop()
+            before_close = len(client.statuses())
             telemetry.close()
-            offline = until(ws, lambda got: any(f.get("op") == "status" for f in got if isinstance(f, dict)))
+            client.wait(lambda c: len(c.statuses()) > before_close)
+            frames, offline = client.frames, client.statuses()[before_close:]
+        finally:
+            client.close()
         cli.proc.send_signal(signal.SIGINT)
         status, lines, stderr = cli.finish(timeout=10)
     assert status == 0, stderr
@@ -78,8 +71,7 @@ def test_bridge_advertises_each_group_and_delivers_the_samples(telemetry, zconf)
             k: sent[k] for k in SIGNAL_GROUPS[group] if k != "seq"
         }
         assert abs(log_time / 1e9 - time.time()) < 60
-    status_frame = next(f for f in offline if isinstance(f, dict) and f.get("op") == "status")
-    assert status_frame["message"] == f"{VEHICLE} offline"
+    assert offline[0] == f"{VEHICLE} offline"
 
 
 def test_signal_groups_cover_every_sample_field_once():
