@@ -6,6 +6,7 @@ reported in a STATUSTEXT at most once per simulated second while they grow.
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
@@ -50,15 +51,17 @@ class InputCounters:
 
     def bad_total(self) -> int:
         """Everything rejected as bad input (refused throttle and injected drops excluded)."""
-        return sum(getattr(self, name) for name in _BAD_CAUSES)
+        return sum(_bad_counts(self))
 
     def summary(self) -> str:
         """The non-zero counters as `name=count` words."""
         return nonzero_summary(self)
 
 
-_BAD_CAUSES = tuple(f.name for f in fields(InputCounters) if f.name not in ("refused", "fault_dropped"))
-"""The InputCounters that bad_total adds up (asked twice a period: computed once)."""
+_bad_counts = operator.attrgetter(
+    *(f.name for f in fields(InputCounters) if f.name not in ("refused", "fault_dropped"))
+)
+"""The InputCounters that bad_total adds up, read in one call (asked twice a period)."""
 
 
 def nonzero_summary(counters: DataclassInstance) -> str:

@@ -189,10 +189,16 @@ class Endpoint:
 
         `marker`: the lockstep acknowledgement this frame asks for, once written.
         """
-        t = self.t
+        self._queue(system, msg, self.t, link, marker)
+
+    def _queue(
+        self, system: EmulatedSystem, msg: Message, t: float, link: Link | None, marker: int | None
+    ) -> None:
+        """`send` at simulation time `t` (emit_period reads it once for the period's batch)."""
+        faults = self.link_faults
         for target in (link,) if link is not None else self.links:
-            if self.link_faults.passes(t):
-                target.queue(system.sysid, msg, t + self.link_faults.latency, marker)
+            if faults.passes(t):
+                target.queue(system.sysid, msg, t + faults.latency, marker)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
         """Send STATUSTEXT from the vehicle, in MAVLink 2 chunks when longer than 50 chars.
@@ -226,25 +232,27 @@ class Endpoint:
         """
         for link in self.links:
             link.new_period()
+        t, vehicle = self.t, self.vehicle
         view = self.view()
         visible = view.sample.lead_visible
         # A period the profile skips sends nothing (the lead's messages too, as ArduPilot
         # forwards them): what is due stays due, and in lockstep nothing new is awaited. The
         # lead-only endpoint of the JSON backend never skips: ArduPilot does that itself.
-        skipped = self.vehicle is not None and self.profile.skips_period(self.t)
-        due = [
-            (system, name)
-            for system in ([] if skipped else self.systems)
-            for name in system.streams.due(self.t)
-            if visible or name not in system.sensed
-        ]
+        skipped = vehicle is not None and self.profile.skips_period(t)
+        due: list[tuple[EmulatedSystem, str]] = []
+        heartbeat = False
+        for system in () if skipped else self.systems:
+            names = system.streams.due(t)
+            heartbeat = heartbeat or "HEARTBEAT" in names
+            due += [(system, name) for name in names if visible or name not in system.sensed]
         # Heartbeats lead the batch, the vehicle's first: a receiver that admits a system
         # only once its autopilot has proved itself then loses nothing of the first batch.
-        due.sort(key=self._batch_rank)  # stable: the rest keeps its order
+        if heartbeat:  # once a second: the other periods' batches are in order already
+            due.sort(key=self._batch_rank)  # stable: the rest keeps its order
         for system, name in due:
             msg = system.builders[name](view)
-            ends_batch = system is self.vehicle and name == "LOCAL_POSITION_NED"
-            self.send(system, msg, marker=msg.time_boot_ms if ends_batch else None)
+            ends_batch = system is vehicle and name == "LOCAL_POSITION_NED"
+            self._queue(system, msg, t, None, msg.time_boot_ms if ends_batch else None)
         self._report_counters()
         self.flush()
 
@@ -303,16 +311,18 @@ class Endpoint:
         In lockstep, handling stops at an acknowledgement; later input waits in the inbox
         for the next period, so each period sees exactly the input sent before its end.
         """
-        if not self._inbox:
+        inbox = self._inbox
+        if not inbox:
             by_fd = {fd: link for link in self.links if (fd := link.fileno()) is not None}
             ready, _, _ = select.select(list(by_fd), [], [], max(0.0, timeout))
             for fd in ready:
                 link = by_fd[fd]
-                self._inbox.extend((link, msg) for msg in link.read())
-        while self._inbox and not self._acknowledged:
-            link, msg = self._inbox.popleft()
-            if self.link_faults.passes(self.t):
-                self.handlers.handle(link, msg)
+                inbox.extend((link, msg) for msg in link.read())
+        t, faults, handle = self.t, self.link_faults, self.handlers.handle  # fixed while handling
+        while inbox and not self._acknowledged:
+            link, msg = inbox.popleft()
+            if faults.passes(t):
+                handle(link, msg)
             else:
                 self.counters.fault_dropped += 1
         self._drain_events()

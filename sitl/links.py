@@ -133,7 +133,8 @@ class Link:
             for msg in messages:
                 msg.sender = sender
             out.extend(messages)
-        self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
+        if not self.heard:
+            self.heard = any(m.get_type() != "BAD_DATA" for m in out)
         return out
 
     def admit(self, msg: Message, proves: bool) -> bool:
@@ -196,18 +197,22 @@ class Link:
         """Write every queued frame released by `now`, several frames per write."""
         if not self._pending:
             return
-        due = [(f, m) for r, f, m in self._pending if r <= now + 1e-9]
-        self._pending = [p for p in self._pending if p[0] > now + 1e-9]
-        chunk = bytearray()
-        for frame, marker in due:
+        limit = now + 1e-9
+        pending = self._pending
+        due = [p for p in pending if p[0] <= limit]
+        self._pending = [] if len(due) == len(pending) else [p for p in pending if p[0] > limit]
+        chunk: list[bytes] = []
+        size = 0
+        for _, frame, marker in due:
             if marker is not None:
                 self.delivered_ms = max(marker, self.delivered_ms or 0)
-            if len(chunk) + len(frame) > MAX_DATAGRAM:
-                self._write(bytes(chunk))
-                chunk = bytearray()
-            chunk += frame
+            if size + len(frame) > MAX_DATAGRAM:
+                self._write(b"".join(chunk))
+                chunk, size = [], 0
+            chunk.append(frame)
+            size += len(frame)
         if chunk:
-            self._write(bytes(chunk))
+            self._write(b"".join(chunk))
 
     def _write(self, data: bytes) -> None:
         self._written.append(data)

@@ -39,10 +39,11 @@ class StreamSet:
     def due(self, t: float) -> list[str]:
         """The messages due in the period starting at t, in order; advances their schedule."""
         names = []
+        now, later = t + EPS, t + 0.5 * self.dt
         for name, s in self._streams.items():
-            if math.isfinite(s.interval) and t + EPS >= s.next_due:
+            if now >= s.next_due and s.interval != math.inf:
                 names.append(name)
-                s.next_due = max(s.next_due + s.interval, t + 0.5 * self.dt)
+                s.next_due = max(s.next_due + s.interval, later)
         return names
 
     def rewind(self, t: float) -> None:
