@@ -24,6 +24,17 @@ from smlc_rover.telemetry.zconfig import peer_config
 log = logging.getLogger("sitl")
 
 
+_encode = json.JSONEncoder(allow_nan=False).encode
+"""json.dumps(record, allow_nan=False) without building an encoder per call (json.dumps
+makes a new one whenever an option differs from its defaults)."""
+
+
+def truth_payload(record: dict[str, Any]) -> bytes:
+    """A truth record as the channel carries it: its JSON text (ASCII: `ensure_ascii`), as
+    bytes, so Zenoh takes it without converting a str (the same bytes, the same encoding)."""
+    return _encode(record).encode()
+
+
 def truth_record(seq: int, vehicle: str, physics_time: float, sample: Sample) -> dict[str, Any]:
     """One truth payload from a world sample (fields and units: TRUTH_FIELDS)."""
     (x, v, a), (lx, lv, la) = sample.ego, sample.lead
@@ -65,7 +76,7 @@ class TruthPublisher:
         if sample.t + 1e-9 < self._next:
             return
         record = truth_record(self.seq, self.config.vehicle_id, physics_time, sample)
-        self.publisher.put(json.dumps(record, allow_nan=False))
+        self.publisher.put(truth_payload(record))
         self.seq += 1
         self._next += self.config.period
 
