@@ -24,6 +24,12 @@ from smlc_rover.mavlink.untyped import Message
 
 mavlink = mavutil.mavlink
 
+IGNORED = frozenset(
+    getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+    for name in ("SYS_STATUS", "SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "GLOBAL_POSITION_INT", "VFR_HUD")
+)
+"""Streamed message types the client never reads: left undecoded (3 of a period's 8 frames)."""
+
 
 @dataclass(frozen=True, slots=True)
 class PeriodState:
@@ -78,7 +84,7 @@ class LockstepClient:
                     continue
                 if self.conn.first_byte:  # answer in the endpoint's MAVLink version
                     self.conn.auto_mavlink_version(data)
-                self._inbox.extend(wire.parse_datagram(self.conn.mav, data))
+                self._inbox.extend(wire.parse_datagram(self.conn.mav, data, IGNORED))
                 continue
             msg = self._inbox.popleft()
             self._latest[(msg.get_srcSystem(), msg.get_type())] = msg

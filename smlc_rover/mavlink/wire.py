@@ -31,7 +31,7 @@ from __future__ import annotations
 import hashlib
 import operator
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 from pymavlink import mavutil
@@ -213,15 +213,18 @@ def _lean(mav: Codec) -> bool:
     return not mav.buf and mav.signing.secret_key is None and mav.callback is None
 
 
-def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
+def parse_datagram(mav: Codec, data: bytes, skip: Collection[int] = ()) -> list[Message]:
     """The messages `mav.parse_buffer(data)` returns (as a list), parser state included.
 
     Whole hot frames at the start of `data` are decoded here; the rest goes to pymavlink.
+    `skip`: message ids the caller ignores, left out of the list; a hot frame of one is
+    checked and counted as pymavlink would, but no message object is built for it (building
+    is most of a decode: a lockstep client that reads 5 of a period's 8 messages saves 3).
     """
     if not _lean(mav):
-        return mav.parse_buffer(data) or []
+        return _without(mav.parse_buffer(data) or [], skip)
     out: list[Message] = []
-    start, end = 0, len(data)
+    start, end, skipped = 0, len(data), 0
     unpack_header, layouts, new_header = HEADER.unpack_from, LAYOUTS, mavlink.MAVLink_header
     while end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
         mlen, incompat, compat, seq, system, component, id_low, id_high = unpack_header(data, start + 1)
@@ -233,6 +236,10 @@ def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
         crc = crc16(layout.crc_extra, crc16(msgbuf[1:-CRC_LEN], 0xFFFF))
         if crc != msgbuf[-2] | msgbuf[-1] << 8:
             break
+        if layout.msgid in skip:
+            skipped += 1
+            start = stop
+            continue
         if mlen < layout.size:  # truncated trailing zeros, as pymavlink pads them back
             msg = layout.message(msgbuf[HEADER_LEN:-CRC_LEN] + bytes(layout.size - mlen))
         else:
@@ -243,11 +250,18 @@ def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
         msg._header = new_header(layout.msgid, incompat, compat, mlen, seq, system, component)
         out.append(msg)
         start = stop
-    if out:  # the parser's bookkeeping, as parse_char and its state machine leave it
+    if start:  # the parser's bookkeeping, as parse_char and its state machine leave it
         mav.total_bytes_received += start
-        mav.total_packets_received += len(out)
+        mav.total_packets_received += len(out) + skipped
         mav.expected_length = HEADER_LEN + CRC_LEN
         mav.have_prefix_error = False
     if start < end:
-        out.extend(mav.parse_buffer(data[start:] if start else data) or [])
+        out.extend(_without(mav.parse_buffer(data[start:] if start else data) or [], skip))
     return out
+
+
+def _without(messages: list[Message], skip: Collection[int]) -> list[Message]:
+    """`messages` less those whose id is in `skip` (by get_msgId: HIGHRES_IMU has an `id` field)."""
+    if not skip:
+        return messages
+    return [msg for msg in messages if msg.get_msgId() not in skip]

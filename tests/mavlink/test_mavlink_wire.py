@@ -328,3 +328,20 @@ def test_signature_checking_parser_is_pymavlink_alone() -> None:
         assert same(wire.parse_datagram(lean, data), reference.parse_buffer(data) or [])
         assert same(state(lean), state(reference))
         assert lean.signing.reject_count == reference.signing.reject_count
+
+
+def test_skipped_ids_are_left_out_and_counted_as_pymavlink_counts_them() -> None:
+    """parse_datagram(..., skip) is the full parse less the skipped ids, parser state included,
+    whether a skipped frame is in the lean run or in what pymavlink parses."""
+    rng = random.Random(8)
+    skip = frozenset(cls.id for cls in rng.sample(HOT, len(HOT) // 2)) | {COLD[2].id}
+    lean, reference = parser(), parser()
+    left_out = 0
+    for data in _hostile_datagrams(rng, 3000):
+        want = reference.parse_buffer(data) or []
+        got = wire.parse_datagram(lean, data, skip)
+        kept = [m for m in want if m.get_msgId() not in skip]
+        assert same(got, kept), data.hex()
+        assert same(state(lean), state(reference)), data.hex()
+        left_out += len(want) - len(kept)
+    assert left_out > 500
