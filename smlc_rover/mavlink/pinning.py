@@ -38,6 +38,10 @@ class PeerPins:
         self.released = 0
         self._names: dict[Address, str] = {}
         """Peer name by address, kept by `_apply` (looked up for every message received)."""
+        self._oldest_heard = math.inf
+        """When the longest-silent releasable peer was last heard (inf: none can be released).
+        `expire` is asked for every datagram and every message: while even that peer is not
+        silent it answers at once. A peer heard since only makes it older, never newer."""
         if conn.destination is not None:  # udpout: the configured destination is the peer
             self.fixed.setdefault(destination, conn.destination)
             self.addresses[destination] = self.fixed[destination]
@@ -67,8 +71,8 @@ class PeerPins:
         """Release the peers silent for peer_release_timeout seconds (never the fixed ones, nor one
         that shares its address with a peer still heard: a lead routed by a live autopilot
         stays its own, however long the lead itself is silent)."""
-        if self.peer_release_timeout <= 0:
-            return []
+        if now - self._oldest_heard <= self.peer_release_timeout:
+            return []  # the same test as `silent`, on the peer closest to it
 
         def silent(name: str) -> bool:
             return now - self.heard_at[name] > self.peer_release_timeout
@@ -86,7 +90,17 @@ class PeerPins:
             self.released += 1
         if gone:
             self._apply()
+        else:
+            self._oldest_heard = self._releasable_heard()
         return gone
+
+    def _releasable_heard(self) -> float:
+        """When the longest-silent peer pinned on proof was last heard; inf if none is, or if
+        peers are never released."""
+        if self.peer_release_timeout <= 0:
+            return math.inf
+        heard = [self.heard_at[n] for n, a in self.addresses.items() if a is not None and n not in self.fixed]
+        return min(heard, default=math.inf)
 
     def _apply(self) -> None:
         """Point the transport at the destination peer; read strangers while one is unpinned."""
@@ -96,6 +110,7 @@ class PeerPins:
         conn.destination = self.addresses[self.destination]
         conn.admitted = {a for a in self.addresses.values() if a is not None}
         conn.open = any(a is None for a in self.addresses.values())
+        self._oldest_heard = self._releasable_heard()
 
 
 def parse_address(text: str) -> Address:

@@ -20,3 +20,31 @@ def test_a_lead_behind_a_live_autopilot_is_never_released_and_both_go_when_both_
         assert conn.open
     finally:
         conn.close()
+
+
+def test_a_peer_is_released_the_first_time_it_has_been_silent_too_long():
+    """expire answers most calls without looking at every peer: never at the cost of a late
+    release, whether the peer was heard again or expire was asked in between."""
+    conn = PinnedUdp("127.0.0.1", 0, listen=True, source_system=1, source_component=1)
+    try:
+        pins = PeerPins(conn, "gcs", {"gcs": None}, peer_release_timeout=10.0)
+        pins.pin("gcs", AUTOPILOT, now=0.0)
+        assert pins.expire(5.0) == []
+        pins.heard("gcs", 7.0)
+        assert pins.expire(10.5) == [] and pins.expire(17.0) == []  # heard at 7: 10 s is not more
+        assert pins.expire(17.25) == ["gcs"] and conn.open
+        pins.pin("gcs", AUTOPILOT, now=20.0)
+        assert pins.expire(30.0) == []
+        assert pins.expire(30.5) == ["gcs"]
+    finally:
+        conn.close()
+
+
+def test_peers_are_never_released_with_timeout_zero():
+    conn = PinnedUdp("127.0.0.1", 0, listen=True, source_system=1, source_component=1)
+    try:
+        pins = PeerPins(conn, "gcs", {"gcs": None}, peer_release_timeout=0.0)
+        pins.pin("gcs", AUTOPILOT, now=0.0)
+        assert pins.expire(1e9) == [] and not conn.open
+    finally:
+        conn.close()
