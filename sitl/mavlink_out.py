@@ -18,6 +18,7 @@ from pymavlink import mavutil
 
 from sitl.config import HomeConfig, SensorConfig
 from sitl.world import Sample
+from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.untyped import Message
 
 mavlink = mavutil.mavlink
@@ -33,6 +34,23 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
 )
+
+# The streamed messages are built as wire.Fields: their constructors' values, packed into the
+# frames pymavlink's objects would make, without building those objects (every period).
+# Every field is given, extension fields included.
+_new_heartbeat = wire.builder(mavlink.MAVLink_heartbeat_message)
+_new_sys_status = wire.builder(mavlink.MAVLink_sys_status_message)
+_new_system_time = wire.builder(mavlink.MAVLink_system_time_message)
+_new_gps_global_origin = wire.builder(mavlink.MAVLink_gps_global_origin_message)
+_new_home_position = wire.builder(mavlink.MAVLink_home_position_message)
+_new_attitude = wire.builder(mavlink.MAVLink_attitude_message)
+_new_highres_imu = wire.builder(mavlink.MAVLink_highres_imu_message)
+_new_global_position_int = wire.builder(mavlink.MAVLink_global_position_int_message)
+_new_local_position_ned = wire.builder(mavlink.MAVLink_local_position_ned_message)
+_new_vfr_hud = wire.builder(mavlink.MAVLink_vfr_hud_message)
+_new_distance_sensor = wire.builder(mavlink.MAVLink_distance_sensor_message)
+_new_ekf_status_report = wire.builder(mavlink.MAVLink_ekf_status_report_message)
+_new_follow_target = wire.builder(mavlink.MAVLink_follow_target_message)
 
 
 @dataclass(frozen=True)
@@ -73,16 +91,23 @@ def _int_or_unknown(value: float, limit: int = INT32_UNKNOWN) -> int:
     return max(-limit, min(limit - 1, round(value)))
 
 
+def _lat_lon(view: View, north: float, east: float) -> tuple[int, int]:
+    """Latitude and longitude [degE7] of a point `north` and `east` metres from home."""
+    home = view.home
+    lat = home.lat + math.degrees(north / EARTH_RADIUS)
+    lon = home.lon + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(home.lat))))
+    return _int_or_unknown(lat * 1e7), _int_or_unknown(lon * 1e7)
+
+
 def _global(view: View, position: float, speed: float) -> Message:
     """GLOBAL_POSITION_INT of a point `position` metres along the track."""
     north, east, vn, ve = _track(view, position, speed)
     home = view.home
-    lat = home.lat + math.degrees(north / EARTH_RADIUS)
-    lon = home.lon + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(home.lat))))
-    return mavlink.MAVLink_global_position_int_message(
+    lat, lon = _lat_lon(view, north, east)
+    return _new_global_position_int(
         _ms(view),
-        _int_or_unknown(lat * 1e7),
-        _int_or_unknown(lon * 1e7),
+        lat,
+        lon,
         round(home.alt * 1000.0),
         0,
         _int_or_unknown(vn * 100.0, INT16_UNKNOWN),
@@ -94,7 +119,7 @@ def _global(view: View, position: float, speed: float) -> Message:
 
 def _local(view: View, position: float, speed: float) -> Message:
     north, east, vn, ve = _track(view, position, speed)
-    return mavlink.MAVLink_local_position_ned_message(_ms(view), north, east, 0.0, vn, ve, 0.0)
+    return _new_local_position_ned(_ms(view), north, east, 0.0, vn, ve, 0.0)
 
 
 def heartbeat(view: View) -> Message:
@@ -105,7 +130,7 @@ def heartbeat(view: View) -> Message:
     status = mavlink.MAV_STATE_ACTIVE if view.armed else mavlink.MAV_STATE_STANDBY
     if view.system_status is not None:
         status = view.system_status
-    return mavlink.MAVLink_heartbeat_message(
+    return _new_heartbeat(
         mavlink.MAV_TYPE_GROUND_ROVER,
         mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
         base,
@@ -117,7 +142,7 @@ def heartbeat(view: View) -> Message:
 
 def lead_heartbeat(view: View) -> Message:
     """The lead's HEARTBEAT: a ground rover with no autopilot of its own."""
-    return mavlink.MAVLink_heartbeat_message(
+    return _new_heartbeat(
         mavlink.MAV_TYPE_GROUND_ROVER,
         mavlink.MAV_AUTOPILOT_INVALID,
         0,
@@ -139,7 +164,7 @@ def sys_status(view: View) -> Message:
         | mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
     )
     healthy = sensors | mavlink.MAV_SYS_STATUS_GEOFENCE  # no fence, so never breached
-    return mavlink.MAVLink_sys_status_message(
+    return _new_sys_status(
         sensors,
         sensors,
         healthy,
@@ -153,19 +178,22 @@ def sys_status(view: View) -> Message:
         0,
         0,
         0,
+        0,
+        0,
+        0,
     )
 
 
 def system_time(view: View) -> Message:
     """SYSTEM_TIME: boot time is simulation time; Unix time is the start's wall clock plus it."""
     unix_us = view.epoch_us + round(view.sample.t * 1e6)
-    return mavlink.MAVLink_system_time_message(unix_us, _ms(view))
+    return _new_system_time(unix_us, _ms(view))
 
 
 def gps_global_origin(view: View) -> Message:
     """GPS_GLOBAL_ORIGIN: home, the origin of LOCAL_POSITION_NED for both systems."""
     home = view.home
-    return mavlink.MAVLink_gps_global_origin_message(
+    return _new_gps_global_origin(
         round(home.lat * 1e7),
         round(home.lon * 1e7),
         round(home.alt * 1000.0),
@@ -176,7 +204,7 @@ def gps_global_origin(view: View) -> Message:
 def home_position(view: View) -> Message:
     """HOME_POSITION at the start of the track."""
     home = view.home
-    return mavlink.MAVLink_home_position_message(
+    return _new_home_position(
         round(home.lat * 1e7),
         round(home.lon * 1e7),
         round(home.alt * 1000.0),
@@ -194,13 +222,13 @@ def home_position(view: View) -> Message:
 def attitude(view: View) -> Message:
     """ATTITUDE: level, yaw = the track heading."""
     yaw = math.remainder(math.radians(view.home.heading), 2.0 * math.pi)
-    return mavlink.MAVLink_attitude_message(_ms(view), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
+    return _new_attitude(_ms(view), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
 
 
 def highres_imu(view: View) -> Message:
     """HIGHRES_IMU: body-frame acceleration (x forward along the track, z down reads -g)."""
     accel = view.sample.ego_measured[2]
-    return mavlink.MAVLink_highres_imu_message(
+    return _new_highres_imu(
         round(view.sample.t * 1e6),
         accel,
         0.0,
@@ -216,6 +244,7 @@ def highres_imu(view: View) -> Message:
         0.0,
         25.0,
         0b111,
+        0,
     )
 
 
@@ -228,7 +257,7 @@ def global_position_int(view: View) -> Message:
 def vfr_hud(view: View) -> Message:
     """VFR_HUD: groundspeed, heading, |throttle| in percent."""
     v = view.sample.ego_measured[1]
-    return mavlink.MAVLink_vfr_hud_message(
+    return _new_vfr_hud(
         v,
         v,
         round(view.home.heading) % 360,
@@ -247,7 +276,7 @@ def distance_sensor(view: View) -> Message:
         distance, quality = UINT16_UNKNOWN, 1
     else:
         distance, quality = max(lo, min(hi + 1, round(gap * 100.0))), 100
-    return mavlink.MAVLink_distance_sensor_message(
+    return _new_distance_sensor(
         _ms(view),
         lo,
         hi,
@@ -256,16 +285,17 @@ def distance_sensor(view: View) -> Message:
         0,
         mavlink.MAV_SENSOR_ROTATION_NONE,
         255,
-        signal_quality=quality,
+        0.0,
+        0.0,
+        (0.0, 0.0, 0.0, 0.0),
+        quality,
     )
 
 
 def ekf_status_report(view: View) -> Message:
     """EKF_STATUS_REPORT: the profile's flags; variances small when healthy, as ArduPilot's."""
     variance = 0.02 if view.ekf_flags & mavlink.EKF_POS_HORIZ_ABS else 1.0
-    return mavlink.MAVLink_ekf_status_report_message(
-        view.ekf_flags, variance, variance, variance, variance, 0.0, 0.0
-    )
+    return _new_ekf_status_report(view.ekf_flags, variance, variance, variance, variance, 0.0, 0.0)
 
 
 def local_position_ned(view: View) -> Message:
@@ -287,15 +317,15 @@ def lead_local_position_ned(view: View) -> Message:
 def follow_target(view: View) -> Message:
     """The lead as FOLLOW_TARGET: position, velocity and acceleration (true acceleration)."""
     position, speed = view.sample.lead_measured
-    g = _global(view, position, speed)
-    _, _, vn, ve = _track(view, position, speed)
+    north, east, vn, ve = _track(view, position, speed)
+    lat, lon = _lat_lon(view, north, east)
     _, _, an, ae = _track(view, 0.0, view.sample.lead[2])
     half = math.radians(view.home.heading) / 2.0
-    return mavlink.MAVLink_follow_target_message(
+    return _new_follow_target(
         _ms(view),
         0b111,
-        g.lat,
-        g.lon,
+        lat,
+        lon,
         view.home.alt,
         (vn, ve, 0.0),
         (an, ae, 0.0),

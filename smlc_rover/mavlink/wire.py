@@ -32,7 +32,7 @@ import hashlib
 import operator
 import struct
 from collections.abc import Callable, Collection, Sequence
-from typing import Any
+from typing import Any, cast
 
 from pymavlink import mavutil
 
@@ -113,6 +113,11 @@ class Layout:
         array (its first `length` items, by index)."""
         self.fields = operator.attrgetter(*cls.ordered_fieldnames)
         """The field values of a message in wire order (arrays as their sequences)."""
+        self.index = {name: i for i, name in enumerate(cls.fieldnames)}
+        """Declared-order (constructor) position of every field, by name."""
+        wire_order = {order: i for i, order in enumerate(cls.orders)}
+        self.to_wire = _picker([wire_order[j] for j in range(len(cls.orders))])
+        """Constructor-order values to wire order (the inverse of `declared`)."""
         # decode's reordering, computed as pymavlink's `decode` does per message: the
         # constructor takes fields in declared order, `orders` maps each to its wire index.
         self.declared = _picker(cls.orders)
@@ -121,7 +126,10 @@ class Layout:
 
     def payload(self, msg: Message) -> bytes:
         """The full (untruncated) payload of `msg`, as its pymavlink `pack` would build it."""
-        values = self.fields(msg)
+        return self.pack(self.fields(msg))
+
+    def pack(self, values: Sequence[Any]) -> bytes:
+        """The full payload of field values in wire order (arrays as their sequences)."""
         if self.flat:
             return self.struct.pack(*values)
         flat: list[Any] = []
@@ -157,35 +165,80 @@ BY_CLASS: dict[type, Layout] = {layout.cls: layout for layout in LAYOUTS.values(
 """The same by pymavlink class (a message's `id` attribute may be a field: HIGHRES_IMU's)."""
 
 
+class Fields:
+    """A hot message as the values its pymavlink constructor takes (declared order, every
+    field given): `frame` packs them into the frame that message would make. Building
+    pymavlink's object costs more than packing it, so the SITL's message builders make these
+    (`builder`). A field reads by name, as on the message."""
+
+    __slots__ = ("layout", "values")
+
+    def __init__(self, layout: Layout, values: tuple[Any, ...]) -> None:
+        if len(values) != len(layout.index):
+            raise TypeError(f"{layout.cls.msgname}: {len(values)} values for {len(layout.index)} fields")
+        self.layout = layout
+        self.values = values
+
+    def __getattr__(self, name: str) -> Any:
+        index = self.layout.index.get(name)
+        if index is None:
+            raise AttributeError(name)
+        return self.values[index]
+
+    def payload(self) -> bytes:
+        """The full (untruncated) payload, as the message's pymavlink `pack` would build it."""
+        layout = self.layout
+        return layout.pack(layout.to_wire(self.values))
+
+    def message(self) -> Message:
+        """The pymavlink message of these values."""
+        return self.layout.cls(*self.values)
+
+
+def builder(cls: Any) -> Callable[..., Message]:
+    """What builds an encodable `cls` message from its constructor's positional values:
+    `Fields` for a hot type, the pymavlink class itself for any other (and for every type
+    when pymavlink speaks MAVLink 1)."""
+    layout = BY_CLASS.get(cls)
+    if layout is None:
+        return cast(Callable[..., Message], cls)
+    return lambda *values: Fields(layout, values)
+
+
 def frame(mav: Codec, msg: Message) -> bytes:
     """The frame `mav.send(msg)` would write (MAVLink 2), advancing `mav.seq` as it does.
 
-    Unlike pymavlink's `pack`, a hot message object is left as it was built (pymavlink also
-    records the frame's header, payload and CRC on it; nothing here reads them back).
+    `msg` is a pymavlink message or `Fields`. Unlike pymavlink's `pack`, a hot message object
+    is left as it was built (pymavlink also records the frame's header, payload and CRC on
+    it; nothing here reads them back).
     """
-    layout = BY_CLASS.get(type(msg))
-    if layout is None:
-        data = msg.pack(mav)
+    if type(msg) is Fields:
+        data = _frame(mav, msg.layout, msg.payload())
     else:
-        payload = layout.payload(msg).rstrip(b"\x00") or b"\x00"
-        signing = mav.signing
-        header = HEADER.pack(
-            len(payload),
-            SIGNED if signing.sign_outgoing else 0,
-            0,
-            mav.seq,
-            mav.srcSystem,
-            mav.srcComponent,
-            layout.id_low,
-            layout.id_high,
-        )
-        body = header + payload
-        crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
-        data = b"\xfd" + body + crc.to_bytes(2, "little")
-        if signing.sign_outgoing:
-            data = _signed(signing, data)
+        layout = BY_CLASS.get(type(msg))
+        data = msg.pack(mav) if layout is None else _frame(mav, layout, layout.payload(msg))
     mav.seq = (mav.seq + 1) % 256
     return data
+
+
+def _frame(mav: Codec, layout: Layout, payload: bytes) -> bytes:
+    """The MAVLink 2 frame of a full payload from `mav` (its sequence number and signing)."""
+    payload = payload.rstrip(b"\x00") or b"\x00"
+    signing = mav.signing
+    header = HEADER.pack(
+        len(payload),
+        SIGNED if signing.sign_outgoing else 0,
+        0,
+        mav.seq,
+        mav.srcSystem,
+        mav.srcComponent,
+        layout.id_low,
+        layout.id_high,
+    )
+    body = header + payload
+    crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
+    data = b"\xfd" + body + crc.to_bytes(2, "little")
+    return _signed(signing, data) if signing.sign_outgoing else data
 
 
 def _signed(signing: Any, data: bytes) -> bytes:

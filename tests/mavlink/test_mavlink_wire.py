@@ -158,6 +158,36 @@ def test_encoded_frames_equal_pymavlink(cls: Any) -> None:
     assert truncated > 100, "zero tails must be exercised"
 
 
+def as_fields(msg: Any) -> wire.Fields:
+    """`msg`'s values as its constructor takes them, as the SITL's builders give them."""
+    return wire.builder(type(msg))(*(getattr(msg, name) for name in msg.fieldnames))
+
+
+@pytest.mark.parametrize("cls", HOT, ids=lambda c: c.msgname)
+@pytest.mark.parametrize("signing", [False, True], ids=["unsigned", "signed"])
+def test_frames_of_field_values_equal_pymavlink(cls: Any, signing: bool) -> None:
+    """wire.Fields (no pymavlink object built) frame as the message of the same values."""
+    rng = random.Random(3000 + cls.id + signing)
+    lean, reference = encoder(rng, signing)
+    for _ in range(300):
+        msg = random_message(rng, cls)
+        fields = as_fields(msg)
+        assert same(vars(fields.message()), vars(cls(*fields.values)))
+        assert wire.frame(lean, fields) == pymavlink_frame(reference, msg), msg
+        assert (lean.seq, lean.signing.timestamp) == (reference.seq, reference.signing.timestamp)
+
+
+def test_fields_read_by_name_and_need_every_value() -> None:
+    msg = mavlink.MAVLink_highres_imu_message(*range(15), id=7)
+    fields = as_fields(msg)
+    assert (fields.time_usec, fields.fields_updated, fields.id) == (0, 14, 7)
+    with pytest.raises(AttributeError):
+        fields.no_such_field  # noqa: B018
+    with pytest.raises(TypeError, match="HIGHRES_IMU: 15 values for 16 fields"):
+        wire.builder(mavlink.MAVLink_highres_imu_message)(*range(15))
+    assert wire.builder(COLD[0]) is COLD[0]  # other types: pymavlink builds and packs them
+
+
 @pytest.mark.parametrize("cls", HOT, ids=lambda c: c.msgname)
 def test_signed_frames_equal_pymavlink(cls: Any) -> None:
     rng = random.Random(1000 + cls.id)
