@@ -24,6 +24,10 @@ from smlc_rover.mavlink.untyped import Message
 
 mavlink = mavutil.mavlink
 
+_new_manual_control = wire.builder(mavlink.MAVLink_manual_control_message)
+_new_system_time = wire.builder(mavlink.MAVLink_system_time_message)
+"""The period's answer is framed from its values (wire.Fields), every field given."""
+
 IGNORED = frozenset(
     getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
     for name in ("SYS_STATUS", "SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "GLOBAL_POSITION_INT", "VFR_HUD")
@@ -74,13 +78,14 @@ class LockstepClient:
         deadline = time.monotonic() + self.timeout
         while True:
             if not self._inbox:
-                # A datagram at a time, parsed whole (recv_msg reads once per message).
+                # A datagram at a time, parsed whole (recv_msg reads once per message). Wait
+                # first: the endpoint's batch is rarely there yet when the client asks.
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError("no answer from the lockstep endpoint")
+                select.select([self.conn.fd], [], [], left)
                 data = self.conn.recv()
                 if not data:
-                    left = deadline - time.monotonic()
-                    if left <= 0:
-                        raise TimeoutError("no answer from the lockstep endpoint")
-                    select.select([self.conn.fd], [], [], left)
                     continue
                 if self.conn.first_byte:  # answer in the endpoint's MAVLink version
                     self.conn.auto_mavlink_version(data)
@@ -143,10 +148,10 @@ class LockstepClient:
 
     def _throttle_message(self, throttle: float) -> Message:
         z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
-        return self.conn.mav.manual_control_encode(self.vehicle, 0, 0, z, 0, 0)
+        return _new_manual_control(self.vehicle, 0, 0, z, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def _acknowledgement(self) -> Message:
-        return self.conn.mav.system_time_encode(0, self._answered_ms)
+        return _new_system_time(0, self._answered_ms)
 
     def send_throttle(self, throttle: float) -> None:
         """The period's command: MANUAL_CONTROL with z = throttle * 1000."""

@@ -9,6 +9,7 @@ import pytest
 
 from sitl.config import load_config
 from sitl.endpoint import Endpoint
+from sitl.lockstep_client import LockstepClient
 from sitl.mavlink_out import LEAD_STREAMS, VEHICLE_ON_REQUEST, VEHICLE_STREAMS, home_position, mavlink
 from smlc_rover.mavlink import wire
 
@@ -48,3 +49,21 @@ def test_builder_frames_equal_pymavlink(name: str) -> None:
     assert kinds == (
         {mavlink.MAVLink_autopilot_version_message} if name == "AUTOPILOT_VERSION" else {wire.Fields}
     )
+
+
+def test_lockstep_client_answers_with_pymavlinks_frames() -> None:
+    client = LockstepClient("udpout:127.0.0.1:9")  # never sends here: frames only
+    reference = mavlink.MAVLink(io.BytesIO(), 255, 190)
+    try:
+        for throttle, answered_ms in ((-2.0, 0), (-0.5, 10), (0.0, 20), (0.1234, 65530), (3.0, 2**31)):
+            client._answered_ms = answered_ms
+            mav = client.conn.mav
+            got = wire.frame(mav, client._throttle_message(throttle)) + wire.frame(
+                mav, client._acknowledgement()
+            )
+            z = round(max(-1.0, min(1.0, throttle)) * 1000.0)
+            want = pymavlink_frame(reference, reference.manual_control_encode(1, 0, 0, z, 0, 0))
+            want += pymavlink_frame(reference, reference.system_time_encode(0, answered_ms))
+            assert got == want
+    finally:
+        client.close()
