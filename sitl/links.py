@@ -108,7 +108,11 @@ class Link:
         return self.conn.fd
 
     def read(self) -> list[Message]:
-        """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
+        """The frames that have arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
+
+        A datagram link reads one datagram: the caller's select says when another waits (in
+        lockstep one arrives per period, and reading on until none is left cost a failed
+        recvfrom every period). A stream link reads all it has.
 
         A silent pinned peer is released first: strangers' datagrams are dropped unread,
         so a restarted ground station on a new port would otherwise never be admitted.
@@ -116,7 +120,7 @@ class Link:
         if self.pins is not None:
             self.pins.expire(time.monotonic())
         out: list[Message] = []
-        for _ in range(256):
+        for _ in range(1 if self.datagram else 256):
             accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None
             try:
                 data = self.conn.recv(65536)
