@@ -63,6 +63,8 @@ class SensorFaults:
         """Whether the lead is seen (its messages and the range sensor) at time t."""
         return not self.lead_dropouts.active(t)
 
-    def is_nan(self, sensor: NanSensor, t: float) -> bool:
-        """Whether `sensor` reads NaN at time t."""
-        return sensor == self.nan_sensor and self.nan_windows.active(t)
+    def failed(self, t: float) -> NanSensor | None:
+        """The sensor reading NaN at time t, if any (one sensor fails at a time)."""
+        if self.nan_sensor == "none" or not self.nan_windows.active(t):
+            return None
+        return self.nan_sensor

@@ -111,23 +111,29 @@ class World:
         x, v, a = self.plant.state
         ego = (x, v, a)
         lead = self.lead.state(t)
-        noise, faults = self.noise, self.faults
-        noisy = [noise.apply(name, value) for name, value in zip(_EGO_CHANNELS, ego, strict=True)]
-        x_m, v_m, a_m = (
-            math.nan if faults.is_nan(name, t) else value
-            for name, value in zip(_EGO_CHANNELS, noisy, strict=True)
-        )
-        measured = (x_m, v_m, a_m)
-        rng = noise.apply("range", lead[0] - ego[0])
-        lead_measured = (noise.apply("lead_position", lead[0]), noise.apply("lead_speed", lead[1]))
+        noise = self.noise
+        if noise.snr_db is None:  # no noise: every apply would return its value, changing nothing
+            x_m, v_m, a_m = ego
+            rng, lead_measured = lead[0] - x, (lead[0], lead[1])
+        else:
+            x_m, v_m, a_m = (noise.apply(name, value) for name, value in zip(_EGO_CHANNELS, ego, strict=True))
+            rng = noise.apply("range", lead[0] - x)
+            lead_measured = (noise.apply("lead_position", lead[0]), noise.apply("lead_speed", lead[1]))
+        failed = self.faults.failed(t)
+        if failed is not None:
+            x_m, v_m, a_m = (
+                math.nan if name == failed else value
+                for name, value in zip(_EGO_CHANNELS, (x_m, v_m, a_m), strict=True)
+            )
+            rng = math.nan if failed == "range" else rng
         return Sample(
             t=t,
             ego=ego,
             lead=lead,
-            ego_measured=measured,
+            ego_measured=(x_m, v_m, a_m),
             lead_measured=lead_measured,
-            range_measured=math.nan if faults.is_nan("range", t) else rng,
-            lead_visible=faults.lead_visible(t),
+            range_measured=rng,
+            lead_visible=self.faults.lead_visible(t),
             throttle=0.0 if braking else throttle,
             braking=braking,
         )
