@@ -280,6 +280,8 @@ class Endpoint:
             self.statustext(f"Ignored input: {summary}", mavlink.MAV_SEVERITY_WARNING)
 
     def _drain_events(self) -> None:
+        if not self.autopilot.events:  # asked twice a period, rarely with anything in it
+            return
         events, self.autopilot.events = self.autopilot.events, []
         for text in events:
             self.statustext(text)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
 from importlib.metadata import version as package_version
+from typing import NamedTuple
 
 from pymavlink import mavutil
 
@@ -53,9 +53,10 @@ _new_ekf_status_report = wire.builder(mavlink.MAVLink_ekf_status_report_message)
 _new_follow_target = wire.builder(mavlink.MAVLink_follow_target_message)
 
 
-@dataclass(frozen=True)
-class View:
-    """What the builders need besides the sample: the autopilot's state and static settings."""
+class View(NamedTuple):
+    """What the builders need besides the sample: the autopilot's state and static settings.
+
+    Built every period: a named tuple costs a fraction of a frozen dataclass's __init__."""
 
     sample: Sample
     armed: bool

@@ -128,6 +128,12 @@ class Layout:
         """The full (untruncated) payload of `msg`, as its pymavlink `pack` would build it."""
         return self.pack(self.fields(msg))
 
+    def pack_declared(self, values: Sequence[Any]) -> bytes:
+        """The full payload of field values in constructor order (wire.Fields' values)."""
+        if self.flat:
+            return self.struct.pack(*self.to_wire(values))
+        return self.pack(self.to_wire(values))
+
     def pack(self, values: Sequence[Any]) -> bytes:
         """The full payload of field values in wire order (arrays as their sequences)."""
         if self.flat:
@@ -185,11 +191,6 @@ class Fields:
             raise AttributeError(name)
         return self.values[index]
 
-    def payload(self) -> bytes:
-        """The full (untruncated) payload, as the message's pymavlink `pack` would build it."""
-        layout = self.layout
-        return layout.pack(layout.to_wire(self.values))
-
     def message(self) -> Message:
         """The pymavlink message of these values."""
         return self.layout.cls(*self.values)
@@ -213,7 +214,7 @@ def frame(mav: Codec, msg: Message) -> bytes:
     it; nothing here reads them back).
     """
     if type(msg) is Fields:
-        data = _frame(mav, msg.layout, msg.payload())
+        data = _frame(mav, msg.layout, msg.layout.pack_declared(msg.values))
     else:
         layout = BY_CLASS.get(type(msg))
         data = msg.pack(mav) if layout is None else _frame(mav, layout, layout.payload(msg))
