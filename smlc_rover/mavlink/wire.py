@@ -13,14 +13,17 @@ same work for `HOT_MESSAGES` in ~1 us to encode and ~2.5 us to decode, and nothi
   encoder), the x25 CRC with crc_extra by the fastcrc function pymavlink uses, and, when
   the encoder signs, the signature exactly as `sign_packet` makes it (the encoder's link id,
   timestamp and key; the timestamp advances by one per frame). Any other message type is
-  packed by pymavlink.
+  packed by pymavlink. A hot message may also be given as `Fields` (`builder`): its
+  constructor's values, framed without building pymavlink's object (which costs more than
+  the packing itself).
 - Decoding (`parse_datagram`) takes the datagram's leading run of whole, unsigned,
   CRC-valid MAVLink 2 frames of a hot type and builds the same message objects pymavlink's
   `decode` builds; everything from the first other byte on (other ids, MAVLink 1, signed
   frames, bad CRC, truncated frames, junk) goes to pymavlink's parser exactly as before, as
   does the whole datagram when the parser has a partial frame buffered, checks signatures,
   or has a callback. Signed input is pymavlink's alone: its acceptance rules (per-stream
-  timestamps, the unsigned-message callback, the counters) are policy, not layout.
+  timestamps, the unsigned-message callback, the counters) are policy, not layout. Ids
+  the caller ignores (`skip`) are checked and counted but not built.
 
 tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame,
 tests/hardening/test_hardening_wire.py under the fuzz command's hostile datagrams.
