@@ -125,9 +125,10 @@ class Handlers:
         if kind == "BAD_DATA" or kind.startswith("UNKNOWN_"):
             self._count(classify_bad(msg))
             return
-        if not link.admit(msg, self._proves(msg)):
+        source = msg.get_srcSystem()
+        if not link.admit(msg, self._proves(source)):
             return  # a stranger on a link whose peer is known: counted by the link, unanswered
-        from_gcs = msg.get_srcSystem() == self.policy.gcs_sysid
+        from_gcs = source == self.policy.gcs_sysid
         self.gcs_heard = self.gcs_heard or from_gcs
         if self.policy.sysid_enforce and not from_gcs:
             self._count("foreign")
@@ -140,14 +141,11 @@ class Handlers:
         if handler is not None:
             handler(link, system, msg)
 
-    def _proves(self, msg: Message) -> bool:
-        """Whether a valid message may make its sender the link's peer: from SYSID_MYGCS (any
-        system without SYSID_ENFORCE); lead only, the autopilot beside it (any system)."""
-        return (
-            msg.get_srcSystem() == self.policy.gcs_sysid
-            or not self.policy.sysid_enforce
-            or self.vehicle is None
-        )
+    def _proves(self, source: int) -> bool:
+        """Whether a valid message from system `source` may make its sender the link's peer:
+        from SYSID_MYGCS (any system without SYSID_ENFORCE); lead only, the autopilot beside
+        it (any system)."""
+        return source == self.policy.gcs_sysid or not self.policy.sysid_enforce or self.vehicle is None
 
     def _reply(self, link: Link, system: EmulatedSystem, msg: Message) -> None:
         self.ctx.send(system, msg, link)

@@ -14,7 +14,7 @@ import select
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from pymavlink import mavutil
 
@@ -35,11 +35,11 @@ IGNORED = frozenset(
 """Streamed message types the client never reads: left undecoded (3 of a period's 8 frames)."""
 
 
-@dataclass(frozen=True, slots=True)
-class PeriodState:
+class PeriodState(NamedTuple):
     """What the client measured in one period: time, ego (x, v, a), lead (x, v) and range [m].
 
-    lead and range are None when their messages were withheld (sensor dropout).
+    lead and range are None when their messages were withheld (sensor dropout). A named
+    tuple: one is built every period, at a fraction of a frozen dataclass's cost.
     """
 
     t: float
