@@ -189,15 +189,23 @@ class Endpoint:
 
         `marker`: the lockstep acknowledgement this frame asks for, once written.
         """
-        self._queue(system, msg, self.t, link, marker)
+        t = self.t
+        self._queue(system, msg, t, link, marker, self.link_faults.lossless(t))
 
     def _queue(
-        self, system: EmulatedSystem, msg: Message, t: float, link: Link | None, marker: int | None
+        self,
+        system: EmulatedSystem,
+        msg: Message,
+        t: float,
+        link: Link | None,
+        marker: int | None,
+        lossless: bool,
     ) -> None:
-        """`send` at simulation time `t` (emit_period reads it once for the period's batch)."""
+        """`send` at simulation time `t`; `lossless`: the link faults' `lossless(t)` (emit_period
+        asks both once for the period's batch)."""
         faults = self.link_faults
         for target in (link,) if link is not None else self.links:
-            if faults.passes(t):
+            if lossless or faults.passes(t):
                 target.queue(system.sysid, msg, t + faults.latency, marker)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_NOTICE) -> None:
@@ -249,10 +257,11 @@ class Endpoint:
         # only once its autopilot has proved itself then loses nothing of the first batch.
         if heartbeat:  # once a second: the other periods' batches are in order already
             due.sort(key=self._batch_rank)  # stable: the rest keeps its order
+        lossless = self.link_faults.lossless(t)
         for system, name in due:
             msg = system.builders[name](view)
             ends_batch = system is vehicle and name == "LOCAL_POSITION_NED"
-            self._queue(system, msg, t, None, msg.time_boot_ms if ends_batch else None)
+            self._queue(system, msg, t, None, msg.time_boot_ms if ends_batch else None, lossless)
         self._report_counters()
         self.flush()
 

@@ -44,6 +44,11 @@ class LinkFaults:
         self.outages = Windows(config.outages)
         self._rng = random.Random(seed)
 
+    def lossless(self, t: float) -> bool:
+        """Whether every frame crossing at time t gets through with no draw: no drop
+        probability, no outage (`passes` would say True for each, using no random number)."""
+        return self.drop_probability == 0.0 and not self.outages.active(t)
+
     def passes(self, t: float) -> bool:
         """Whether one frame crossing the link at time t gets through."""
         if self.outages.active(t):
