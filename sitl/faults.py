@@ -44,6 +44,11 @@ class LinkFaults:
         self.outages = Windows(config.outages)
         self._rng = random.Random(seed)
 
+    def lossless(self, t: float) -> bool:
+        """Whether every frame crossing at time t gets through with no draw: no drop
+        probability, no outage (`passes` would say True for each, using no random number)."""
+        return self.drop_probability == 0.0 and not self.outages.active(t)
+
     def passes(self, t: float) -> bool:
         """Whether one frame crossing the link at time t gets through."""
         if self.outages.active(t):
@@ -63,6 +68,8 @@ class SensorFaults:
         """Whether the lead is seen (its messages and the range sensor) at time t."""
         return not self.lead_dropouts.active(t)
 
-    def is_nan(self, sensor: NanSensor, t: float) -> bool:
-        """Whether `sensor` reads NaN at time t."""
-        return sensor == self.nan_sensor and self.nan_windows.active(t)
+    def failed(self, t: float) -> NanSensor | None:
+        """The sensor reading NaN at time t, if any (one sensor fails at a time)."""
+        if self.nan_sensor == "none" or not self.nan_windows.active(t):
+            return None
+        return self.nan_sensor

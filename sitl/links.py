@@ -108,7 +108,11 @@ class Link:
         return self.conn.fd
 
     def read(self) -> list[Message]:
-        """Every frame that has arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
+        """The frames that have arrived, parsed; rejects come back as BAD_DATA / UNKNOWN_n.
+
+        A datagram link reads one datagram: the caller's select says when another waits (in
+        lockstep one arrives per period, and reading on until none is left cost a failed
+        recvfrom every period). A stream link reads all it has.
 
         A silent pinned peer is released first: strangers' datagrams are dropped unread,
         so a restarted ground station on a new port would otherwise never be admitted.
@@ -116,7 +120,7 @@ class Link:
         if self.pins is not None:
             self.pins.expire(time.monotonic())
         out: list[Message] = []
-        for _ in range(256):
+        for _ in range(1 if self.datagram else 256):
             accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None
             try:
                 data = self.conn.recv(65536)
@@ -133,7 +137,8 @@ class Link:
             for msg in messages:
                 msg.sender = sender
             out.extend(messages)
-        self.heard = self.heard or any(m.get_type() != "BAD_DATA" for m in out)
+        if not self.heard:
+            self.heard = any(m.get_type() != "BAD_DATA" for m in out)
         return out
 
     def admit(self, msg: Message, proves: bool) -> bool:
@@ -196,18 +201,22 @@ class Link:
         """Write every queued frame released by `now`, several frames per write."""
         if not self._pending:
             return
-        due = [(f, m) for r, f, m in self._pending if r <= now + 1e-9]
-        self._pending = [p for p in self._pending if p[0] > now + 1e-9]
-        chunk = bytearray()
-        for frame, marker in due:
+        limit = now + 1e-9
+        pending = self._pending
+        due = [p for p in pending if p[0] <= limit]
+        self._pending = [] if len(due) == len(pending) else [p for p in pending if p[0] > limit]
+        chunk: list[bytes] = []
+        size = 0
+        for _, frame, marker in due:
             if marker is not None:
                 self.delivered_ms = max(marker, self.delivered_ms or 0)
-            if len(chunk) + len(frame) > MAX_DATAGRAM:
-                self._write(bytes(chunk))
-                chunk = bytearray()
-            chunk += frame
+            if size + len(frame) > MAX_DATAGRAM:
+                self._write(b"".join(chunk))
+                chunk, size = [], 0
+            chunk.append(frame)
+            size += len(frame)
         if chunk:
-            self._write(bytes(chunk))
+            self._write(b"".join(chunk))
 
     def _write(self, data: bytes) -> None:
         self._written.append(data)

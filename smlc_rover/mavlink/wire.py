@@ -13,14 +13,17 @@ same work for `HOT_MESSAGES` in ~1 us to encode and ~2.5 us to decode, and nothi
   encoder), the x25 CRC with crc_extra by the fastcrc function pymavlink uses, and, when
   the encoder signs, the signature exactly as `sign_packet` makes it (the encoder's link id,
   timestamp and key; the timestamp advances by one per frame). Any other message type is
-  packed by pymavlink.
+  packed by pymavlink. A hot message may also be given as `Fields` (`builder`): its
+  constructor's values, framed without building pymavlink's object (which costs more than
+  the packing itself).
 - Decoding (`parse_datagram`) takes the datagram's leading run of whole, unsigned,
   CRC-valid MAVLink 2 frames of a hot type and builds the same message objects pymavlink's
   `decode` builds; everything from the first other byte on (other ids, MAVLink 1, signed
   frames, bad CRC, truncated frames, junk) goes to pymavlink's parser exactly as before, as
   does the whole datagram when the parser has a partial frame buffered, checks signatures,
   or has a callback. Signed input is pymavlink's alone: its acceptance rules (per-stream
-  timestamps, the unsigned-message callback, the counters) are policy, not layout.
+  timestamps, the unsigned-message callback, the counters) are policy, not layout. Ids
+  the caller ignores (`skip`) are checked and counted but not built.
 
 tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame,
 tests/hardening/test_hardening_wire.py under the fuzz command's hostile datagrams.
@@ -31,8 +34,8 @@ from __future__ import annotations
 import hashlib
 import operator
 import struct
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Callable, Collection, Sequence
+from typing import Any, cast
 
 from pymavlink import mavutil
 
@@ -113,6 +116,11 @@ class Layout:
         array (its first `length` items, by index)."""
         self.fields = operator.attrgetter(*cls.ordered_fieldnames)
         """The field values of a message in wire order (arrays as their sequences)."""
+        self.index = {name: i for i, name in enumerate(cls.fieldnames)}
+        """Declared-order (constructor) position of every field, by name."""
+        wire_order = {order: i for i, order in enumerate(cls.orders)}
+        self.to_wire = _picker([wire_order[j] for j in range(len(cls.orders))])
+        """Constructor-order values to wire order (the inverse of `declared`)."""
         # decode's reordering, computed as pymavlink's `decode` does per message: the
         # constructor takes fields in declared order, `orders` maps each to its wire index.
         self.declared = _picker(cls.orders)
@@ -121,7 +129,16 @@ class Layout:
 
     def payload(self, msg: Message) -> bytes:
         """The full (untruncated) payload of `msg`, as its pymavlink `pack` would build it."""
-        values = self.fields(msg)
+        return self.pack(self.fields(msg))
+
+    def pack_declared(self, values: Sequence[Any]) -> bytes:
+        """The full payload of field values in constructor order (wire.Fields' values)."""
+        if self.flat:
+            return self.struct.pack(*self.to_wire(values))
+        return self.pack(self.to_wire(values))
+
+    def pack(self, values: Sequence[Any]) -> bytes:
+        """The full payload of field values in wire order (arrays as their sequences)."""
         if self.flat:
             return self.struct.pack(*values)
         flat: list[Any] = []
@@ -157,35 +174,75 @@ BY_CLASS: dict[type, Layout] = {layout.cls: layout for layout in LAYOUTS.values(
 """The same by pymavlink class (a message's `id` attribute may be a field: HIGHRES_IMU's)."""
 
 
+class Fields:
+    """A hot message as the values its pymavlink constructor takes (declared order, every
+    field given): `frame` packs them into the frame that message would make. Building
+    pymavlink's object costs more than packing it, so the SITL's message builders make these
+    (`builder`). A field reads by name, as on the message."""
+
+    __slots__ = ("layout", "values")
+
+    def __init__(self, layout: Layout, values: tuple[Any, ...]) -> None:
+        if len(values) != len(layout.index):
+            raise TypeError(f"{layout.cls.msgname}: {len(values)} values for {len(layout.index)} fields")
+        self.layout = layout
+        self.values = values
+
+    def __getattr__(self, name: str) -> Any:
+        index = self.layout.index.get(name)
+        if index is None:
+            raise AttributeError(name)
+        return self.values[index]
+
+    def message(self) -> Message:
+        """The pymavlink message of these values."""
+        return self.layout.cls(*self.values)
+
+
+def builder(cls: Any) -> Callable[..., Message]:
+    """What builds an encodable `cls` message from its constructor's positional values:
+    `Fields` for a hot type, the pymavlink class itself for any other (and for every type
+    when pymavlink speaks MAVLink 1)."""
+    layout = BY_CLASS.get(cls)
+    if layout is None:
+        return cast(Callable[..., Message], cls)
+    return lambda *values: Fields(layout, values)
+
+
 def frame(mav: Codec, msg: Message) -> bytes:
     """The frame `mav.send(msg)` would write (MAVLink 2), advancing `mav.seq` as it does.
 
-    Unlike pymavlink's `pack`, a hot message object is left as it was built (pymavlink also
-    records the frame's header, payload and CRC on it; nothing here reads them back).
+    `msg` is a pymavlink message or `Fields`. Unlike pymavlink's `pack`, a hot message object
+    is left as it was built (pymavlink also records the frame's header, payload and CRC on
+    it; nothing here reads them back).
     """
-    layout = BY_CLASS.get(type(msg))
-    if layout is None:
-        data = msg.pack(mav)
+    if type(msg) is Fields:
+        data = _frame(mav, msg.layout, msg.layout.pack_declared(msg.values))
     else:
-        payload = layout.payload(msg).rstrip(b"\x00") or b"\x00"
-        signing = mav.signing
-        header = HEADER.pack(
-            len(payload),
-            SIGNED if signing.sign_outgoing else 0,
-            0,
-            mav.seq,
-            mav.srcSystem,
-            mav.srcComponent,
-            layout.id_low,
-            layout.id_high,
-        )
-        body = header + payload
-        crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
-        data = b"\xfd" + body + crc.to_bytes(2, "little")
-        if signing.sign_outgoing:
-            data = _signed(signing, data)
+        layout = BY_CLASS.get(type(msg))
+        data = msg.pack(mav) if layout is None else _frame(mav, layout, layout.payload(msg))
     mav.seq = (mav.seq + 1) % 256
     return data
+
+
+def _frame(mav: Codec, layout: Layout, payload: bytes) -> bytes:
+    """The MAVLink 2 frame of a full payload from `mav` (its sequence number and signing)."""
+    payload = payload.rstrip(b"\x00") or b"\x00"
+    signing = mav.signing
+    header = HEADER.pack(
+        len(payload),
+        SIGNED if signing.sign_outgoing else 0,
+        0,
+        mav.seq,
+        mav.srcSystem,
+        mav.srcComponent,
+        layout.id_low,
+        layout.id_high,
+    )
+    body = header + payload
+    crc = crc16(layout.crc_extra, crc16(body, 0xFFFF))
+    data = b"\xfd" + body + crc.to_bytes(2, "little")
+    return _signed(signing, data) if signing.sign_outgoing else data
 
 
 def _signed(signing: Any, data: bytes) -> bytes:
@@ -213,15 +270,18 @@ def _lean(mav: Codec) -> bool:
     return not mav.buf and mav.signing.secret_key is None and mav.callback is None
 
 
-def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
+def parse_datagram(mav: Codec, data: bytes, skip: Collection[int] = ()) -> list[Message]:
     """The messages `mav.parse_buffer(data)` returns (as a list), parser state included.
 
     Whole hot frames at the start of `data` are decoded here; the rest goes to pymavlink.
+    `skip`: message ids the caller ignores, left out of the list; a hot frame of one is
+    checked and counted as pymavlink would, but no message object is built for it (building
+    is most of a decode: a lockstep client that reads 5 of a period's 8 messages saves 3).
     """
     if not _lean(mav):
-        return mav.parse_buffer(data) or []
+        return _without(mav.parse_buffer(data) or [], skip)
     out: list[Message] = []
-    start, end = 0, len(data)
+    start, end, skipped = 0, len(data), 0
     unpack_header, layouts, new_header = HEADER.unpack_from, LAYOUTS, mavlink.MAVLink_header
     while end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
         mlen, incompat, compat, seq, system, component, id_low, id_high = unpack_header(data, start + 1)
@@ -233,6 +293,10 @@ def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
         crc = crc16(layout.crc_extra, crc16(msgbuf[1:-CRC_LEN], 0xFFFF))
         if crc != msgbuf[-2] | msgbuf[-1] << 8:
             break
+        if layout.msgid in skip:
+            skipped += 1
+            start = stop
+            continue
         if mlen < layout.size:  # truncated trailing zeros, as pymavlink pads them back
             msg = layout.message(msgbuf[HEADER_LEN:-CRC_LEN] + bytes(layout.size - mlen))
         else:
@@ -243,11 +307,18 @@ def parse_datagram(mav: Codec, data: bytes) -> list[Message]:
         msg._header = new_header(layout.msgid, incompat, compat, mlen, seq, system, component)
         out.append(msg)
         start = stop
-    if out:  # the parser's bookkeeping, as parse_char and its state machine leave it
+    if start:  # the parser's bookkeeping, as parse_char and its state machine leave it
         mav.total_bytes_received += start
-        mav.total_packets_received += len(out)
+        mav.total_packets_received += len(out) + skipped
         mav.expected_length = HEADER_LEN + CRC_LEN
         mav.have_prefix_error = False
     if start < end:
-        out.extend(mav.parse_buffer(data[start:] if start else data) or [])
+        out.extend(_without(mav.parse_buffer(data[start:] if start else data) or [], skip))
     return out
+
+
+def _without(messages: list[Message], skip: Collection[int]) -> list[Message]:
+    """`messages` less those whose id is in `skip` (by get_msgId: HIGHRES_IMU has an `id` field)."""
+    if not skip:
+        return messages
+    return [msg for msg in messages if msg.get_msgId() not in skip]
