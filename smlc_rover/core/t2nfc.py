@@ -17,7 +17,7 @@ from operator import mul, sub
 
 from smlc_rover.settings import GAIN_MAX
 
-M = 3
+M = 3  # MFs per input (the paper's I = J = 3); the pieces below are written out for it
 Triple = tuple[float, float, float]
 LOWER, UPPER = 0, 1
 GROUPS = 4  # (input, bound) pairs
@@ -201,9 +201,7 @@ def learn(
     if blended is None:
         blended = blend(params, w_lower, w_upper)
     # eq. 22: q' = alpha sgn(s) / (F (W_lower - W_upper)^T), computed with the old F
-    # (the divisor is floor_magnitude(d, floor) written out, as the widths' below)
-    d = sum(map(mul, params.f, map(sub, w_lower, w_upper)))
-    q_dot = alpha_sgn / (d if d >= floor or d <= -floor else (-floor if d < 0 else floor))
+    q_dot = alpha_sgn / floor_magnitude(sum(map(mul, params.f, map(sub, w_lower, w_upper))), floor)
     centres, sigmas = params.centres, params.sigmas
     reach, lo, hi = guards.centre_offset_max, guards.sigma_min, guards.sigma_max
     ratio_max = guards.sigma_ratio_max

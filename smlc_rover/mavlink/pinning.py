@@ -60,7 +60,8 @@ class PeerPins:
             self._apply()
 
     def heard(self, name: str, now: float) -> None:
-        """Peer `name` sent something valid at `now`."""
+        """Peer `name` sent something valid at `now` (the clock never goes back: `expire`'s
+        early answer relies on it)."""
         self.heard_at[name] = now
 
     def unpinned(self, name: str) -> bool:

@@ -254,9 +254,15 @@ def _signed(signing: Any, data: bytes) -> bytes:
 
 
 def send(mav: Codec, msg: Message) -> None:
-    """`mav.send(msg)`: write the frame to mav.file and count it as pymavlink does."""
+    """`mav.send(msg)`: write the frame to mav.file and count it as pymavlink does (a write
+    that raises leaves the sequence number as it was, as pymavlink's does)."""
+    seq = mav.seq
     data = frame(mav, msg)
-    mav.file.write(data)
+    try:
+        mav.file.write(data)
+    except BaseException:
+        mav.seq = seq
+        raise
     mav.total_packets_sent += 1
     mav.total_bytes_sent += len(data)
     callback, args, kwargs = mav.send_callback, mav.send_callback_args, mav.send_callback_kwargs

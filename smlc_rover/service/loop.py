@@ -75,7 +75,9 @@ def freeze_start_up_objects() -> None:
     the latency histogram's bins) lives until the process ends; without gc.freeze() every
     generation-1 and -2 collection traverses it again: 1 to 4 ms, and 15 ms for a full one,
     measured inside the service's 10 ms period. Frozen, a collection looks only at what the
-    run allocated since.
+    run allocated since. The freeze is process-wide: where several services share a process
+    (tests, the demo's rig), the first to stop unfreezes everything and the others go on
+    with the full collector (slower, never wrong).
     """
     gc.collect()
     gc.freeze()
@@ -200,7 +202,10 @@ class ControlService:
             log.exception("control loop failed")
             code = 1
         finally:
-            self._shutdown()
+            try:
+                self._shutdown()
+            finally:  # what the run left is garbage to collect again (tests run many services)
+                gc.unfreeze()
         return code
 
     @property
@@ -250,7 +255,6 @@ class ControlService:
         if self._instance is not None:
             self._instance.release()
         self.notifier.close()
-        gc.unfreeze()  # what the run left is garbage to collect again (tests run many services)
         summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
         log.info(
             "stopped; step latency %s",  # valid JSON: NaN (no step) as null

@@ -13,20 +13,24 @@ from smlc_rover.service.vehicle_state import Snapshot
 
 
 class RecoveryHold:
-    """Leave FAILSAFE for ACTIVE only after `steps` good steps in a row (no flapping)."""
+    """Leave FAILSAFE for ACTIVE only after `steps` good steps in a row (no flapping), also
+    when the way back passes through WAITING or STANDBY (a link lost for longer than the
+    heartbeat timeout, the pilot re-arming): a failsafe is owed its recovery until ACTIVE."""
 
     def __init__(self, steps: int) -> None:
         self.steps = steps
         self._good = 0
+        self._owed = False
 
     def hold(self, state: State, decision: Decision) -> Decision:
         """The decision, or FAILSAFE "recovering" while the good steps are too few."""
-        if state is State.FAILSAFE and decision.state is State.ACTIVE:
+        self._owed = self._owed or state is State.FAILSAFE
+        if self._owed and decision.state is State.ACTIVE:
             self._good += 1
             if self._good < self.steps:
                 return Decision(State.FAILSAFE, "recovering")
-        else:
-            self._good = 0
+            self._owed = False
+        self._good = 0
         return decision
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import struct
 import time
 from collections.abc import Callable
@@ -13,11 +14,13 @@ from websockets.sync.client import ClientConnection, connect
 CLASSIC = "foxglove.websocket.v1"  # @foxglove/ws-protocol's default, older Foxglove Studio
 CURRENT = "foxglove.sdk.v1"  # what foxglove-sdk's server speaks
 MESSAGE_DATA = 1  # binary opcode: uint32 subscription id, uint64 log time, payload
-UNKNOWN_CHANNEL = "Unknown channel ID: "
+REFUSAL = re.compile(r"Unknown channel ID: (\d+)")
 """foxglove-sdk's error status to a subscription of a channel it has not registered for the
 client. Its server sends a channel's advertisement before it registers the channel
 (ConnectedClient::advertise_channels), so a client that subscribes at once can be told
-this about a channel it was just advertised: the client subscribes again."""
+this about a channel it was just advertised: the client subscribes again, at most
+RESUBSCRIBE_MAX times a channel, and never for a channel it was not advertised."""
+RESUBSCRIBE_MAX = 3
 
 
 def until(
@@ -64,10 +67,11 @@ class FoxgloveClient:
         self.topics: dict[int, str] = {}  # subscription id -> topic
         self._channel_ids: dict[int, int] = {}  # subscription id -> channel id
         self._checked = 0  # frames looked at for refused subscriptions
+        self.refusals: list[int] = []  # channel ids refused (REFUSAL), each subscribed again
 
     def wait(self, done: Callable[[FoxgloveClient], bool], timeout: float = 10.0) -> None:
         """Receive frames until `done(self)` holds (subscribing again where the server refused
-        a channel it had advertised: see UNKNOWN_CHANNEL)."""
+        a channel it had advertised: see REFUSAL)."""
 
         def check(_: list) -> bool:
             self._subscribe_refused_again()
@@ -76,13 +80,21 @@ class FoxgloveClient:
         until(self.ws, check, timeout, self.frames)
 
     def _subscribe_refused_again(self) -> None:
-        """Send again each subscription the server refused as an unknown channel since the
-        last look."""
+        """Send again each subscription the server refused (REFUSAL) since the last look; an
+        AssertionError names a refusal of a channel never advertised, or refused too often."""
         for frame in self.frames[self._checked :]:
-            if isinstance(frame, dict) and frame["op"] == "status":
-                if frame["message"].startswith(UNKNOWN_CHANNEL):
-                    channel = int(frame["message"][len(UNKNOWN_CHANNEL) :])
-                    self._send_subscriptions({i: c for i, c in self._channel_ids.items() if c == channel})
+            refused = (
+                isinstance(frame, dict) and frame["op"] == "status" and REFUSAL.fullmatch(frame["message"])
+            )
+            if not refused:
+                continue
+            channel = int(refused.group(1))
+            assert channel in {c["id"] for c in self.advertised().values()}, f"refused unadvertised {channel}"
+            self.refusals.append(channel)
+            assert self.refusals.count(channel) <= RESUBSCRIBE_MAX, (
+                f"channel {channel} refused again and again"
+            )
+            self._send_subscriptions({i: c for i, c in self._channel_ids.items() if c == channel})
         self._checked = len(self.frames)
 
     def subscribe(self, *topics: str) -> None:
@@ -119,12 +131,12 @@ class FoxgloveClient:
         return [json.loads(m[3]) for m in messages(frames) if self.topics.get(m[1]) == topic]
 
     def statuses(self) -> list[str]:
-        """The status messages received, in order (not the server's refusals of a
-        subscription, which `wait` answers: see UNKNOWN_CHANNEL)."""
+        """The status messages received, in order, but for the server's refusals of a
+        subscription, which `wait` answers and keeps in `refusals` (see REFUSAL)."""
         return [
             f["message"]
             for f in self.frames
-            if isinstance(f, dict) and f["op"] == "status" and not f["message"].startswith(UNKNOWN_CHANNEL)
+            if isinstance(f, dict) and f["op"] == "status" and not REFUSAL.fullmatch(f["message"])
         ]
 
     def close(self) -> None:

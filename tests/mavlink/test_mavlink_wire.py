@@ -226,6 +226,24 @@ def test_sequence_is_shared_with_pymavlink_and_wraps() -> None:
     assert (lean.total_packets_sent, lean.total_bytes_sent) == (600, reference.total_bytes_sent)
 
 
+class _RefusingFile:
+    """A transport whose every write fails, as a socket with no route does."""
+
+    def write(self, data: bytes) -> None:
+        raise OSError("no route")
+
+
+def test_a_failed_write_leaves_the_sequence_as_pymavlink_does() -> None:
+    lean, reference = encoder(random.Random(5))
+    seq = lean.seq
+    lean.file = reference.file = _RefusingFile()
+    msg = mavlink.MAVLink_system_time_message(1, 2)
+    for mav, send in ((lean, lambda: wire.send(lean, msg)), (reference, lambda: reference.send(msg))):
+        with pytest.raises(OSError):
+            send()
+        assert (mav.seq, mav.total_packets_sent) == (seq, 0)
+
+
 def test_send_calls_the_send_callback_as_pymavlink() -> None:
     lean, reference = encoder(random.Random(3))
     seen: list[tuple[str, Any, Any]] = []

@@ -54,6 +54,18 @@ def test_recovery_hold_needs_good_steps_in_a_row():
     assert hold.hold(State.FAILSAFE, ACTIVE).reason == "recovering"
 
 
+def test_a_failsafe_owes_its_recovery_through_waiting_and_standby():
+    hold = RecoveryHold(3)
+    assert hold.hold(State.ACTIVE, ACTIVE).state is State.ACTIVE  # nothing owed: no hold
+    hold.hold(State.ACTIVE, Decision(State.FAILSAFE, "stale"))
+    hold.hold(State.FAILSAFE, Decision(State.WAITING, "no heartbeat"))  # the link is lost
+    held = [hold.hold(state, ACTIVE).state for state in (State.WAITING, State.FAILSAFE, State.FAILSAFE)]
+    assert held == [State.FAILSAFE, State.FAILSAFE, State.ACTIVE]
+    assert hold.hold(State.ACTIVE, ACTIVE).state is State.ACTIVE  # paid: ACTIVE stays ACTIVE
+    hold.hold(State.FAILSAFE, Decision(State.STANDBY, "disarmed"))
+    assert hold.hold(State.STANDBY, ACTIVE).reason == "recovering"  # re-armed: owed again
+
+
 def test_delivery_watch_fails_and_starves_the_watchdog():
     watch = DeliveryWatch(0.5)
     assert watch.overdue(True, 1.0, 1.4) is None
