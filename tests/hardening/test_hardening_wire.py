@@ -9,29 +9,14 @@ parsers are then reset as the service resets its own).
 
 from __future__ import annotations
 
-import math
 import random
 from typing import Any
 
 import pytest
+from mavlink_helpers import same
 
 from smlc_rover.mavlink import wire
 from smlc_rover.rig.fuzz_frames import FrameMaker, gcs_corpus, mavlink, vehicle_corpus
-
-
-def _same(a: Any, b: Any) -> bool:
-    """Equal values of the same types (NaN equal to NaN), messages and headers by their fields."""
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    if isinstance(a, list | tuple):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, mavlink.MAVLink_message | mavlink.MAVLink_header):
-        return _same(vars(a), vars(b))
-    return bool(a == b)
 
 
 def _outcome(parse: Any) -> Any:
@@ -63,7 +48,7 @@ def test_fuzzed_datagrams_decode_as_pymavlink(corpus: Any, robust: bool) -> None
         data = maker.next()
         got = _outcome(lambda: wire.parse_datagram(lean, data))  # noqa: B023 (called at once)
         want = _outcome(lambda: reference.parse_buffer(data) or [])  # noqa: B023
-        assert _same(got, want), data.hex()
+        assert same(got, want), data.hex()
         assert _pending(lean) == _pending(reference), data.hex()
         if isinstance(want, list):
             decoded += sum(m.get_type() != "BAD_DATA" for m in want)

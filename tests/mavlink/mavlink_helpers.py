@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -60,3 +61,19 @@ def poll_until(link: VehicleLink, predicate: Callable[[list[Any]], bool], timeou
             break
         time.sleep(0.002)
     return events
+
+
+def same(a: Any, b: Any) -> bool:
+    """Equal values of the same types, NaN equal to NaN, messages and headers by their fields
+    (what two MAVLink decoders must agree on)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, float):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, mavlink.MAVLink_message | mavlink.MAVLink_header):
+        return same(vars(a), vars(b))
+    return bool(a == b)

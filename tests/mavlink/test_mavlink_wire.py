@@ -19,7 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
-from mavlink_helpers import mavlink
+from mavlink_helpers import mavlink, same
 
 from smlc_rover.mavlink import wire
 
@@ -113,21 +113,6 @@ def pymavlink_frame(mav: Any, msg: Any) -> bytes:
     data = msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return data
-
-
-def same(a: Any, b: Any) -> bool:
-    """Equal values of the same types, NaN equal to NaN, messages and headers by their fields."""
-    if type(a) is not type(b):
-        return False
-    if isinstance(a, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    if isinstance(a, list | tuple):
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
-    if isinstance(a, mavlink.MAVLink_message | mavlink.MAVLink_header):
-        return same(vars(a), vars(b))
-    return bool(a == b)
 
 
 def parser() -> Any:
