@@ -6,6 +6,7 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -164,7 +165,9 @@ def test_publish_without_subscribers_never_waits(telemetry):
     assert telemetry.stats()["queued"] <= 256
 
 
-def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
+def stuck_status_provider() -> tuple[threading.Event, threading.Event, Callable[[], dict]]:
+    """A status provider that blocks the telemetry worker: `entered` is set once a query
+    reaches it, and it answers when `release` is set (or after 5 s)."""
     entered, release = threading.Event(), threading.Event()
 
     def stuck_status() -> dict:
@@ -172,6 +175,11 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
         release.wait(5.0)
         return {"state": "ACTIVE"}
 
+    return entered, release, stuck_status
+
+
+def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
+    entered, release, stuck_status = stuck_status_provider()
     tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status, queue_size=8)
     assert tel.start()
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
@@ -200,13 +208,7 @@ def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
 
 def test_close_puts_every_sample_queued_before_it(endpoint):
     """close() flushes: every sample queued before it is put, even behind a slow query."""
-    entered, release = threading.Event(), threading.Event()
-
-    def stuck_status() -> dict:
-        entered.set()
-        release.wait(5.0)
-        return {"state": "ACTIVE"}
-
+    entered, release, stuck_status = stuck_status_provider()
     tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status)
     assert tel.start()
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
