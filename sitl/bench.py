@@ -15,7 +15,8 @@ import subprocess
 import sys
 import time
 
-from sitl.lockstep_client import LockstepClient, PeriodState
+from sitl.config import ClockConfig
+from sitl.lockstep_client import SPIN_US, LockstepClient, PeriodState
 from smlc_rover.proc_stats import cpu_seconds
 from smlc_rover.world.scenarios import get_scenario
 
@@ -31,8 +32,14 @@ def pd_throttle(state: PeriodState) -> float:
     return (KP * (lx - x) + KD * (lv - v)) / U_MAX
 
 
-def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -> dict[str, float]:
-    """Run `scenario` in lockstep for its duration; return the wall time and the speed-up."""
+def bench_lockstep(
+    scenario: str = "paper-acc",
+    duration: float | None = None,
+    sitl_spin_us: float = ClockConfig.lockstep_spin_us,
+    client_spin_us: float = SPIN_US,
+) -> dict[str, float]:
+    """Run `scenario` in lockstep for its duration, each side polling its spin [us] before it
+    sleeps; return the wall time and the speed-up."""
     duration = duration or get_scenario(scenario).duration
     cmd = [
         sys.executable,
@@ -47,6 +54,8 @@ def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -
         str(duration),
         "--mavlink",
         "udpin:127.0.0.1:0",
+        "--set",
+        f"clock.lockstep_spin_us={sitl_spin_us}",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
@@ -55,7 +64,7 @@ def bench_lockstep(scenario: str = "paper-acc", duration: float | None = None) -
         proc.wait()
         raise RuntimeError(f"smlc-sitl did not start (exit {proc.returncode})")
     port = ready[1].rsplit(":", 1)[1]
-    client = LockstepClient(f"udpout:127.0.0.1:{port}")
+    client = LockstepClient(f"udpout:127.0.0.1:{port}", spin_us=client_spin_us)
     try:
         client.connect()
         client.arm_manual()
@@ -88,9 +97,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--scenario", default="paper-acc")
     parser.add_argument("--duration", type=float, help="simulated seconds (default: scenario's)")
+    parser.add_argument(
+        "--spin-us",
+        type=float,
+        help=f"how long each side polls before it sleeps [us] (default: SITL clock.lockstep_spin_us "
+        f"{ClockConfig.lockstep_spin_us:g}, client {SPIN_US:g}; 0: sleep at once)",
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args(argv)
-    result = bench_lockstep(args.scenario, args.duration)
+    spins = () if args.spin_us is None else (args.spin_us, args.spin_us)
+    result = bench_lockstep(args.scenario, args.duration, *spins)
     if args.json:
         print(json.dumps(result))
     else:

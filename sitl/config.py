@@ -22,6 +22,8 @@ from smlc_rover.world.disturbance import Disturbance
 from smlc_rover.world.plant import VehicleParams, require_plant
 
 Window = tuple[float, float]
+LOCKSTEP_SPIN_MAX_US = 100_000.0
+"""The longest a lockstep wait may poll [us]: the endpoint's longest select (POLL_MAX)."""
 NanSensor = Literal["none", "position", "speed", "accel", "range"]
 
 
@@ -155,7 +157,8 @@ class LinkConfig:
 class ClockConfig:
     """Control period [s], real-time speed-up, lockstep, its dead-peer timeout and re-send
     interval [wall s], the controller's link (index in link.mavlink; -1: the first to
-    acknowledge), duration [s] (see sitl.clock for the lockstep protocol)."""
+    acknowledge), how long a lockstep wait polls before it sleeps [us] (spin_wait; 0: never,
+    and never in real time), duration [s] (see sitl.clock for the lockstep protocol)."""
 
     dt: float = 0.01
     speedup: float = 1.0
@@ -163,6 +166,7 @@ class ClockConfig:
     lockstep_timeout: float = 10.0
     lockstep_resend: float = 0.5
     lockstep_link: int = -1
+    lockstep_spin_us: float = 200.0
     duration: float = 0.0
 
     def __post_init__(self) -> None:
@@ -174,6 +178,11 @@ class ClockConfig:
             -1 <= self.lockstep_link < 64,
             "lockstep_link",
             "must be the index of a link.mavlink entry, or -1 (the first to acknowledge)",
+        )
+        require(
+            0 <= self.lockstep_spin_us <= LOCKSTEP_SPIN_MAX_US,
+            "lockstep_spin_us",
+            f"must be in 0..{LOCKSTEP_SPIN_MAX_US:g} us (0: sleep at once)",
         )
         require(self.duration >= 0, "duration", "must be >= 0 s (0: run until stopped)")
 

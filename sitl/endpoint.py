@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import logging
 import math
-import select
 import threading
 import time
 from collections import deque
@@ -46,6 +45,7 @@ from sitl.system import EmulatedSystem
 from sitl.truth import TruthPublisher
 from sitl.world import World
 from smlc_rover.settings import ConfigError
+from smlc_rover.spin_wait import select_readable, usable_spin
 from smlc_rover.world.noise import SnrNoise
 from smlc_rover.world.scenarios import LeadTrajectory, get_scenario, load_lead_csv
 
@@ -131,6 +131,11 @@ class Endpoint:
         """Emission order: the lead first, the vehicle (whose LOCAL_POSITION_NED ends it) last."""
         self.handlers = Handlers(self, policy, self.counters, self.systems, self.vehicle)
         self.clock = make_clock(config.clock)
+        self.spin = (
+            usable_spin(config.clock.lockstep_spin_us / 1e6) if isinstance(self.clock, LockstepClock) else 0.0
+        )
+        """How long `poll` polls before it sleeps [s]: in lockstep the controller answers within
+        microseconds, and waking from select costs more (smlc_rover.spin_wait); never in real time."""
         self.profile = AutopilotProfile(config.profile, config.seed + 2)
         self.clock_offset = 0.0
         """Added to simulation time in time_boot_ms (the JSON backend: physics time)."""
@@ -325,7 +330,7 @@ class Endpoint:
         inbox = self._inbox
         if not inbox:
             by_fd = {fd: link for link in self.links if (fd := link.fileno()) is not None}
-            ready, _, _ = select.select(list(by_fd), [], [], max(0.0, timeout))
+            ready = select_readable(list(by_fd), max(0.0, timeout), self.spin)
             for fd in ready:
                 link = by_fd[fd]
                 inbox.extend((link, msg) for msg in link.read())

@@ -10,7 +10,6 @@ template for controllers in other processes.
 from __future__ import annotations
 
 import math
-import select
 import time
 from collections import deque
 from collections.abc import Callable
@@ -21,6 +20,7 @@ from pymavlink import mavutil
 from sitl.autopilot import MANUAL
 from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.untyped import Message
+from smlc_rover.spin_wait import select_readable, usable_spin
 
 mavlink = mavutil.mavlink
 
@@ -33,6 +33,9 @@ IGNORED = frozenset(
     for name in ("SYS_STATUS", "SYSTEM_TIME", "GPS_GLOBAL_ORIGIN", "GLOBAL_POSITION_INT", "VFR_HUD")
 )
 """Streamed message types the client never reads: left undecoded (3 of a period's 8 frames)."""
+SPIN_US = 200.0
+"""How long the client polls for the next batch before it sleeps [us] (smlc_rover.spin_wait):
+the endpoint answers an acknowledgement within about a hundred microseconds."""
 
 
 class PeriodState(NamedTuple):
@@ -65,9 +68,12 @@ class LockstepClient:
         vehicle: int = 1,
         lead: int = 2,
         timeout: float = 5.0,
+        spin_us: float = SPIN_US,
     ) -> None:
+        """spin_us: how long a wait polls before it sleeps (off when only one CPU is usable)."""
         self.conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
         self.vehicle, self.lead, self.timeout = vehicle, lead, timeout
+        self.spin = usable_spin(spin_us / 1e6)
         self._latest: dict[tuple[int, str], Message] = {}
         self._inbox: deque[Message] = deque()
         """Messages parsed from a datagram and not looked at yet."""
@@ -83,7 +89,7 @@ class LockstepClient:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise TimeoutError("no answer from the lockstep endpoint")
-                select.select([self.conn.fd], [], [], left)
+                select_readable([self.conn.fd], left, self.spin)
                 data = self.conn.recv()
                 if not data:
                     continue

@@ -3,17 +3,25 @@
 from __future__ import annotations
 
 import math
+import os
 
+import pytest
 from sitl_helpers import mavlink, mavutil, until, wait_for
 
+import sitl.endpoint
 from sitl.bench import pd_throttle
 from sitl.clock import LockstepStalled
+from sitl.config import load_config
+from sitl.endpoint import Endpoint
 from sitl.lockstep_client import LockstepClient
+from smlc_rover.settings import ConfigError
+
+MULTI_CPU = len(os.sched_getaffinity(0)) > 1
 
 
-def _run(start_sitl, *overrides: str, duration: float = 2.0):
+def _run(start_sitl, *overrides: str, duration: float = 2.0, client_spin_us: float = 0.0):
     running = start_sitl("clock.lockstep=true", *overrides)
-    client = LockstepClient(f"udpout:127.0.0.1:{running.port}")
+    client = LockstepClient(f"udpout:127.0.0.1:{running.port}", spin_us=client_spin_us)
     try:
         client.connect()
         client.arm_manual()
@@ -32,6 +40,56 @@ def test_same_seed_same_states_period_by_period(start_sitl) -> None:
     times = [round(s.t * 100) for s in first]
     assert times == list(range(times[0], times[0] + len(times)))  # no period skipped
     assert first[-1].t == 2.0 and first[-1].ego[0] > 1.0  # it drove
+
+
+def test_spinning_waits_change_no_state(start_sitl) -> None:
+    """Polling before sleeping changes when input is seen, never what a period sees."""
+    noisy = ("seed=3", "sensor.snr_db=30", "clock.lockstep_timeout=0")
+    _, sleeping = _run(start_sitl, *noisy, "clock.lockstep_spin_us=0")
+    _, spinning = _run(start_sitl, *noisy, "clock.lockstep_spin_us=5000", client_spin_us=5000.0)
+    assert spinning == sleeping and len(sleeping) == 201
+
+
+def _endpoint_spin(*overrides: str) -> float:
+    """The spin [s] of an endpoint with these overrides (closed at once)."""
+    with Endpoint(load_config(None, ['link.mavlink=["udpin:127.0.0.1:0"]', *overrides])) as endpoint:
+        return endpoint.spin
+
+
+def test_only_lockstep_spins_and_never_on_one_cpu() -> None:
+    lockstep, spin = "clock.lockstep=true", "clock.lockstep_spin_us=300"
+    assert _endpoint_spin(lockstep, spin) == (300e-6 if MULTI_CPU else 0.0)
+    assert _endpoint_spin(lockstep, "clock.lockstep_spin_us=0") == 0.0
+    assert _endpoint_spin(spin) == 0.0  # real time never spins
+    assert _endpoint_spin("clock.speedup=50", spin) == 0.0
+    cpus = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, {min(cpus)})
+        assert _endpoint_spin(lockstep, spin) == 0.0
+        assert LockstepClient("udpout:127.0.0.1:9", spin_us=300.0).spin == 0.0
+    finally:
+        os.sched_setaffinity(0, cpus)
+    assert LockstepClient("udpout:127.0.0.1:9", spin_us=300.0).spin == (300e-6 if MULTI_CPU else 0.0)
+    with pytest.raises(ConfigError, match="clock.lockstep_spin_us"):
+        load_config(None, ["clock.lockstep_spin_us=-1"])
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_poll_waits_with_the_endpoint_spin(monkeypatch, lockstep: bool) -> None:
+    """The endpoint's wait is spin_wait's, with its spin (0 in real time)."""
+    spins: list[float] = []
+
+    def recording(fds, timeout, spin=0.0):
+        spins.append(spin)
+        return []
+
+    monkeypatch.setattr(sitl.endpoint, "select_readable", recording)
+    config = load_config(
+        None, ['link.mavlink=["udpin:127.0.0.1:0"]', f"clock.lockstep={str(lockstep).lower()}"]
+    )
+    with Endpoint(config) as endpoint:
+        endpoint.poll(0.0)
+    assert spins == [200e-6 if lockstep and MULTI_CPU else 0.0]
 
 
 def test_lockstep_holds_at_zero_until_the_gcs_is_heard(start_sitl) -> None:
