@@ -24,6 +24,8 @@ from smlc_rover.world.plant import VehicleParams, require_plant
 Window = tuple[float, float]
 LOCKSTEP_SPIN_MAX_US = 100_000.0
 """The longest a lockstep wait may poll [us]: the endpoint's longest select (POLL_MAX)."""
+TRUTH_BURST_MAX = 100
+"""The most truth records held for one burst (~30 kB: well within one Zenoh batch)."""
 NanSensor = Literal["none", "position", "speed", "accel", "range"]
 
 
@@ -277,17 +279,20 @@ class ProfileConfig:
 @dataclass(frozen=True)
 class TruthConfig:
     """The true state on Zenoh (sitl.truth): key `{prefix}/{vehicle_id}/v1/truth`, a record
-    every `period` scenario seconds, from a peer with these listen/connect endpoints."""
+    every `period` scenario seconds, put `burst` at a time, from a peer with these
+    listen/connect endpoints."""
 
     enabled: bool = False
     prefix: str = "smlc"
     vehicle_id: str = "rover1"
     period: float = 0.01
+    burst: int = 1
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
 
     def __post_init__(self) -> None:
         require(self.period > 0, "period", "must be > 0 s")
+        require(1 <= self.burst <= TRUTH_BURST_MAX, "burst", f"must be in 1..{TRUTH_BURST_MAX} records")
 
 
 @dataclass(frozen=True)

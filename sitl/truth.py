@@ -56,7 +56,9 @@ def truth_record(seq: int, vehicle: str, physics_time: float, sample: Sample) ->
 
 
 class TruthPublisher:
-    """Puts the truth every `config.period` of scenario time; never blocks the simulation."""
+    """Puts the truth every `config.period` of scenario time, `config.burst` records at a time
+    (a put wakes Zenoh's sending thread, tens of microseconds on a VM; puts back to back
+    share one wake); never blocks the simulation."""
 
     def __init__(self, config: TruthConfig) -> None:
         self.config = config
@@ -67,6 +69,8 @@ class TruthPublisher:
         )
         self.seq = 0
         self._next = 0.0
+        self._held: list[bytes] = []
+        """Records made and not put yet (fewer than a burst)."""
         log.info("truth on %s", self.key)
 
     def publish(self, physics_time: float, sample: Sample) -> None:
@@ -76,11 +80,20 @@ class TruthPublisher:
         if sample.t + 1e-9 < self._next:
             return
         record = truth_record(self.seq, self.config.vehicle_id, physics_time, sample)
-        self.publisher.put(truth_payload(record))
+        self._held.append(truth_payload(record))
+        if len(self._held) >= self.config.burst:
+            self.flush()
         self.seq += 1
         self._next += self.config.period
 
+    def flush(self) -> None:
+        """Put the records held, oldest first."""
+        for payload in self._held:
+            self.publisher.put(payload)
+        self._held.clear()
+
     def close(self) -> None:
-        """Undeclare and close the session."""
+        """Put what is held, undeclare and close the session."""
+        self.flush()
         self.publisher.undeclare()
         self.session.close()

@@ -44,14 +44,16 @@ class TruthTap:
         self._session = zenoh.open(peer_config(listen=(self.endpoint,)))
         self._sub = self._session.declare_subscriber(vehicle_keys(prefix, vehicle).truth, self._on_sample)
 
-    def sitl_settings(self, period: float, also_connect: Sequence[str] = ()) -> list[str]:
-        """The SITL's `--set` items that make it publish its truth every `period` s to this tap
-        (and to `also_connect`: e.g. the router the service publishes through)."""
+    def sitl_settings(self, period: float, also_connect: Sequence[str] = (), burst: int = 1) -> list[str]:
+        """The SITL's `--set` items that make it publish its truth every `period` s, `burst`
+        records at a time, to this tap (and to `also_connect`: e.g. the router the service
+        publishes through)."""
         return [
             "truth.enabled=true",
             f"truth.vehicle_id={json.dumps(self.vehicle)}",
             f"truth.prefix={json.dumps(self.prefix)}",
             f"truth.period={period}",
+            f"truth.burst={burst}",
             f"truth.connect={json.dumps([self.endpoint, *also_connect])}",
         ]
 
