@@ -38,9 +38,11 @@ ZENOH_DEFAULT_PORT = 7447
 PAPER_MIN_GAP = -1.0
 """failsafe.min_gap [m] for the paper's scenarios, as config/rover-ardupilot.toml has it."""
 TRUTH_BURST = 10
-"""Truth records the SITL puts at once for `run_rig` (`truth.burst`), which reads them only
-at the end of the run: one wake-up of Zenoh's sender and of the tap's receiver per 10
-records instead of per record (~150 us of CPU a period in the demo)."""
+"""Truth records the SITL puts at once (`truth.burst`) when only `run_rig`'s tap hears them:
+it reads them at the end of the run, so one wake-up of Zenoh's sender and of the tap's
+receiver per 10 records instead of per record costs nothing (~200 us of CPU a period less in
+the demo). On a network of the caller's (`zenoh_config`) a live consumer may pair samples
+with the truth as both arrive (`smlc-rover record`): there each record goes out at once."""
 
 
 @dataclass
@@ -340,7 +342,8 @@ def run_rig(
     from smlc_rover.telemetry.zconfig import connect_endpoints
 
     also = connect_endpoints(zenoh_config)  # a recorder on the service's router hears the truth too
-    truth_set = tap.sitl_settings(period, also, TRUTH_BURST) if tap is not None else []
+    burst = 1 if also else TRUTH_BURST
+    truth_set = tap.sitl_settings(period, also, burst) if tap is not None else []
     try:
         with open_rig(
             config, scenario, duration, sitl_clock, zenoh_config, arm, [*sitl_set, *truth_set]
