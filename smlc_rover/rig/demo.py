@@ -37,6 +37,13 @@ PILOT_SYSID, PILOT_COMPID = 255, 190
 ZENOH_DEFAULT_PORT = 7447
 PAPER_MIN_GAP = -1.0
 """failsafe.min_gap [m] for the paper's scenarios, as config/rover-ardupilot.toml has it."""
+DEMO_SITL_SPIN_US = 0.0
+"""The demo's SITL waits for the service's turn without polling (`clock.lockstep_spin_us`).
+The turn takes ~300 us, longer than a useful spin, and while the service works its process's
+other threads (telemetry, Zenoh, the subscriber) need the second core: a SITL polling that
+core away made the demo slower, 3.7 s -> 4.1 s (200 us) and 4.9 s (500 us), medians of 4 at
+a load of ~3 on the 2-core VM. A poll that yields the CPU (sched_yield in spin_wait's loop)
+would make 500 us pay (3.1 s)."""
 TRUTH_BURST = 10
 """Truth records the SITL puts at once (`truth.burst`) when only `run_rig`'s tap hears them:
 it reads them at the end of the run, so one wake-up of Zenoh's sender and of the tap's
@@ -388,7 +395,7 @@ def run_demo(
 
     duration = duration if duration is not None else get_scenario(scenario).duration
     config = demo_service_config(scenario, profile)
-    sitl_set = [f"profile.kind={profile}"]
+    sitl_set = [f"profile.kind={profile}", f"clock.lockstep_spin_us={DEMO_SITL_SPIN_US}"]
     run = run_rig(
         config,
         scenario,
