@@ -30,7 +30,8 @@ when the controller acknowledges that position: SYSTEM_TIME from the GCS id with
 time_boot_ms >= the position's (send the throttle first). The wall clock never steps
 the simulation: an unacknowledged batch is re-sent every clock.lockstep_resend s, and a
 controller silent for --lockstep-timeout s after its first acknowledgement ends the run
-with an error (exit 3). time_boot_ms is simulation time.
+with an error (exit 3). time_boot_ms is simulation time. A lockstep wait polls the links
+for clock.lockstep_spin_us (200) before it sleeps, unless only one CPU is usable.
 
 Parameters (PARAM_SET applies at once): SIM_MASS SIM_DRAG SIM_TAU SIM_UMAX
 SIM_BRAKE_GAIN SIM_SUBSTEPS, disturbance SIM_DIST_OFS/AMP/FREQ/PHASE/STEP_T/STEP,
