@@ -23,7 +23,9 @@ same work for `HOT_MESSAGES` in ~1 us to encode and ~2.5 us to decode, and nothi
   does the whole datagram when the parser has a partial frame buffered, checks signatures,
   or has a callback. Signed input is pymavlink's alone: its acceptance rules (per-stream
   timestamps, the unsigned-message callback, the counters) are policy, not layout. Ids
-  the caller ignores (`skip`) are checked and counted but not built.
+  the caller ignores (`skip`) are checked and counted but not built. At most `limit`
+  messages (FRAMES_PER_DATAGRAM) are read from one datagram; its tail stays unread in the
+  parser's buffer, where a datagram link drops it as it drops a partial frame.
 
 tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame,
 tests/hardening/test_hardening_wire.py under the fuzz command's hostile datagrams.
@@ -86,6 +88,9 @@ HEADER_LEN = 1 + HEADER.size
 CRC_LEN = 2
 SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 SIGNATURE_STAMP = struct.Struct("<BQ")
+FRAMES_PER_DATAGRAM = 256
+"""Messages `parse_datagram` reads from one datagram. A 1500-byte datagram holds at most
+125 frames; a 64 KB one of 5 000 empty frames took 21 ms to read, two control periods."""
 """Link id and 48-bit timestamp of a signature (the first 7 bytes of this struct)."""
 
 
@@ -276,8 +281,11 @@ def _lean(mav: Codec) -> bool:
     return not mav.buf and mav.signing.secret_key is None and mav.callback is None
 
 
-def parse_datagram(mav: Codec, data: bytes, skip: Collection[int] = ()) -> list[Message]:
-    """The messages `mav.parse_buffer(data)` returns (as a list), parser state included.
+def parse_datagram(
+    mav: Codec, data: bytes, skip: Collection[int] = (), limit: int = FRAMES_PER_DATAGRAM
+) -> list[Message]:
+    """The messages `mav.parse_buffer(data)` returns (as a list), parser state included, up
+    to `limit` of them (ignored ones counted); the rest of `data` stays in `mav`'s buffer.
 
     Whole hot frames at the start of `data` are decoded here; the rest goes to pymavlink.
     `skip`: message ids the caller ignores, left out of the list; a hot frame of one is
@@ -285,11 +293,11 @@ def parse_datagram(mav: Codec, data: bytes, skip: Collection[int] = ()) -> list[
     is most of a decode: a lockstep client that reads 5 of a period's 8 messages saves 3).
     """
     if not _lean(mav):
-        return _without(mav.parse_buffer(data) or [], skip)
+        return _without(_parse_buffer(mav, data, limit), skip)
     out: list[Message] = []
     start, end, skipped = 0, len(data), 0
     unpack_header, layouts, new_header = HEADER.unpack_from, LAYOUTS, mavlink.MAVLink_header
-    while end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
+    while len(out) + skipped < limit and end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
         mlen, incompat, compat, seq, system, component, id_low, id_high = unpack_header(data, start + 1)
         layout = layouts.get(id_low | id_high << 16)
         stop = start + HEADER_LEN + mlen + CRC_LEN
@@ -319,7 +327,24 @@ def parse_datagram(mav: Codec, data: bytes, skip: Collection[int] = ()) -> list[
         mav.expected_length = HEADER_LEN + CRC_LEN
         mav.have_prefix_error = False
     if start < end:
-        out.extend(_without(mav.parse_buffer(data[start:] if start else data) or [], skip))
+        rest = data[start:] if start else data
+        out.extend(_without(_parse_buffer(mav, rest, limit - len(out) - skipped), skip))
+    return out
+
+
+def _parse_buffer(mav: Codec, data: bytes, limit: int) -> list[Message]:
+    """`mav.parse_buffer(data)` as a list, stopping after `limit` messages; what is left of
+    `data` stays in `mav`'s buffer, unread."""
+    if limit <= 0:
+        mav.buf.extend(data)
+        return []
+    out: list[Message] = []
+    msg = mav.parse_char(data)
+    while msg is not None:
+        out.append(msg)
+        if len(out) >= limit:
+            break
+        msg = mav.parse_char(b"")
     return out
 
 

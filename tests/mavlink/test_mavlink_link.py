@@ -22,6 +22,7 @@ from smlc_rover.mavlink import (
     RangeSample,
     VehicleLink,
     VehicleStatus,
+    wire,
 )
 from smlc_rover.mavlink.encoders import INT16_MAX, UINT16_MAX
 from smlc_rover.ports import free_port
@@ -299,6 +300,22 @@ def test_tcp_stream_keeps_frames_split_across_reads() -> None:
         events = poll_until(link, lambda e: bool(e))
         assert [e.measurement.position for e in of_type(events, EgoSample)] == [pytest.approx(3.5)]
         assert link.counters.bad_data == 0
+
+
+def test_a_datagram_of_a_thousand_frames_is_read_only_up_to_the_limit(connected: Connected) -> None:
+    link, vehicle = connected(track_heading_deg=0.0)
+    m = vehicle.mav
+    vehicle.raw(
+        b"".join(
+            valid_frame(vehicle, m.local_position_ned_encode(i, 1.0, 0, 0, 0, 0, 0)) for i in range(1000)
+        )
+    )
+    events = poll_until(link, lambda e: bool(e))
+    assert len(of_type(events, EgoSample)) == wire.FRAMES_PER_DATAGRAM
+    assert link.counters.bad_data == 1  # the unread tail, dropped as a partial frame is
+    vehicle.send(m.local_position_ned_encode(2000, 2.0, 0, 0, 0, 0, 0))
+    events = poll_until(link, lambda e: bool(of_type(e, EgoSample)))
+    assert [s.measurement.position for s in of_type(events, EgoSample)] == [pytest.approx(2.0)]
 
 
 def test_a_flood_of_junk_does_not_hold_poll(connected: Connected) -> None:

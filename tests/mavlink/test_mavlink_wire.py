@@ -378,3 +378,24 @@ def test_skipped_ids_are_left_out_and_counted_as_pymavlink_counts_them() -> None
         assert same(state(lean), state(reference)), data.hex()
         left_out += len(want) - len(kept)
     assert left_out > 500
+
+
+@pytest.mark.parametrize("kind", ["hot", "cold", "hot then cold"])
+def test_a_datagram_yields_at_most_its_limit_and_leaves_the_rest_unread(kind: str) -> None:
+    """A datagram of more frames than FRAMES_PER_DATAGRAM: the first `limit` as pymavlink
+    parses them, whether the lean decoder or pymavlink reads them; the rest still buffered."""
+    rng = random.Random(kind)
+    lean, source = encoder(rng)
+    cold = [mavlink.MAVLink_timesync_message]  # pymavlink's alone (random_message has no strings)
+    classes = {"hot": HOT, "cold": cold, "hot then cold": None}[kind]
+    frames = [
+        pymavlink_frame(source, random_message(rng, rng.choice(classes or (HOT if i < 100 else cold))))
+        for i in range(wire.FRAMES_PER_DATAGRAM + 50)
+    ]
+    data = b"".join(frames)
+    want = parser().parse_buffer(data) or []
+    got = wire.parse_datagram(lean, data)
+    assert len(want) == len(frames) and len(got) == wire.FRAMES_PER_DATAGRAM
+    assert same(got, want[: wire.FRAMES_PER_DATAGRAM])
+    assert bytes(lean.buf[lean.buf_index :]) == b"".join(frames[wire.FRAMES_PER_DATAGRAM :])
+    assert len(wire.parse_datagram(parser(), data, limit=3)) == 3
