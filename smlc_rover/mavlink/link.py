@@ -301,6 +301,8 @@ class VehicleLink:
                     name,
                     self._pins.peer_release_timeout,
                 )
+                if name == "vehicle":
+                    self._decoder.forget_vehicle()
         for msg, sender in self._receive(max_messages):
             if not self._admit(msg, sender):
                 self._errors["stranger"] += 1

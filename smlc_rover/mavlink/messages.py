@@ -228,6 +228,13 @@ class Decoder:
             "FOLLOW_TARGET": self._follow_target,
         }
 
+    def forget_vehicle(self) -> None:
+        """Drop what the last autopilot told (its yaw, boot time, and origin unless configured):
+        a released peer's successor is another autopilot, or the same one rebooted."""
+        self._yaw = self._vehicle_time = None
+        if not self._configured_origin:
+            self._origin = None
+
     @property
     def origin(self) -> tuple[float, float] | None:
         """The geodetic origin (lat, lon) in degrees used for global lead positions, if known."""

@@ -16,6 +16,7 @@ from process_helpers import Cli
 from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
 
 from smlc_rover.mavlink import LinkError, MavlinkSettings, VehicleLink
+from smlc_rover.mavlink.messages import Invalid
 from smlc_rover.service.loop import ControlService
 
 FLOOD_PORTS = 10_000
@@ -171,6 +172,38 @@ def test_a_silent_autopilot_is_released_and_a_restarted_one_found_again():
         restarted.send(restarted.mav.heartbeat_encode(10, 3, 0, 0, 4))
         assert wait_for(lambda: bool(link.poll()), 2.0)
         assert link.peer[1] == restarted.conn.port.getsockname()[1]
+    finally:
+        for end in (link, first, restarted):
+            end.close()
+
+
+def test_a_released_autopilots_heading_is_never_used_for_the_next_one():
+    """What the decoder learnt from a released autopilot (yaw, boot time) is gone: the next
+    one's first position, before its own ATTITUDE, has no heading (not one 9000 s old)."""
+    now = [0.0]
+    link = VehicleLink.open(
+        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
+    )
+    port = link.local_address[1]
+    first, restarted = Peer(port, 1), Peer(port, 1)
+    invalid: list[Invalid] = []
+
+    def reasons() -> list[str]:
+        """Why the positions polled so far were invalid."""
+        invalid.extend(e for e in link.poll() if isinstance(e, Invalid))
+        return [e.reason for e in invalid]
+
+    try:
+        first.send(first.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        first.send(first.mav.attitude_encode(9_000_000, 0, 0, 0.3, 0, 0, 0))
+        assert wait_for(lambda: not reasons() and link.counters.received.get("ATTITUDE") == 1, 2.0)
+        now[0] = 6.0  # silent for longer than peer_release_timeout
+        link.poll()
+        assert link.peer is None
+        restarted.send(restarted.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        restarted.send(restarted.mav.local_position_ned_encode(2_000, 1.0, 0, 0, 0, 0, 0))
+        assert wait_for(lambda: bool(reasons()), 2.0)
+        assert reasons() == ["no heading yet (no ATTITUDE received)"]
     finally:
         for end in (link, first, restarted):
             end.close()
