@@ -294,15 +294,6 @@ class VehicleLink:
     def poll(self, max_messages: int = 1000) -> list[Event]:
         """Decode everything that has arrived (up to max_messages) and resend due requests."""
         events, self._backlog = self._backlog, []
-        if self._pins is not None:
-            for name in self._pins.expire(self._clock()):
-                log.warning(
-                    "MAVLink %s peer silent for %g s: released, waiting for it to prove itself again",
-                    name,
-                    self._pins.peer_release_timeout,
-                )
-                if name == "vehicle":
-                    self._decoder.forget_vehicle()
         for msg, sender in self._receive(max_messages):
             if not self._admit(msg, sender):
                 self._errors["stranger"] += 1
@@ -310,8 +301,24 @@ class VehicleLink:
             event = self._handle(msg)
             if event is not None:
                 events.append(event)
+        self._release_silent_peers()
         events.extend(self._service_intervals())
         return events
+
+    def _release_silent_peers(self) -> None:
+        """Release the peers silent for peer_release_timeout; judged after reading what has
+        arrived, so that a service that stalled (SIGSTOP, a slow disk) does not release an
+        autopilot whose datagrams are waiting in the socket."""
+        if self._pins is None:
+            return
+        for name in self._pins.expire(self._clock()):
+            log.warning(
+                "MAVLink %s peer silent for %g s: released, waiting for it to prove itself again",
+                name,
+                self._pins.peer_release_timeout,
+            )
+            if name == "vehicle":
+                self._decoder.forget_vehicle()
 
     def wait_readable(self, timeout: float) -> None:
         """Block up to `timeout` s until something can be read (returns early on data)."""

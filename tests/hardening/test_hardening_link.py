@@ -207,3 +207,28 @@ def test_a_released_autopilots_heading_is_never_used_for_the_next_one():
     finally:
         for end in (link, first, restarted):
             end.close()
+
+
+def test_a_stalled_service_does_not_release_an_autopilot_whose_datagrams_are_waiting():
+    """Silence is judged after reading the socket: a loop stalled past peer_release_timeout
+    (SIGSTOP, a slow disk) finds the autopilot's datagrams queued and keeps it pinned, and a
+    stranger that spoke meanwhile is dropped, not pinned in its place."""
+    now = [0.0]
+    link = VehicleLink.open(
+        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
+    )
+    port = link.local_address[1]
+    autopilot, stranger = Peer(port, 1), Peer(port, 1)
+    try:
+        autopilot.send(autopilot.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        assert wait_for(lambda: bool(link.poll()), 2.0)
+        pinned = link.peer
+        stranger.send(stranger.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        autopilot.send(autopilot.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        now[0] = 11.0  # the loop comes back after a stall longer than peer_release_timeout
+        assert wait_for(lambda: bool(link.poll()), 2.0)
+        assert link.peer == pinned and link.counters.peers_released == 0
+        assert link.counters.strangers == 1
+    finally:
+        for end in (link, autopilot, stranger):
+            end.close()
