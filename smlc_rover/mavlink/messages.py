@@ -51,6 +51,9 @@ _NOT_A_VEHICLE = (
     mavlink.MAV_TYPE_GIMBAL,
     mavlink.MAV_TYPE_ADSB,
 )
+ROVER_FIRMWARE_TYPES = (mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_TYPE_SURFACE_BOAT)
+"""The MAV_TYPEs of ArduPilot's Rover firmware (a boat is a Rover build): the only vehicles
+whose mode numbers (RoverMode) and throttle override this service knows."""
 _FOLLOW_POS, _FOLLOW_VEL = 1, 2  # FOLLOW_TARGET est_capabilities bits 0 and 1
 DEFAULT_LIMITS = StateLimits()
 """The built-in `[limits]`, for a decoder or link made without a service config (tests, tools)."""
@@ -73,6 +76,12 @@ class RoverMode(enum.IntEnum):
     SMART_RTL = 12
     GUIDED = 15
     INITIALISING = 16
+
+
+def _enum_name(enum: str, value: int) -> str:
+    """The name of `value` in MAVLink enum `enum` (e.g. MAV_TYPE_QUADROTOR), or ENUM(value)."""
+    entry = mavlink.enums.get(enum, {}).get(value)
+    return entry.name if entry is not None else f"{enum}({value})"
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,6 +113,17 @@ class VehicleStatus:
     def is_manual(self) -> bool:
         """True in MANUAL, the only mode where RC-override throttle drives the motors directly."""
         return self.mode == RoverMode.MANUAL
+
+    @property
+    def is_ardupilot_rover(self) -> bool:
+        """Whether the heartbeat is ArduPilot Rover's (a ground rover or a boat): elsewhere
+        mode 0 is not MANUAL (a copter's is STABILIZE) and the throttle is not a rover's."""
+        return self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and self.mav_type in ROVER_FIRMWARE_TYPES
+
+    @property
+    def kind(self) -> str:
+        """The heartbeat's vehicle type and autopilot, by their MAVLink names."""
+        return f"{_enum_name('MAV_TYPE', self.mav_type)} on {_enum_name('MAV_AUTOPILOT', self.autopilot)}"
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,9 +1,9 @@
 """The service's states and the rule that picks one each step (pure).
 
 WAITING   no vehicle heartbeat: nothing is sent but our heartbeat.
-STANDBY   link up, but the vehicle is not armed, not in MANUAL, or the service is
-          disabled, or no state has arrived yet within state_timeout of the first
-          heartbeat: no throttle is sent (the pilot has it).
+STANDBY   link up, but the vehicle is not an ArduPilot rover or boat, not armed, not in
+          MANUAL, or the service is disabled, or no state has arrived yet within
+          state_timeout of the first heartbeat: no throttle is sent (the pilot has it).
 ACTIVE    the controller drives the throttle.
 FAILSAFE  armed in MANUAL but the state is stale, invalid (NaN, out of range) or its
           time went backwards: throttle 0 every period until the data are good again.
@@ -47,6 +47,8 @@ def decide(snapshot: Snapshot, failsafe: FailsafeConfig, enabled: bool, limits: 
     status = snapshot.status
     if status is None or snapshot.status_age > failsafe.heartbeat_timeout:
         return Decision(State.WAITING, "no vehicle heartbeat")
+    if not status.is_ardupilot_rover:
+        return Decision(State.STANDBY, f"vehicle is {status.kind}, not ArduPilot Rover: never driven")
     if not enabled:
         return Decision(State.STANDBY, "service disabled")
     if not status.armed:

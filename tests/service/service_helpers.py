@@ -39,6 +39,7 @@ class Faults:
     mode: int = 0
     yaw: float = 0.0  # a spoofed heading [rad]
     lead_offset: float = 0.0  # a spoofed lead position offset [m]
+    vehicle_type: int = mavutil.mavlink.MAV_TYPE_GROUND_ROVER  # the heartbeat's MAV_TYPE
 
 
 @dataclass
@@ -109,7 +110,7 @@ class ScriptedVehicle:
                 mavlink.MAV_MODE_FLAG_SAFETY_ARMED if f.armed else 0
             )
             mav.heartbeat_send(
-                mavlink.MAV_TYPE_GROUND_ROVER,
+                f.vehicle_type,
                 mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                 base,
                 f.mode,

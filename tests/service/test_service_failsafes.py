@@ -137,6 +137,23 @@ def test_disarm_or_mode_change_stops_the_override():
         assert rig.service.state.value == "STANDBY"
 
 
+def test_a_vehicle_that_is_not_an_ardupilot_rover_is_never_driven():
+    """Mode 0 is MANUAL on ArduPilot Rover only (a copter's is STABILIZE): a heartbeat of
+    another vehicle type, armed in mode 0, stops the override and gets no throttle."""
+    with running_service() as rig:
+        assert wait_for(lambda: active(rig), 5.0)
+        rig.vehicle.faults.vehicle_type = mavutil.mavlink.MAV_TYPE_QUADROTOR
+        assert wait_for(lambda: rig.service.state.value == "STANDBY", 2.0)
+        assert wait_for(lambda: [c.z for c in rig.vehicle.commands[-2:]] == [0, 0x7FFF], 1.0)
+        count = len(rig.vehicle.commands)
+        assert rig.vehicle.wait_states(30)
+        assert len(rig.vehicle.commands) == count and rig.service.state.value == "STANDBY"
+        assert wait_for(lambda: ("ACTIVE", "STANDBY") in transitions(rig), 2.0)
+        (event,) = [e for e in rig.telemetry.events() if e.get("to_state") == "STANDBY"]
+        reason = "vehicle is MAV_TYPE_QUADROTOR on MAV_AUTOPILOT_ARDUPILOTMEGA, not ArduPilot Rover"
+        assert event["reason"] == f"{reason}: never driven"
+
+
 def test_hostile_traffic_is_ignored_and_counted():
     with running_service() as rig:
         assert wait_for(lambda: active(rig), 5.0)

@@ -119,6 +119,17 @@ def snap(**changes) -> Snapshot:
         ({"status_age": 5.0}, State.WAITING, "heartbeat"),
         ({"status": VehicleStatus(1, 1, False, 0, 3, 10, 3)}, State.STANDBY, "disarmed"),
         ({"status": VehicleStatus(1, 1, True, 4, 4, 10, 3)}, State.STANDBY, "HOLD"),
+        (
+            {"status": VehicleStatus(1, 1, True, 0, 4, 2, 3)},
+            State.STANDBY,
+            "QUADROTOR on MAV_AUTOPILOT_ARDUPILOTMEGA",
+        ),
+        (
+            {"status": VehicleStatus(1, 1, True, 0, 4, 10, 12)},
+            State.STANDBY,
+            "GROUND_ROVER on MAV_AUTOPILOT_PX4",
+        ),
+        ({"status": VehicleStatus(1, 1, True, 0, 4, 11, 3)}, State.ACTIVE, "fresh"),
         ({"ego_age": 0.25}, State.FAILSAFE, "stale"),
         ({"ego": None}, State.FAILSAFE, "stale"),
         ({"ego": None, "ego_age": math.inf, "heard_for": 0.1}, State.STANDBY, "no vehicle state yet"),
