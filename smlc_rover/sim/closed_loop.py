@@ -12,7 +12,7 @@ import numpy as np
 
 from smlc_rover.core.controller import Controller, make_controller
 from smlc_rover.core.estimator import KinematicFilter
-from smlc_rover.core.types import Measurement
+from smlc_rover.core.types import ControlOutput, Measurement
 from smlc_rover.sim.config import RunConfig
 from smlc_rover.world.noise import SnrNoise
 from smlc_rover.world.plant import LongitudinalVehicle, Plant, Scenario2Plant
@@ -41,6 +41,9 @@ COLUMNS = (
     "q",
     "saturated",
 )
+RECORDED = (*COLUMNS[: COLUMNS.index("s")], *ControlOutput._fields)
+"""The order of a step's row in `simulate`: the truth and the errors, then ControlOutput's
+fields as they are (named as the columns, but `saturated` before k, alpha and q)."""
 
 
 @dataclass
@@ -107,36 +110,14 @@ def simulate(
         errors = spacing.errors(lead_est, ego)
         out = controller.step(errors, dt)
         gap = lx - ego_x
-        rows.append(
-            (
-                t,
-                lx,
-                lv,
-                la,
-                ego_x,
-                ego_v,
-                ego_a if measures_accel else 0.0,
-                gap,
-                spacing.error(gap, ego_v),
-                *errors,
-                out.s,
-                out.u,
-                out.u_c,
-                out.u_n,
-                out.throttle,
-                _or_nan(out.k),
-                _or_nan(out.alpha),
-                _or_nan(out.q),
-                float(out.saturated),
-            )
-        )
+        # One row a step, concatenated in C: the truth, then the errors and the output as the
+        # tuples they are (RECORDED's order; NumPy converts None to NaN and bools to 0 and 1).
+        truth = (t, lx, lv, la, ego_x, ego_v, ego_a if measures_accel else 0.0, gap, spacing.error(gap, ego_v))
+        rows.append(truth + errors + out)
         plant.advance(out.throttle * u_max, t, dt, disturbance, substeps)
-    table = np.array(rows, dtype=float).reshape(steps, len(COLUMNS))
-    columns = {name: table[:, j] for j, name in enumerate(COLUMNS)}
+    table = np.array(rows, dtype=float).reshape(steps, len(RECORDED))
+    columns = {name: table[:, RECORDED.index(name)] for name in COLUMNS}
     # Jerk as the ZOH plant's mean rate of acceleration over each control period.
     columns["ego_jerk"] = np.gradient(columns["ego_a"], dt) if steps > 1 else np.zeros(steps)
     return RunRecord(config, columns, time.perf_counter() - start)
 
-
-def _or_nan(value: float | None) -> float:
-    return math.nan if value is None else value
