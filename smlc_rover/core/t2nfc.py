@@ -205,6 +205,8 @@ def learn(
     centres, sigmas = params.centres, params.sigmas
     reach, lo, hi = guards.centre_offset_max, guards.sigma_min, guards.sigma_max
     ratio_max = guards.sigma_ratio_max
+    # The bounds' negatives, once a step rather than twice per MF (-x is exact).
+    neg_reach, neg_floor, neg_ratio_max = -reach, -floor, -ratio_max
     half = MF_COUNT // 2
     for first, x, x_dot in ((0, inputs[0], input_rates[0]), (half, inputs[1], input_rates[1])):
         for i in range(first, first + half):  # input 0's MFs (x = e), then input 1's (x = e')
@@ -213,13 +215,13 @@ def learn(
             # (the clamp is min(reach, max(-reach, new_offset)) written out)
             new_offset = o - dt * (x_dot + o * alpha_sgn)
             centres[i] = x - (
-                reach if new_offset > reach else (new_offset if new_offset > -reach else -reach)
+                reach if new_offset > reach else (new_offset if new_offset > neg_reach else neg_reach)
             )
             # eqs. 17-20: sigma' = -sigma (1 + (sigma / (x - c))^2) alpha sgn(s)
             # (the divisor is floor_magnitude(o, floor) written out; |sigma / (x - c)| is
             # capped at sigma_ratio_max, so one step cannot collapse a width at x ~ c)
-            r = sigma / (o if o >= floor or o <= -floor else (-floor if o < 0 else floor))
-            r = ratio_max if r > ratio_max else (-ratio_max if r < -ratio_max else r)
+            r = sigma / (o if o >= floor or o <= neg_floor else (neg_floor if o < 0 else floor))
+            r = ratio_max if r > ratio_max else (neg_ratio_max if r < neg_ratio_max else r)
             sigma -= dt * sigma * (1.0 + r * r) * alpha_sgn
             sigmas[i] = hi if sigma > hi else (lo if sigma < lo else sigma)
     # eq. 21: f' = (q W_lower + (1 - q) W_upper) / |q W_lower + (1 - q) W_upper|^2 alpha sgn(s)
