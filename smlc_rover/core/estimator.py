@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from itertools import compress
+from itertools import compress, product
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from smlc_rover.settings import require, require_in
 
 _CHANNELS = ("position", "speed", "accel")
 _INDICES = range(len(_CHANNELS))
+_MEASURED = {finite: tuple(compress(_INDICES, finite)) for finite in product((False, True), repeat=len(_CHANNELS))}
+"""The indices of the measured channels for each pattern of finite ones: looked up per sample,
+not built."""
 MODEL_CACHE_SIZE = 64
 
 
@@ -169,7 +172,7 @@ class KinematicFilter:
     def update(self, measurement: Measurement, dt: float) -> Kinematics:
         """Predict over dt, correct with the finite channels of `measurement`, return the estimate."""
         z_all = measurement[: self._n_meas]  # (position, speed, accel): Measurement's order
-        measured = tuple(compress(_INDICES, map(math.isfinite, z_all)))
+        measured = _MEASURED[tuple(map(math.isfinite, z_all))]
         x = self._x
         if x is None:
             if not measured:
@@ -205,7 +208,9 @@ class KinematicFilter:
         """The current estimate (jerk 0 for an order-3 filter; without the speed offset)."""
         if self._x is None:
             raise ValueError("the filter has no measurement yet")
-        return Kinematics(*self._x.tolist()[: self._order])
+        if self._has_bias:
+            return Kinematics(*self._x.tolist()[: self._order])
+        return Kinematics(*self._x.tolist())
 
     @property
     def speed_bias(self) -> float:
