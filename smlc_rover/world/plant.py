@@ -119,13 +119,14 @@ class LongitudinalVehicle(Plant):
         # The model's constants, computed once per parameter set (the values the equation
         # would compute inline on every evaluation).
         self._ka_m = params.drag / params.mass
+        self._minus_2ka_m = -2.0 * self._ka_m  # the equation's -2 (k_a/m), evaluated first there too
         self._tau = params.tau
         self._m_tau = params.mass * params.tau
 
     def derivative(self, x: Sequence[float], u: float, d: float) -> State:
         _, v, a = x
-        ka_m = self._ka_m
-        jerk = -2.0 * ka_m * abs(v) * a - (a + ka_m * v * abs(v)) / self._tau + u / self._m_tau + d
+        ka_m, speed = self._ka_m, abs(v)
+        jerk = self._minus_2ka_m * speed * a - (a + ka_m * v * speed) / self._tau + u / self._m_tau + d
         return (v, a, jerk)
 
 
