@@ -63,23 +63,28 @@ class TableLead:
     def __init__(self, t: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
         if len(t) < 2 or np.any(np.diff(t) <= 0):
             raise ValueError("a lead table needs at least two samples with increasing time")
-        self._t, self._x, self._v, self._a = (np.asarray(c, dtype=float) for c in (t, x, v, a))
+        # Plain floats: `state` runs every control period, and indexing an array there would
+        # box a NumPy scalar per read (the arithmetic is the same IEEE double either way).
+        self._t, self._x, self._v, self._a = (np.asarray(c, dtype=float).tolist() for c in (t, x, v, a))
 
     @property
     def duration(self) -> float:
         """Time of the last sample."""
-        return float(self._t[-1])
+        return self._t[-1]
 
     def state(self, t: float) -> LeadState:
-        ts = self._t
+        ts, xs, vs, accels = self._t, self._x, self._v, self._a
         if t >= ts[-1]:
-            return (float(self._x[-1] + self._v[-1] * (t - ts[-1])), float(self._v[-1]), 0.0)
+            return (xs[-1] + vs[-1] * (t - ts[-1]), vs[-1], 0.0)
         if t <= ts[0]:
-            return (float(self._x[0]), float(self._v[0]), float(self._a[0]))
-        i = int(np.searchsorted(ts, t, side="right")) - 1
+            return (xs[0], vs[0], accels[0])
+        i = bisect.bisect_right(ts, t) - 1  # the sample at or before t
         w = (t - ts[i]) / (ts[i + 1] - ts[i])
-        x, v, a = (float(c[i] + w * (c[i + 1] - c[i])) for c in (self._x, self._v, self._a))
-        return x, v, a
+        return (
+            xs[i] + w * (xs[i + 1] - xs[i]),
+            vs[i] + w * (vs[i + 1] - vs[i]),
+            accels[i] + w * (accels[i + 1] - accels[i]),
+        )
 
 
 def integrate_acceleration(
