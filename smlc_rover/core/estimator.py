@@ -26,7 +26,9 @@ from smlc_rover.settings import require, require_in
 
 _CHANNELS = ("position", "speed", "accel")
 _INDICES = range(len(_CHANNELS))
-_MEASURED = {finite: tuple(compress(_INDICES, finite)) for finite in product((False, True), repeat=len(_CHANNELS))}
+_MEASURED = {
+    finite: tuple(compress(_INDICES, finite)) for finite in product((False, True), repeat=len(_CHANNELS))
+}
 """The indices of the measured channels for each pattern of finite ones: looked up per sample,
 not built."""
 MODEL_CACHE_SIZE = 64

@@ -109,15 +109,13 @@ def simulate(
         lead_est = lead_filter.update(_measure(noise, lead_channels, lx, lv, math.nan), dt)
         errors = spacing.errors(lead_est, ego)
         out = controller.step(errors, dt)
-        gap = lx - ego_x
+        gap, recorded_a = lx - ego_x, ego_a if measures_accel else 0.0
         # One row a step, concatenated in C: the truth, then the errors and the output as the
         # tuples they are (RECORDED's order; NumPy converts None to NaN and bools to 0 and 1).
-        truth = (t, lx, lv, la, ego_x, ego_v, ego_a if measures_accel else 0.0, gap, spacing.error(gap, ego_v))
-        rows.append(truth + errors + out)
+        rows.append((t, lx, lv, la, ego_x, ego_v, recorded_a, gap, spacing.error(gap, ego_v)) + errors + out)
         plant.advance(out.throttle * u_max, t, dt, disturbance, substeps)
     table = np.array(rows, dtype=float).reshape(steps, len(RECORDED))
     columns = {name: table[:, RECORDED.index(name)] for name in COLUMNS}
     # Jerk as the ZOH plant's mean rate of acceleration over each control period.
     columns["ego_jerk"] = np.gradient(columns["ego_a"], dt) if steps > 1 else np.zeros(steps)
     return RunRecord(config, columns, time.perf_counter() - start)
-

@@ -106,3 +106,37 @@ def test_metrics_definitions_on_a_known_record():
     assert m["control_effort"] == 4.0 and m["max_abs_jerk"] == 4.0
     assert m["saturated_fraction"] == pytest.approx(1 / 6)
     assert m["realtime_factor"] == 6.0 and m["steps"] == 6
+
+
+class _Recording:
+    """A controller that records what it is given and what it answers (for the column test)."""
+
+    def __init__(self, inner):
+        self.inner, self.u_max, self.calls = inner, inner.u_max, []
+
+    def step(self, derivatives, dt, learn=True):
+        out = self.inner.step(derivatives, dt, learn)
+        self.calls.append((tuple(derivatives), out))
+        return out
+
+
+@pytest.mark.parametrize("kind", ["smlc", "pid"])
+def test_every_column_is_what_the_controller_was_given_and_answered(kind):
+    """The row of a step is assembled in RECORDED's order and renamed to COLUMNS: each
+    column holds its own quantity (None as NaN, saturated as 0/1), bit for bit, whichever
+    controller ran (PID reports no k, alpha or q). A weak drive saturates now and then."""
+    from smlc_rover.core.controller import make_controller
+
+    weak = ["actuator.u_max=4", "vehicle.u_max=4"]
+    config = build_run_config("paper-acc", ["duration=20", f"controller.kind={kind}", *weak])
+    recorder = _Recording(make_controller(config.controller, config.actuator.u_max))
+    cols = simulate(config, controller=recorder).columns
+    errors = np.array([d[:3] for d, _ in recorder.calls])
+    for j, name in enumerate(("e", "e_dot", "e_ddot")):
+        assert np.array_equal(cols[name], errors[:, j])
+    for name in ("s", "u", "u_c", "u_n", "throttle", "k", "alpha", "q", "saturated"):
+        values = [getattr(out, name) for _, out in recorder.calls]
+        expected = [math.nan if value is None else float(value) for value in values]
+        assert np.array_equal(cols[name], np.array(expected), equal_nan=True), name
+    assert np.any(cols["saturated"] == 1.0) and np.any(cols["saturated"] == 0.0)
+    assert np.array_equal(cols["gap"], cols["lead_x"] - cols["ego_x"])

@@ -4,6 +4,7 @@ import math
 import random
 import statistics
 
+import numpy as np
 import pytest
 
 from smlc_rover.settings import ConfigError, from_mapping, merge_overrides, parse_override
@@ -89,6 +90,29 @@ def test_table_lead_interpolates_and_coasts_after_the_end():
     lead = TableLead([0.0, 1.0], [0.0, 2.0], [2.0, 2.0], [0.0, 0.0])
     assert lead.state(0.5) == (1.0, 2.0, 0.0)
     assert lead.state(3.0) == (6.0, 2.0, 0.0)
+
+
+def test_table_lead_is_the_searchsorted_interpolation_in_plain_floats():
+    """state() on plain lists gives the doubles NumPy's searchsorted(side='right') and array
+    arithmetic give, as Python floats: at the samples themselves (the sample at or before t),
+    between them, before the first and after the last."""
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(0.01, 0.5, 200))
+    x, v, a = (rng.normal(size=200) * 10.0 for _ in range(3))
+    lead = TableLead(t, x, v, a)
+    times = [*t.tolist(), *rng.uniform(t[0] - 1.0, t[-1] + 5.0, 5000).tolist(), 0.0, -3.0]
+    for ti in times:
+        if ti >= t[-1]:
+            expected = (float(x[-1] + v[-1] * (ti - t[-1])), float(v[-1]), 0.0)
+        elif ti <= t[0]:
+            expected = (float(x[0]), float(v[0]), float(a[0]))
+        else:
+            i = int(np.searchsorted(t, ti, side="right")) - 1
+            w = (ti - t[i]) / (t[i + 1] - t[i])
+            expected = tuple(float(c[i] + w * (c[i + 1] - c[i])) for c in (x, v, a))
+        got = lead.state(ti)
+        assert got == expected and all(type(value) is float for value in got), ti
+    assert type(lead.duration) is float and lead.duration == t[-1]
 
 
 def test_noise_meets_the_requested_snr():
