@@ -305,7 +305,7 @@ class SMLC:
         Used for bumpless transfer when the service hands control between regimes.
         """
         self._evaluation = None
-        self.state.net.f = [f + delta for f in self.state.net.f]
+        t2nfc.shift(self.state.net, delta)
 
     def state_dict(self) -> dict[str, Any]:
         """The learned state as plain data (checkpoints, telemetry)."""

@@ -122,6 +122,23 @@ def _plus_scaled(y: list[float], x: list[float], a: float) -> list[float]:
     ]
 
 
+def shift(params: NetworkParams, delta: float) -> None:
+    """Add delta to every consequent f_ij, in place: u_n (eq. 10) moves by delta, since the
+    normalised firings sum to 1 (written out for the M x M = 9 rules, as `_rule_products`)."""
+    f0, f1, f2, f3, f4, f5, f6, f7, f8 = params.f
+    params.f = [
+        f0 + delta,
+        f1 + delta,
+        f2 + delta,
+        f3 + delta,
+        f4 + delta,
+        f5 + delta,
+        f6 + delta,
+        f7 + delta,
+        f8 + delta,
+    ]
+
+
 def _group_factors(offsets: list[float], sigmas: list[float], first: int) -> Triple:
     """The M = 3 factors exp(-N^2) of the group whose MFs start at flat index `first`,
     shifted by the group's smallest N^2 and normalised to sum 1 (written out for M = 3)."""

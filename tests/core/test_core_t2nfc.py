@@ -163,7 +163,7 @@ def _reference_firing(offsets, sigmas):
 
 
 def test_the_written_out_network_pieces_equal_plain_comprehensions_bit_for_bit():
-    """input_offsets, normalised_firing, blend and the consequent update are written out for
+    """input_offsets, normalised_firing, blend, the consequent update and shift are written out for
     M = 3 (speed): they must give the very floats of the plain formulation, far inputs too."""
     rng = random.Random(11)
     for _ in range(1000):
@@ -179,3 +179,5 @@ def test_the_written_out_network_pieces_equal_plain_comprehensions_bit_for_bit()
         assert blended == [q * a + (1.0 - q) * b for a, b in zip(w_lower, w_upper)]
         before, scale = list(net.f), rng.uniform(-2, 2)
         assert t2nfc._plus_scaled(net.f, blended, scale) == [f + b * scale for f, b in zip(before, blended)]
+        t2nfc.shift(net, scale)
+        assert net.f == [f + scale for f in before]
