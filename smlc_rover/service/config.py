@@ -103,7 +103,8 @@ class FailsafeConfig:
         require_in(self.state_timeout, "state_timeout", 0.001, 10.0, "s")
         require_in(self.blind_cruise, "blind_cruise", 0.0, 3600.0, "s (0: no limit)")
         require_in(self.lead_timeout, "lead_timeout", 0.001, 60.0, "s")
-        require_in(self.heartbeat_timeout, "heartbeat_timeout", 0.1, 60.0, "s")
+        # MAVLink heartbeats come at 1 Hz: under two of them WAITING and ACTIVE flap.
+        require_in(self.heartbeat_timeout, "heartbeat_timeout", 2.0, 60.0, "s (two 1 Hz heartbeats at least)")
         require_in(self.recovery_steps, "recovery_steps", 1, 100_000, "steps")
         for key in ("position_jump", "lead_jump"):
             require_in(getattr(self, key), key, 0.01, 1000.0, "m")
@@ -213,11 +214,35 @@ class ServiceConfig:
             "lead.source",
             "'mavlink' needs mavlink.lead_system (or use 'range')",
         )
+        release = self.mavlink.peer_release_timeout
+        require(
+            release == 0 or release > self.failsafe.heartbeat_timeout,
+            "mavlink.peer_release_timeout",
+            f"must be 0 (never) or longer than failsafe.heartbeat_timeout "
+            f"({self.failsafe.heartbeat_timeout:g} s), got {release:g}: a silent autopilot must "
+            "stop the service (WAITING) before another may take its place",
+        )
         require(
             self.failsafe.delivery_timeout >= 2 * self.control.period,
             "failsafe.delivery_timeout",
             f"must be at least two control periods ({2 * self.control.period:g} s)",
         )
+
+    def warnings(self) -> list[str]:
+        """What this valid configuration risks, logged at start: each line names the keys."""
+        found = []
+        if self.control.trigger == "lockstep":
+            found.append(
+                "control.trigger = lockstep: the loop runs on the vehicle's clock and "
+                "steps only on new positions; for a lockstep SITL, never a vehicle"
+            )
+        if self.spacing.headway == 0 and self.spacing.standstill == 0:
+            found.append(
+                "spacing.headway and spacing.standstill are both 0: the desired gap is 0 at "
+                "every speed (the paper's tracking of a virtual lead); a real lead ahead "
+                "would be driven into"
+            )
+        return found
 
     def learning_fingerprint(self) -> str:
         """A hash of what gives learned state its meaning: both controllers and u_max."""

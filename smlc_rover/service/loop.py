@@ -183,11 +183,8 @@ class ControlService:
         freeze_start_up_objects()
         self.started.set()
         bound = self._link.local_address
-        if self.lockstep:
-            log.warning(
-                "control.trigger = lockstep: the loop runs on the vehicle's clock and "
-                "steps only on new positions; for a lockstep SITL, never a vehicle"
-            )
+        for warning in cfg.warnings():
+            log.warning(warning)
         log.info(
             "smlc-rover %s: link %s%s, waiting for vehicle %d",
             __version__,

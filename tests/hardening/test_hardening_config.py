@@ -53,6 +53,14 @@ def test_a_limit_still_set_under_mavlink_is_refused_naming_its_new_key(key, tmp_
         ),
         ("controller.smlc.alpha_max=1e308", "controller.smlc.alpha_max: must be finite and in"),
         ("failsafe.delivery_timeout=0.005", "failsafe.delivery_timeout: must be at least two"),
+        (
+            "failsafe.heartbeat_timeout=0.1",
+            r"failsafe.heartbeat_timeout: must be finite and in 2..60 s \(two 1 Hz",
+        ),
+        (
+            "mavlink.peer_release_timeout=1",
+            r"mavlink.peer_release_timeout: must be 0 \(never\) or longer than",
+        ),
     ],
 )
 def test_values_beyond_the_physical_range_are_refused_by_name(override, message):
@@ -76,3 +84,17 @@ def test_a_checkpoint_beyond_the_caps_is_refused_with_the_reason(tmp_path, caplo
     )
     assert warm.counters["checkpoint_refused"] == 1
     assert warm.acc.controllers["follow"].state.k == initial
+
+
+@pytest.mark.parametrize(
+    "overrides, keys",
+    [
+        ([], []),
+        (["control.trigger='lockstep'"], ["control.trigger"]),
+        (["spacing.headway=0", "spacing.standstill=0"], ["spacing.headway and spacing.standstill"]),
+        (["spacing.headway=0"], []),
+    ],
+)
+def test_risky_but_valid_settings_are_warned_of_by_name(overrides, keys):
+    warnings = load_service_config(None, overrides).warnings()
+    assert [w.split(" are both 0")[0].split(" = ")[0] for w in warnings] == keys
