@@ -125,6 +125,7 @@ def cmd_tune_pid(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """The service: run until SIGTERM or SIGINT, then stop safely."""
+    import logging
     import signal
 
     from smlc_rover.service.config import load_service_config
@@ -140,13 +141,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     checkpoint = config.checkpoint.path
     if checkpoint is not None and not Path(checkpoint).parent.is_dir():
         raise ConfigError(f"checkpoint.path: the directory of {checkpoint} does not exist")
-    configure_logging(
+    repeats = configure_logging(
         args.log_level.upper(), "%(asctime)s %(levelname)s %(name)s: %(message)s", args.log_repeat_interval
     )
     service = ControlService(config)
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: service.stop())
-    return service.run()
+    code = service.run()
+    for line in repeats.pending():  # the lines the rate limit held back, and how many
+        logging.getLogger("smlc_rover.service").info(line)
+    return code
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

@@ -5,6 +5,8 @@ for every badly signed frame: 12 051 lines in 17 s in the issue's test). The fil
 records by logger and message with its numbers masked ("state stale for 0.21 s" and
 "... 0.23 s" are one kind, two different transitions two), passes the first of each kind,
 drops repeats for `interval` seconds and tags the next one that passes with how many were.
+A record may name its kind itself (`extra={"repeat_key": ...}`: a peer's address, which
+masking would make every address alike); `pending` says what was dropped since, at stop.
 """
 
 from __future__ import annotations
@@ -32,31 +34,49 @@ class RepeatFilter(logging.Filter):
         self.interval = interval
         self.clock = clock
         self._kinds: dict[tuple[str, str], tuple[float, int]] = {}  # last passed, dropped since
+        self._examples: dict[tuple[str, str], str] = {}  # the last message of each kind
 
     def filter(self, record: logging.LogRecord) -> bool:
         """False for a repeat within the interval; the next one passing says how many were."""
         if self.interval <= 0:
             return True
-        key, now = (record.name, _kind(record)), self.clock()
+        key, now = (record.name, getattr(record, "repeat_key", None) or _kind(record)), self.clock()
         last, dropped = self._kinds.get(key, (None, 0))
         if last is not None and now - last < self.interval:
             self._kinds[key] = (last, dropped + 1)
+            self._examples[key] = _message(record)
             return False
         if dropped and last is not None:
             record.msg = f"{record.msg} [{dropped} more like this in {now - last:.0f} s]"
         if key not in self._kinds and len(self._kinds) >= MAX_KEYS:
-            self._kinds.pop(next(iter(self._kinds)))
+            self._examples.pop(forgotten := next(iter(self._kinds)), None)
+            self._kinds.pop(forgotten)
         self._kinds[key] = (now, 0)
         return True
+
+    def pending(self) -> list[str]:
+        """The last dropped message of each kind, tagged with how many were dropped, and the
+        counts reset: what the log owes its reader when the program stops."""
+        now, lines = self.clock(), []
+        for key, (last, dropped) in self._kinds.items():
+            if dropped:
+                lines.append(f"{self._examples[key]} [{dropped} more like this in {now - last:.0f} s]")
+                self._kinds[key] = (last, 0)
+        self._examples.clear()
+        return lines
+
+
+def _message(record: logging.LogRecord) -> str:
+    """The record's message with its arguments."""
+    try:
+        return record.getMessage()
+    except (TypeError, ValueError):  # bad arguments: logging reports those itself
+        return str(record.msg)
 
 
 def _kind(record: logging.LogRecord) -> str:
     """The record's message with every number masked."""
-    try:
-        text = record.getMessage()
-    except (TypeError, ValueError):  # bad arguments: logging reports those itself
-        text = str(record.msg)
-    return _NUMBER.sub("#", text)
+    return _NUMBER.sub("#", _message(record))
 
 
 def _interval(text: str) -> float:

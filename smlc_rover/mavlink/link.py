@@ -376,12 +376,18 @@ class VehicleLink:
                 s.vehicle_component,
             ):
                 pins.pin("vehicle", sender, now)
-                log.info("MAVLink autopilot %d proved itself at %s:%d", system, *sender)
+                log.info(  # every address its own line (numbers are masked in a repeat's kind)
+                    "MAVLink autopilot %d proved itself at %s:%d",
+                    system,
+                    *sender,
+                    extra={"repeat_key": f"autopilot {sender}"},
+                )
                 return True
             return False
         if "lead" in pins.addresses and pins.unpinned("lead") and system == s.lead_system:
             pins.pin("lead", sender, now)
-            log.info("MAVLink lead %d heard at %s:%d", system, *sender)
+            key = {"repeat_key": f"lead {sender}"}
+            log.info("MAVLink lead %d heard at %s:%d", system, *sender, extra=key)
             return True
         return False
 

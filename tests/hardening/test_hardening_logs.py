@@ -60,3 +60,33 @@ def test_distinct_lines_pass_and_lines_differing_only_in_numbers_are_one_kind():
     assert passes("%s -> %s: %s", "STANDBY", "ACTIVE", "state fresh and valid")
     assert passes("%s -> %s: %s", "ACTIVE", "FAILSAFE", "state stale for 0.21 s")
     assert not passes("%s -> %s: %s", "ACTIVE", "FAILSAFE", "state stale for 0.23 s")
+
+
+def record(msg: str, *args: object, **extra: object) -> logging.LogRecord:
+    """A service log record, with `extra` attributes as logging's extra= sets them."""
+    rec = logging.LogRecord("smlc_rover.service", logging.INFO, "loop", 1, msg, args, None)
+    rec.__dict__.update(extra)
+    return rec
+
+
+def test_a_record_may_name_its_kind_so_a_new_address_is_a_new_line():
+    repeat = RepeatFilter(10.0, clock=lambda: 0.0)
+    line = "MAVLink autopilot %d proved itself at %s:%d"
+    assert repeat.filter(record(line, 1, "127.0.0.1", 5000, repeat_key="autopilot 5000"))
+    assert repeat.filter(record(line, 1, "127.0.0.1", 6000, repeat_key="autopilot 6000"))
+    assert not repeat.filter(record(line, 1, "127.0.0.1", 6000, repeat_key="autopilot 6000"))
+    assert repeat.filter(record(line, 1, "127.0.0.1", 7000))  # masked, every address is one kind:
+    assert not repeat.filter(record(line, 1, "127.0.0.1", 8000))  # a new one hidden
+
+
+def test_what_was_held_back_is_owed_at_stop_once():
+    now = [0.0]
+    repeat = RepeatFilter(10.0, clock=lambda: now[0])
+    for state in ("STANDBY", "ACTIVE") * 40:  # a vehicle flapping its arming at 100 Hz
+        repeat.filter(record("%s -> %s: %s", "ACTIVE" if state == "STANDBY" else "STANDBY", state, "x"))
+        now[0] += 0.01
+    assert repeat.pending() == [
+        "ACTIVE -> STANDBY: x [39 more like this in 1 s]",
+        "STANDBY -> ACTIVE: x [39 more like this in 1 s]",
+    ]
+    assert repeat.pending() == []  # owed once
