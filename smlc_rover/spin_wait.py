@@ -6,7 +6,8 @@ sleeper costs tens of microseconds on both sides, the sender's sendto included: 
 here, a UDP round trip between two processes takes 84 us when both sleep and 9 us when the
 receiver polls (select with a zero timeout) instead. A bounded spin buys that back for the
 price of the CPU it burns; it helps only when the peer runs on another core, so it is
-turned off when this process may use one CPU only.
+turned off when this process may use one CPU only, and it yields the core after every
+poll: without that, on a loaded 2-core machine the lockstep rig ran 2-3.5x slower.
 """
 
 from __future__ import annotations
@@ -31,4 +32,5 @@ def select_readable(fds: Sequence[int], timeout: float, spin: float = 0.0) -> li
     while time.perf_counter() < spin_end:
         if ready := select.select(fds, [], [], 0)[0]:
             return ready
+        os.sched_yield()  # a process waiting for this core runs first (the peer, when loaded)
     return select.select(fds, [], [], max(0.0, deadline - time.perf_counter()))[0]
