@@ -16,7 +16,7 @@ from pymavlink import mavutil
 from sitl.counters import TRUNCATED
 from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.config import parse_endpoint
-from smlc_rover.mavlink.connection import SigningKeyError, read_signing_key
+from smlc_rover.mavlink.connection import LinkError, SigningKeyError, read_signing_key, require_mavlink2
 from smlc_rover.mavlink.pinning import PeerPins
 from smlc_rover.mavlink.udp import PinnedUdp
 from smlc_rover.mavlink.untyped import Message
@@ -37,12 +37,20 @@ def load_signing_key(path: str) -> bytes:
 
 
 def open_connection(url: str, sysid: int, compid: int) -> mavutil.mavfile:
-    """UDP links on an exclusively bound, single-peer socket; anything else as pymavlink opens it."""
+    """UDP links on an exclusively bound, single-peer socket; anything else as pymavlink opens
+    it. ValueError unless it speaks MAVLink 2 (pymavlink imported before `sitl` speaks 1)."""
     kind = url.partition(":")[0]
     if kind in ("udpin", "udpout", "udp"):
         endpoint = parse_endpoint(url)
-        return PinnedUdp(endpoint.address, endpoint.number, endpoint.kind == "udpin", sysid, compid)
-    return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+        conn = PinnedUdp(endpoint.address, endpoint.number, endpoint.kind == "udpin", sysid, compid)
+    else:
+        conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
+    try:
+        require_mavlink2(conn)
+    except LinkError as exc:
+        conn.close()
+        raise ValueError(str(exc)) from None
+    return conn
 
 
 class Link:
