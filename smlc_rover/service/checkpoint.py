@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import stat
 import tempfile
 from collections import Counter
 from collections.abc import Mapping
@@ -41,13 +42,19 @@ def save_checkpoint(path: str | Path, fingerprint: str, states: dict[str, Any]) 
 
 
 def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
-    """The saved states, or CheckpointError if unreadable or written under another config."""
+    """The saved states, or CheckpointError (naming the file and why) if it is unreadable, not
+    a checkpoint, or written under another config."""
     try:
-        data = json.loads(Path(path).read_text())
+        text = _read_regular_file(Path(path)).decode("utf-8")
+        data = json.loads(text)
     except OSError as exc:
         raise CheckpointError(f"checkpoint {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise CheckpointError(f"checkpoint {path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     except json.JSONDecodeError as exc:
         raise CheckpointError(f"checkpoint {path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise CheckpointError(f"checkpoint {path}: nested too deeply to be a checkpoint") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(
             f"checkpoint {path}: unknown format {data.get('format')!r}"
@@ -64,6 +71,15 @@ def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
     if not isinstance(states, dict):
         raise CheckpointError(f"checkpoint {path}: no controller states")
     return states
+
+
+def _read_regular_file(path: Path) -> bytes:
+    """The file's bytes; CheckpointError if it is not a regular file (reading a FIFO blocks
+    until a writer comes: the start would hang). Opened without blocking, then checked."""
+    with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK), "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise CheckpointError(f"checkpoint {path}: not a regular file")
+        return fh.read()
 
 
 class Checkpointer:
