@@ -130,6 +130,7 @@ class Checkpointer:
         try:
             save_checkpoint(self.path, self.fingerprint, self.states())
             self.counters["checkpoints"] += 1
-        except OSError as exc:
-            log.error("checkpoint to %s failed: %s", self.path, exc)
+        except OSError as exc:  # strerror, not str(exc): that names the random temp file,
+            # and the log's repeat filter would never see two failures as one kind
+            log.error("checkpoint to %s failed: %s", self.path, exc.strerror or exc)
             self.counters["checkpoint_errors"] += 1

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from smlc_rover.core.baselines import PID, PIDConfig
+from smlc_rover.logs import RepeatFilter
 from smlc_rover.service.checkpoint import Checkpointer, CheckpointError, load_checkpoint
 
 FINGERPRINT = "fp"
@@ -80,3 +81,22 @@ def test_a_binary_checkpoint_is_refused_naming_the_file(tmp_path, caplog):
     with pytest.raises(CheckpointError, match=rf"^checkpoint {path}: not UTF-8 text"):
         load_checkpoint(path, FINGERPRINT)
     assert "not UTF-8 text" in refused_warm_start(path, caplog)
+
+
+# ---- save errors -----------------------------------------------------------------------
+
+
+def test_a_failing_save_names_the_checkpoint_not_its_temp_file_so_repeats_collapse(tmp_path, caplog):
+    path = tmp_path / "learned.json"
+    path.mkdir()  # rename onto a directory fails, as root too (a read-only directory does not)
+    counters = Counter[str]()
+    checkpointer = Checkpointer(path, FINGERPRINT, controllers(), counters)
+    with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
+        checkpointer.save()
+        checkpointer.save()
+    assert counters["checkpoint_errors"] == 2 and counters["checkpoints"] == 0
+    first, second = caplog.records
+    assert first.getMessage() == f"checkpoint to {path} failed: Is a directory"
+    repeats = RepeatFilter(clock=lambda: 0.0)
+    assert repeats.filter(first) and not repeats.filter(second)  # one line per interval
+    assert os.listdir(tmp_path) == ["learned.json"]  # the temp files removed
