@@ -1,5 +1,5 @@
 """Learned controller state on disk: written atomically, refused if from another config;
-`Checkpointer` is the service's warm start and saves."""
+`Checkpointer` is the service's warm start and saves, written by a thread of their own."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import logging
 import os
 import stat
 import tempfile
+import threading
 from collections import Counter
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,14 +20,19 @@ from smlc_rover.core.controller import Controller
 log = logging.getLogger("smlc_rover.service")
 
 FORMAT = 1
+SAVE_TIMEOUT = 3.0
+"""Seconds the save at stop waits for the disk at most (the unit gives a stop 5 s)."""
 
 
 class CheckpointError(ValueError):
     """A checkpoint cannot be used; the message says why."""
 
 
-def save_checkpoint(path: str | Path, fingerprint: str, states: dict[str, Any]) -> None:
-    """Write {format, fingerprint, states} to `path` atomically (temp file, fsync, rename)."""
+def save_checkpoint(
+    path: str | Path, fingerprint: str, states: dict[str, Any], fsync: Callable[[int], None] = os.fsync
+) -> None:
+    """Write {format, fingerprint, states} to `path` atomically (temp file, fsync, rename);
+    `fsync` is injectable, as a slow or failing disk."""
     path = Path(path)
     payload = json.dumps({"format": FORMAT, "fingerprint": fingerprint, "states": states})
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
@@ -34,7 +40,7 @@ def save_checkpoint(path: str | Path, fingerprint: str, states: dict[str, Any]) 
         with os.fdopen(fd, "w") as fh:
             fh.write(payload)
             fh.flush()
-            os.fsync(fh.fileno())
+            fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -84,7 +90,11 @@ def _read_regular_file(path: Path) -> bytes:
 
 class Checkpointer:
     """The regimes' learned state and its file: warm start from it, save to it; what happens
-    is counted in `counters` (warm_starts, checkpoint_refused, checkpoints, checkpoint_errors)."""
+    is counted in `counters` (warm_starts, checkpoint_refused, checkpoints, checkpoint_errors).
+
+    Saves are written by one writer thread, which runs while there is a snapshot to write
+    and gets plain data only (`states()`, taken by the caller), never the controllers.
+    """
 
     def __init__(
         self,
@@ -92,11 +102,16 @@ class Checkpointer:
         fingerprint: str,
         controllers: Mapping[Regime, Controller],
         counters: Counter[str],
+        fsync: Callable[[int], None] = os.fsync,
     ) -> None:
         self.path = path
         self.fingerprint = fingerprint
         self.controllers = controllers
         self.counters = counters
+        self._fsync = fsync
+        self._changed = threading.Condition()  # guards the two below
+        self._latest: dict[str, Any] | None = None  # the snapshot still to write
+        self._writer: threading.Thread | None = None
 
     def states(self) -> dict[str, Any]:
         """Every regime's learned state as plain data."""
@@ -123,14 +138,59 @@ class Checkpointer:
         log.info("warm start from %s", self.path)
         self.counters["warm_starts"] += 1
 
-    def save(self) -> None:
-        """Write the learned state (if a path is configured); failures are logged, not raised."""
+    def save_in_background(self) -> None:
+        """Hand the learned state to the writer thread and return at once: the control loop
+        must not wait on the disk (an SD card's fsync can take 700 ms). A snapshot not yet
+        being written is replaced by the newer one, so nothing queues up."""
         if self.path is None:
             return
+        states = self.states()
+        with self._changed:
+            self._latest = states
+            if self._writer is None:
+                self._writer = threading.Thread(
+                    target=self._write_all, args=(self.path,), name="checkpoint-writer", daemon=True
+                )
+                self._writer.start()
+
+    def flush(self, timeout: float) -> bool:
+        """Wait at most `timeout` s for every snapshot handed over to be written: whether they were."""
+        with self._changed:
+            return self._changed.wait_for(lambda: self._writer is None, timeout)
+
+    def save(self, timeout: float = SAVE_TIMEOUT) -> None:
+        """Write the learned state and wait for it, the write in progress first (the save at
+        stop), at most `timeout` s in all: a hung disk must not hold the stop for ever."""
+        if self.path is None:
+            return
+        self.save_in_background()
+        if not self.flush(timeout):
+            log.error(
+                "checkpoint to %s not written within %g s (the disk is slow or hung): going on without it",
+                self.path,
+                timeout,
+            )
+
+    def _write_all(self, path: str | Path) -> None:
+        """The writer thread: write the latest snapshot until none is left, then end."""
+        while True:
+            with self._changed:
+                states, self._latest = self._latest, None
+                if states is None:
+                    self._writer = None
+                    self._changed.notify_all()
+                    return
+            self._write(path, states)
+
+    def _write(self, path: str | Path, states: dict[str, Any]) -> None:
+        """Save one snapshot, counted; failures are logged, not raised (the writer goes on)."""
         try:
-            save_checkpoint(self.path, self.fingerprint, self.states())
+            save_checkpoint(path, self.fingerprint, states, self._fsync)
             self.counters["checkpoints"] += 1
         except OSError as exc:  # strerror, not str(exc): that names the random temp file,
             # and the log's repeat filter would never see two failures as one kind
-            log.error("checkpoint to %s failed: %s", self.path, exc.strerror or exc)
+            log.error("checkpoint to %s failed: %s", path, exc.strerror or exc)
+            self.counters["checkpoint_errors"] += 1
+        except Exception:  # a bug, not the disk: its traceback, and the next save still runs
+            log.exception("checkpoint to %s failed", path)
             self.counters["checkpoint_errors"] += 1

@@ -8,6 +8,7 @@ waits on an event: tests wait on events, never on a fixed sleep.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import logging
 import os
@@ -100,3 +101,115 @@ def test_a_failing_save_names_the_checkpoint_not_its_temp_file_so_repeats_collap
     repeats = RepeatFilter(clock=lambda: 0.0)
     assert repeats.filter(first) and not repeats.filter(second)  # one line per interval
     assert os.listdir(tmp_path) == ["learned.json"]  # the temp files removed
+
+
+# ---- the background writer -------------------------------------------------------------
+
+
+class SlowDisk:
+    """An fsync held until `release` is set (the SD card's 300-700 ms, for as long as a test
+    needs); it counts the writes that reach it and the most of them in progress at once."""
+
+    def __init__(self) -> None:
+        self.release = threading.Event()
+        self.reached = threading.Semaphore(0)
+        self.calls = 0
+        self.in_progress = 0
+        self.most_in_progress = 0
+        self._lock = threading.Lock()
+
+    def __call__(self, fd: int) -> None:
+        with self._lock:
+            self.calls += 1
+            self.in_progress += 1
+            self.most_in_progress = max(self.most_in_progress, self.in_progress)
+        self.reached.release()
+        self.release.wait(WAIT)
+        os.fsync(fd)
+        with self._lock:
+            self.in_progress -= 1
+
+
+class SnapshotPID(PID):
+    """A PID whose every state snapshot is counted: a test can wait until one is taken."""
+
+    def __init__(self, integral: float) -> None:
+        super().__init__(PIDConfig(), 1.0)
+        self.integral = integral
+        self.snapshots = threading.Semaphore(0)
+
+    def state_dict(self) -> dict[str, float]:
+        self.snapshots.release()
+        return super().state_dict()
+
+
+def test_a_background_save_returns_during_the_write_and_the_latest_snapshot_is_written(tmp_path):
+    path, disk, regimes, counters = tmp_path / "learned.json", SlowDisk(), controllers(1.0), Counter[str]()
+    checkpointer = Checkpointer(path, FINGERPRINT, regimes, counters, fsync=disk)
+    checkpointer.save_in_background()
+    assert disk.reached.acquire(timeout=WAIT)  # the first write is held in fsync
+    for integral in (2.0, 3.0):
+        regimes["follow"].integral = integral
+        checkpointer.save_in_background()
+    assert disk.in_progress == 1 and not path.exists()  # returned with the write in progress
+    regimes["follow"].integral = 4.0  # the live controller: the writer must not read it
+    disk.release.set()
+    assert checkpointer.flush(WAIT)
+    assert saved_integral(path) == 3.0  # the latest snapshot; 2.0 was superseded, not queued
+    assert disk.calls == 2 and disk.most_in_progress == 1  # never two writes at once
+    assert counters["checkpoints"] == 2 and counters["checkpoint_errors"] == 0
+
+
+def test_the_save_at_stop_waits_for_the_write_in_progress_then_writes_the_final_state(tmp_path):
+    path, disk, follow = tmp_path / "learned.json", SlowDisk(), SnapshotPID(1.0)
+    checkpointer = Checkpointer(path, FINGERPRINT, {**controllers(), "follow": follow}, Counter(), fsync=disk)
+    checkpointer.save_in_background()
+    assert follow.snapshots.acquire(timeout=WAIT) and disk.reached.acquire(timeout=WAIT)
+    follow.integral = 2.0
+    returned: list[bool] = []
+
+    def save_at_stop() -> None:
+        checkpointer.save()
+        returned.append(disk.release.is_set())  # whether the first write had been let go
+
+    stop = threading.Thread(target=save_at_stop)
+    stop.start()
+    assert follow.snapshots.acquire(timeout=WAIT)  # save() took the final state
+    disk.release.set()
+    stop.join(WAIT)
+    assert returned == [True] and saved_integral(path) == 2.0
+    assert disk.calls == 2 and disk.most_in_progress == 1
+
+
+def test_the_save_at_stop_gives_up_on_a_hung_disk_after_its_timeout(tmp_path, caplog):
+    path, disk = tmp_path / "learned.json", SlowDisk()
+    checkpointer = Checkpointer(path, FINGERPRINT, controllers(1.0), Counter(), fsync=disk)
+    with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
+        checkpointer.save(timeout=0.05)
+    assert caplog.messages == [
+        f"checkpoint to {path} not written within 0.05 s (the disk is slow or hung): going on without it"
+    ]
+    disk.release.set()  # the disk comes back: the write handed over still completes
+    assert checkpointer.flush(WAIT) and saved_integral(path) == 1.0
+
+
+def test_writer_errors_are_logged_and_counted_and_the_writer_goes_on(tmp_path, caplog):
+    path, counters = tmp_path / "learned.json", Counter[str]()
+    failures: list[Exception] = [OSError(errno.EIO, os.strerror(errno.EIO)), RuntimeError("a bug")]
+
+    def failing_fsync(fd: int) -> None:
+        if failures:
+            raise failures.pop(0)
+        os.fsync(fd)
+
+    checkpointer = Checkpointer(path, FINGERPRINT, controllers(1.0), counters, fsync=failing_fsync)
+    with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
+        for _ in range(3):
+            checkpointer.save()
+    assert caplog.messages == [
+        f"checkpoint to {path} failed: Input/output error",
+        f"checkpoint to {path} failed",  # with the bug's traceback
+    ]
+    assert caplog.records[1].exc_info is not None
+    assert counters["checkpoint_errors"] == 2 and counters["checkpoints"] == 1
+    assert os.listdir(tmp_path) == ["learned.json"] and saved_integral(path) == 1.0
