@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import stat
 import tempfile
 import threading
@@ -35,7 +36,7 @@ def save_checkpoint(
     `fsync` is injectable, as a slow or failing disk."""
     path = Path(path)
     payload = json.dumps({"format": FORMAT, "fingerprint": fingerprint, "states": states})
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path), dir=path.parent or ".")
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(payload)
@@ -45,6 +46,25 @@ def save_checkpoint(
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _temp_prefix(path: Path) -> str:
+    """How the name of a temp file save_checkpoint writes for `path` begins."""
+    return f".{path.name}."
+
+
+def remove_stale_temp_files(path: str | Path) -> int:
+    """Remove the temp files a killed save_checkpoint left beside `path` (regular files named as
+    mkstemp names them: the prefix and 8 of a-z, 0-9, _), nothing else; how many it removed."""
+    path = Path(path)
+    stale = re.compile(re.escape(_temp_prefix(path)) + "[a-z0-9_]{8}")
+    removed = 0
+    with os.scandir(path.parent) as entries:
+        for entry in entries:
+            if stale.fullmatch(entry.name) and entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed += 1
+    return removed
 
 
 def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
@@ -112,6 +132,18 @@ class Checkpointer:
         self._changed = threading.Condition()  # guards the two below
         self._latest: dict[str, Any] | None = None  # the snapshot still to write
         self._writer: threading.Thread | None = None
+        if path is not None:
+            self._remove_stale_temp_files(path)
+
+    def _remove_stale_temp_files(self, path: str | Path) -> None:
+        """At start: nothing else removes the temp files of saves killed mid-write (SIGKILL)."""
+        try:
+            removed = remove_stale_temp_files(path)
+        except OSError as exc:
+            log.warning("temporary files of checkpoint %s not removed: %s", path, exc.strerror or exc)
+            return
+        if removed:
+            log.warning("removed %d temporary files of checkpoint %s left by killed saves", removed, path)
 
     def states(self) -> dict[str, Any]:
         """Every regime's learned state as plain data."""

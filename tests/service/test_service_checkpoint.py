@@ -12,12 +12,16 @@ import errno
 import json
 import logging
 import os
+import signal
+import subprocess
+import sys
 import threading
 from collections import Counter
 from pathlib import Path
 
 import pytest
 
+import smlc_rover
 from smlc_rover.core.baselines import PID, PIDConfig
 from smlc_rover.logs import RepeatFilter
 from smlc_rover.service.checkpoint import Checkpointer, CheckpointError, load_checkpoint
@@ -213,3 +217,41 @@ def test_writer_errors_are_logged_and_counted_and_the_writer_goes_on(tmp_path, c
     assert caplog.records[1].exc_info is not None
     assert counters["checkpoint_errors"] == 2 and counters["checkpoints"] == 1
     assert os.listdir(tmp_path) == ["learned.json"] and saved_integral(path) == 1.0
+
+
+# ---- temp files left by a killed save --------------------------------------------------
+
+KILLED_SAVE = """
+import os, signal, sys
+from smlc_rover.service.checkpoint import save_checkpoint
+save_checkpoint(sys.argv[1], "fp", {}, fsync=lambda fd: os.kill(os.getpid(), signal.SIGKILL))
+"""
+
+
+def test_temp_files_of_a_killed_save_are_removed_at_start_and_nothing_else(tmp_path, caplog):
+    path = tmp_path / "learned.json"
+    root = str(Path(smlc_rover.__file__).parents[1])
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_SAVE, str(path)], env={**os.environ, "PYTHONPATH": root}, timeout=60
+    )
+    assert killed.returncode == -signal.SIGKILL
+    (left,) = os.listdir(tmp_path)  # the temp file save_checkpoint was writing
+    assert left.startswith(".learned.json.")
+    (tmp_path / ".learned.json.a1_b2c3d").write_text("{}")  # another save, killed earlier
+    path.write_text("{}")
+    kept = [
+        ".learned.json.abc",
+        ".learned.json.abcdefgh.bak",
+        ".learned.json.ABCDEFGH",
+        ".other.json.abcdefgh",
+    ]
+    for name in kept:
+        (tmp_path / name).write_text("{}")
+    (tmp_path / ".learned.json.zzzzzzzz").mkdir()  # the pattern, but not a file
+    os.symlink(path, tmp_path / ".learned.json.symlink")
+    with caplog.at_level(logging.INFO, logger="smlc_rover.service"):
+        Checkpointer(path, FINGERPRINT, controllers(), Counter())
+    assert caplog.messages == [f"removed 2 temporary files of checkpoint {path} left by killed saves"]
+    assert sorted(os.listdir(tmp_path)) == sorted(
+        ["learned.json", *kept, ".learned.json.zzzzzzzz", ".learned.json.symlink"]
+    )
