@@ -12,6 +12,7 @@ import errno
 import json
 import logging
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -65,7 +66,7 @@ def refused_warm_start(path: Path, caplog: pytest.LogCaptureFixture) -> str:
 def test_a_deeply_nested_checkpoint_is_refused_naming_the_file(tmp_path, caplog):
     path = tmp_path / "learned.json"
     path.write_text(f'{{"format": 1, "fingerprint": "{FINGERPRINT}", "states": {"[" * 100_000}')
-    with pytest.raises(CheckpointError, match=rf"^checkpoint {path}: nested too deeply"):
+    with pytest.raises(CheckpointError, match=rf"^checkpoint {re.escape(str(path))}: nested too deeply"):
         load_checkpoint(path, FINGERPRINT)
     assert "nested too deeply" in refused_warm_start(path, caplog)
 
@@ -83,7 +84,7 @@ def test_a_fifo_at_the_checkpoint_path_is_refused_without_blocking(tmp_path, cap
 def test_a_binary_checkpoint_is_refused_naming_the_file(tmp_path, caplog):
     path = tmp_path / "learned.json"
     path.write_bytes(b"\x80\xff\x00binary")
-    with pytest.raises(CheckpointError, match=rf"^checkpoint {path}: not UTF-8 text"):
+    with pytest.raises(CheckpointError, match=rf"^checkpoint {re.escape(str(path))}: not UTF-8 text"):
         load_checkpoint(path, FINGERPRINT)
     assert "not UTF-8 text" in refused_warm_start(path, caplog)
 
