@@ -288,8 +288,8 @@ class ControlService:
                 self._step(received_perf, now)
             if heartbeat.due(now):
                 link.send_heartbeat()
-            if checkpoint.due(now):
-                self.checkpoints.save()
+            if checkpoint.due(now):  # written by another thread: a slow disk never holds the loop
+                self.checkpoints.save_in_background()
             # A throttle late within the last watchdog interval starves the watchdog.
             if self.delivery.feeds_watchdog(now, self.notifier.interval or 0.0):
                 self.notifier.watchdog_if_due(now)
