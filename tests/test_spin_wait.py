@@ -63,3 +63,28 @@ def test_spin_is_off_on_one_cpu():
         assert usable_spin(0.001) == 0.0
     finally:
         os.sched_setaffinity(0, cpus)
+
+
+def test_the_service_spins_in_lockstep_only():
+    from smlc_rover.service.config import load_service_config
+    from smlc_rover.service.loop import input_spin
+
+    spin = 0.0005 if len(os.sched_getaffinity(0)) > 1 else 0.0
+    assert input_spin(load_service_config(None, [])) == 0.0
+    assert input_spin(load_service_config(None, ["control.trigger='ego_position'"])) == 0.0
+    assert input_spin(load_service_config(None, ["control.trigger='lockstep'"])) == spin
+    assert (
+        input_spin(load_service_config(None, ["control.trigger='lockstep'", "control.lockstep_spin_us=0"]))
+        == 0
+    )
+
+
+def test_a_link_waiting_with_a_spin_returns_on_data(pair):
+    from smlc_rover.mavlink import MavlinkSettings, VehicleLink
+
+    with VehicleLink.open(MavlinkSettings(endpoint="udpin:127.0.0.1:0")) as link:
+        _, tx = pair
+        tx.sendto(b"x", link.local_address)
+        start = time.monotonic()
+        link.wait_readable(30.0, spin=0.001)
+        assert time.monotonic() - start < 30.0

@@ -45,6 +45,7 @@ from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
 from smlc_rover.mavlink.messages import DEFAULT_LIMITS, Decoder, Invalid, Sample, VehicleStatus
 from smlc_rover.mavlink.pinning import PeerPins, resolve_address
 from smlc_rover.mavlink.udp import Address, PinnedUdp
+from smlc_rover.spin_wait import select_readable
 
 mavlink = mavutil.mavlink
 log = logging.getLogger(__name__)
@@ -320,9 +321,15 @@ class VehicleLink:
             if name == "vehicle":
                 self._decoder.forget_vehicle()
 
-    def wait_readable(self, timeout: float) -> None:
-        """Block up to `timeout` s until something can be read (returns early on data)."""
-        if timeout > 0:
+    def wait_readable(self, timeout: float, spin: float = 0.0) -> None:
+        """Block up to `timeout` s until something can be read (returns early on data),
+        polling without sleeping for the first `spin` s (spin_wait.select_readable)."""
+        if timeout <= 0:
+            return
+        fd = self._conn.fd
+        if spin > 0 and fd is not None:
+            select_readable((fd,), timeout, spin)
+        else:
             self._conn.select(timeout)
 
     def wait_heartbeat(self, timeout: float) -> VehicleStatus | None:

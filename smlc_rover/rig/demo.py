@@ -37,13 +37,12 @@ PILOT_SYSID, PILOT_COMPID = 255, 190
 ZENOH_DEFAULT_PORT = 7447
 PAPER_MIN_GAP = -1.0
 """failsafe.min_gap [m] for the paper's scenarios, as config/rover-ardupilot.toml has it."""
-DEMO_SITL_SPIN_US = 0.0
-"""The demo's SITL waits for the service's turn without polling (`clock.lockstep_spin_us`).
-The turn takes ~300 us, longer than a useful spin, and while the service works its process's
-other threads (telemetry, Zenoh, the subscriber) need the second core: a SITL polling that
-core away made the demo slower, 3.7 s -> 4.1 s (200 us) and 4.9 s (500 us), medians of 4 at
-a load of ~3 on the 2-core VM. A poll that yields the CPU (sched_yield in spin_wait's loop)
-would make 500 us pay (3.1 s)."""
+DEMO_SITL_SPIN_US = 500.0
+"""How long the demo's SITL polls for the service's turn before it sleeps
+(`clock.lockstep_spin_us`); the service polls as long for the SITL's (its
+`control.lockstep_spin_us`). Both polls yield the CPU (spin_wait), so the service process's
+other threads (telemetry, Zenoh, the subscriber) still get the second core. Medians of 3 on
+the 2-core VM at a load of ~1.5: 3.4 s with neither polling, 2.7 s with both at 500 us."""
 TRUTH_BURST = 10
 """Truth records the SITL puts at once (`truth.burst`) when only `run_rig`'s tap hears them:
 it reads them at the end of the run, so one wake-up of Zenoh's sender and of the tap's

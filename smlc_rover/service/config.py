@@ -39,16 +39,20 @@ class ControlConfig:
     dt from its timestamps; "lockstep" does the same on the vehicle's own clock (every
     timeout counts vehicle seconds) and acknowledges each position with SYSTEM_TIME, which
     is what steps a lockstep SITL (`smlc-sitl --lockstep`; never on a real vehicle).
+    lockstep_spin_us: in lockstep only, how long the loop polls for the SITL's next period
+    before it sleeps in select() (spin_wait: both sides skip a wake-up; off on one CPU).
     """
 
     rate_hz: float = 100.0
     trigger: Literal["timer", "ego_position", "lockstep"] = "timer"
     slew_rate: float = 4.0
     enabled: bool = True
+    lockstep_spin_us: float = 500.0
 
     def __post_init__(self) -> None:
         require_in(self.rate_hz, "rate_hz", 1.0, 1000.0, "Hz")
         require_in(self.slew_rate, "slew_rate", 0.0, 1000.0, "throttle/s (0: no limit)")
+        require_in(self.lockstep_spin_us, "lockstep_spin_us", 0.0, 10000.0, "us (0: never spin)")
 
     @property
     def period(self) -> float:

@@ -42,6 +42,7 @@ from smlc_rover.service.schedule import Periodic, StepSchedule
 from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide
 from smlc_rover.service.vehicle_state import Snapshot, VehicleState
+from smlc_rover.spin_wait import usable_spin
 from smlc_rover.telemetry import Telemetry
 from smlc_rover.telemetry.history import PublisherHistory
 
@@ -66,6 +67,15 @@ def requested_rates(config: ServiceConfig) -> dict[int, float]:
     if config.autopilot.ekf_flags:
         rates[mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT] = config.autopilot.ekf_rate_hz
     return rates
+
+
+def input_spin(config: ServiceConfig) -> float:
+    """How long [s] the loop polls for input before it sleeps: control.lockstep_spin_us in
+    lockstep (the SITL waits for our turn, we for its), never on a vehicle's timer, never on
+    one CPU (spin_wait)."""
+    if config.control.trigger != "lockstep":
+        return 0.0
+    return usable_spin(config.control.lockstep_spin_us * 1e-6)
 
 
 def freeze_start_up_objects() -> None:
@@ -271,8 +281,9 @@ class ControlService:
         schedule.start(self.clock())
         heartbeat = Periodic(self.clock(), 1.0)
         checkpoint = Periodic(self.clock() + cfg.checkpoint.period_s, cfg.checkpoint.period_s)
+        spin = input_spin(cfg)
         while not self.stop_event.is_set():
-            link.wait_readable(schedule.wait(self.clock()))
+            link.wait_readable(schedule.wait(self.clock()), spin)
             events = link.poll()
             received_perf = time.perf_counter()
             now = self._take_in(events)
