@@ -129,7 +129,8 @@ class TelemetryConfig:
     one sample every `decimation` steps, and an optional Zenoh JSON5 config file. For late
     and lossy subscribers the publisher caches the last `sample_cache` samples and
     `event_cache` events of the run, and sends a miss-detection heartbeat every
-    `heartbeat_s` (docs/telemetry.md)."""
+    `heartbeat_s` (docs/telemetry.md). It answers at most `max_queries_per_s` status and
+    params queries per second over all peers, so a query flood cannot starve the loop."""
 
     enabled: bool = True
     prefix: str = "smlc"
@@ -139,12 +140,14 @@ class TelemetryConfig:
     sample_cache: int = 500
     event_cache: int = 1000
     heartbeat_s: float = 0.5
+    max_queries_per_s: float = 50.0
 
     def __post_init__(self) -> None:
         require_in(self.decimation, "decimation", 1, 100_000, "steps")
         require_in(self.sample_cache, "sample_cache", 1, 1_000_000, "samples")
         require_in(self.event_cache, "event_cache", 1, 1_000_000, "events")
         require_in(self.heartbeat_s, "heartbeat_s", 0.01, 60.0, "s")
+        require_in(self.max_queries_per_s, "max_queries_per_s", 0.1, 10_000.0, "queries/s")
         for key, check in (("prefix", validate_prefix), ("vehicle_id", validate_vehicle_id)):
             try:
                 check(getattr(self, key))
