@@ -5,9 +5,13 @@ sample and appends it (dropping, and counting, when full). A worker thread wakes
 every `poll_interval` (5 ms), drains the deque and owns every data-plane Zenoh
 call: it encodes and puts samples and events, and answers queries. Polling,
 rather than a blocking queue, spares the loop a thread wake-up (a syscall) per
-sample. Queryable callbacks only append the query, so they never block Zenoh's
-threads, and the provider callables run on the worker, one at a time. If Zenoh
-cannot start, the object logs why and stays a no-op with `available = False`.
+sample. Queryable callbacks only append the query to a queue of its own (so a
+query flood never takes a sample's place), and only while a token bucket allows
+(`max_queries_per_s`, over all peers): the others are dropped unanswered and
+counted. They never block Zenoh's threads, and the provider callables run on the
+worker, one at a time; each reply body is encoded once per object a provider
+returns, not per query. If Zenoh cannot start, the object logs why and stays a
+no-op with `available = False`.
 
 Samples and events go out through zenoh-ext's advanced publishers (advanced.py):
 a late joiner gets the recent samples and the run's events from their caches, and a
@@ -24,6 +28,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import Any
 
 import zenoh
@@ -32,6 +37,7 @@ import zenoh.ext as zext
 from smlc_rover.telemetry.advanced import declare_publisher
 from smlc_rover.telemetry.history import PublisherHistory
 from smlc_rover.telemetry.keys import DEFAULT_PREFIX, vehicle_keys
+from smlc_rover.telemetry.ratelimit import TokenBucket
 from smlc_rover.telemetry.schema import SCHEMA_VERSION, encode
 from smlc_rover.telemetry.zconfig import ConfigSource, load_config, peer_config
 
@@ -40,6 +46,10 @@ log = logging.getLogger(__name__)
 Provider = Callable[[], Mapping[str, Any]]
 
 _SAMPLE, _EVENT, _STATUS, _PARAMS = "sample", "event", "status", "params"
+_NOTHING: Mapping[str, Any] = MappingProxyType({})  # what an absent provider provides
+
+QUERY_QUEUE_SIZE = 64  # queries waiting for the worker; more are dropped like those over the rate
+QUERY_BURST_S = 0.1  # the query bucket holds this long's worth of queries (at least one)
 
 
 class Telemetry:
@@ -57,9 +67,13 @@ class Telemetry:
         poll_interval: float = 0.005,
         close_timeout: float = 1.0,
         history: PublisherHistory | None = None,
+        max_queries_per_s: float = 50.0,
     ) -> None:
         """Validate the keys (KeyExprError names a bad prefix or id); open nothing yet. `history`
-        says what the caches keep for late joiners (default PublisherHistory())."""
+        says what the caches keep for late joiners (default PublisherHistory()). At most
+        `max_queries_per_s` status and params queries are answered per second, over all peers,
+        in bursts of up to QUERY_BURST_S's worth. A provider must return a new mapping when
+        its content changes: the encoded reply is cached on the returned object's identity."""
         if queue_size < 1:
             raise ValueError(f"telemetry queue_size must be >= 1, got {queue_size}")
         self.keys = vehicle_keys(prefix, vehicle)
@@ -68,13 +82,21 @@ class Telemetry:
         self.published = 0
         self.dropped = 0
         self.failures = 0
+        self.queries_dropped = 0
         self.matched = False
         self._config_source = zenoh_config
         self.history = history or PublisherHistory()
-        self._providers: dict[str, Provider | None] = {_STATUS: status, _PARAMS: params}
+        self._providers: dict[str, Provider] = {
+            _STATUS: status or (lambda: _NOTHING),
+            _PARAMS: params or (lambda: _NOTHING),
+        }
+        self._encoded: dict[str, tuple[Mapping[str, Any], bytes]] = {}  # kind: (provided, body)
         self._close_timeout = close_timeout
         self._pending: deque[tuple[str, Any]] = deque()
         self._capacity = queue_size
+        self._queries: deque[tuple[str, zenoh.Query]] = deque()
+        self._query_bucket = TokenBucket(max_queries_per_s, max(1.0, max_queries_per_s * QUERY_BURST_S))
+        self._query_lock = threading.Lock()  # Zenoh may run queryable callbacks concurrently
         self._poll_interval = poll_interval
         self._stop = threading.Event()
         self._seq = {_SAMPLE: itertools.count(), _EVENT: itertools.count()}
@@ -149,10 +171,26 @@ class Telemetry:
         """A queryable callback that hands the query to the worker and returns at once."""
 
         def on_query(query: zenoh.Query) -> None:
-            if not self._offer((kind, query)):
-                self._warn_once(f"{kind} query", f"{kind} query dropped: telemetry queue is full")
+            refused = self._admit(kind, query)
+            if refused is not None:
+                query.drop()  # finalised unanswered: the querier gets no reply
+                self._warn_once("query", f"{kind} query dropped: {refused} (later drops are only counted)")
 
         return on_query
+
+    def _admit(self, kind: str, query: zenoh.Query) -> str | None:
+        """Queue `query` for the worker if the rate limit and the query queue allow it;
+        otherwise count the drop and say why."""
+        with self._query_lock:
+            if len(self._queries) >= QUERY_QUEUE_SIZE:
+                refused = "the query queue is full"
+            elif not self._query_bucket.take():
+                refused = f"over {self._query_bucket.rate:g} queries/s"
+            else:
+                self._queries.append((kind, query))
+                return None
+            self.queries_dropped += 1
+        return refused
 
     def _offer(self, item: tuple[str, Any]) -> bool:
         """Hand `item` to the worker without waiting (deque appends are atomic); False if full."""
@@ -185,8 +223,9 @@ class Telemetry:
         return self._publish(_EVENT, {"time": None, "wall_time": time.time(), **event})
 
     def stats(self) -> dict[str, int]:
-        """Counters of this publisher: published, dropped (queue full), failures, queued now, and
-        the samples and events stamped (each stream's next seq)."""
+        """Counters of this publisher: published, dropped (queue full), failures, samples and
+        events queued now, the samples and events stamped (each stream's next seq), and the
+        queries dropped unanswered (over the rate limit or the query queue full)."""
         return {
             "published": self.published,
             "dropped": self.dropped,
@@ -194,14 +233,16 @@ class Telemetry:
             "queued": len(self._pending),
             "samples": self._stamped[_SAMPLE],
             "events": self._stamped[_EVENT],
+            "queries_dropped": self.queries_dropped,
         }
 
     def _run(self) -> None:
-        """Worker: drain the deque every poll_interval until stopped, then flush what is left."""
+        """Worker: drain both queues every poll_interval until stopped, then flush what is left."""
         while True:
             stopping = self._stop.wait(self._poll_interval)
-            while self._pending:
-                self._handle(*self._pending.popleft())
+            for queue in (self._pending, self._queries):  # samples and events first
+                while queue:
+                    self._handle(*queue.popleft())
             if stopping:
                 return
 
@@ -226,21 +267,25 @@ class Telemetry:
         key = self.keys.status if kind == _STATUS else self.keys.params
         with query:
             try:
-                body = self._reply_body(kind)
+                body = self._encoded_body(kind)
             except Exception as exc:  # the provider is service code: report, do not die
                 self._failed(kind, exc)
                 query.reply_err(encode({"error": f"{kind} provider failed: {exc!r}"}))
                 return
-            query.reply(key, encode(body), encoding=zenoh.Encoding.APPLICATION_JSON)
+            if kind == _STATUS:  # the stats, fresh for each reply, as its last member
+                body = body[:-1] + b',"telemetry":' + encode(self.stats()) + b"}"
+            query.reply(key, body, encoding=zenoh.Encoding.APPLICATION_JSON)
 
-    def _reply_body(self, kind: str) -> dict[str, Any]:
-        """The provider's mapping plus the header (and, for status, the publisher's stats)."""
-        provider = self._providers[kind]
-        body: dict[str, Any] = dict(provider()) if provider is not None else {}
-        body.update(schema=SCHEMA_VERSION, vehicle=self.keys.vehicle)
-        if kind == _STATUS:
-            body["telemetry"] = self.stats()
-        return body
+    def _encoded_body(self, kind: str) -> bytes:
+        """The provider's mapping plus the header as JSON, encoded only when the provider
+        returns another object than last time (a flood of queries must not re-encode it)."""
+        provided = self._providers[kind]()
+        cached = self._encoded.get(kind)
+        if cached is None or cached[0] is not provided:
+            header = {"schema": SCHEMA_VERSION, "vehicle": self.keys.vehicle}
+            cached = (provided, encode({**provided, **header}))
+            self._encoded[kind] = cached  # holding `provided` keeps its identity from being reused
+        return cached[1]
 
     def _warn_once(self, kind: str, message: str) -> None:
         """Log `message` only the first time something of `kind` goes wrong."""

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import socket
+import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from smlc_rover.ports import free_port
@@ -45,6 +47,19 @@ START_UP = (
     {"kind": "transition", "from_state": "WAITING", "to_state": "ACTIVE", "reason": "armed"},
     {"kind": "log", "level": "info", "message": "lead acquired"},
 )
+
+
+def stuck_status_provider() -> tuple[threading.Event, threading.Event, Callable[[], dict]]:
+    """A status provider that blocks the telemetry worker: `entered` is set once a query
+    reaches it, and it answers when `release` is set (or after 5 s)."""
+    entered, release = threading.Event(), threading.Event()
+
+    def stuck_status() -> dict:
+        entered.set()
+        release.wait(5.0)
+        return {"state": "ACTIVE"}
+
+    return entered, release, stuck_status
 
 
 def start_run(endpoint: str, history: PublisherHistory | None = None) -> Telemetry:

@@ -6,12 +6,11 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 import zenoh
-from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample
+from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, full_sample, stuck_status_provider
 
 from smlc_rover.telemetry import QueryFailed, Telemetry, TelemetrySubscriber
 from smlc_rover.telemetry.schema import SAMPLE_FIELDS, SCHEMA_VERSION, encode
@@ -92,7 +91,15 @@ def test_status_and_params_queryables_answer(telemetry, subscriber, provided):
     status = subscriber.query_status(VEHICLE)
     assert status["state"] == "ACTIVE" and status["counters"] == {"steps": 42}
     assert (status["schema"], status["vehicle"]) == (SCHEMA_VERSION, VEHICLE)
-    assert set(status["telemetry"]) == {"published", "dropped", "failures", "queued", "samples", "events"}
+    assert set(status["telemetry"]) == {
+        "published",
+        "dropped",
+        "failures",
+        "queued",
+        "samples",
+        "events",
+        "queries_dropped",
+    }
     assert subscriber.query_params(VEHICLE) == {
         **provided["params"],
         "schema": SCHEMA_VERSION,
@@ -163,19 +170,6 @@ def test_publish_without_subscribers_never_waits(telemetry):
     # Generous bound (50x the measured cost) only to catch a call that waits on the network.
     assert elapsed < 1.0, f"2000 publish_sample calls took {elapsed:.3f} s"
     assert telemetry.stats()["queued"] <= 256
-
-
-def stuck_status_provider() -> tuple[threading.Event, threading.Event, Callable[[], dict]]:
-    """A status provider that blocks the telemetry worker: `entered` is set once a query
-    reaches it, and it answers when `release` is set (or after 5 s)."""
-    entered, release = threading.Event(), threading.Event()
-
-    def stuck_status() -> dict:
-        entered.set()
-        release.wait(5.0)
-        return {"state": "ACTIVE"}
-
-    return entered, release, stuck_status
 
 
 def test_stalled_worker_drops_and_counts_instead_of_blocking(endpoint):
