@@ -237,6 +237,7 @@ class ControlService:
                 status=lambda: self._status,
                 params=lambda: self._params,
                 history=history,
+                max_queries_per_s=t.max_queries_per_s,
             )
             started = self._telemetry.start()
         except Exception as exc:  # Telemetry.start never raises; this guards the constructor
