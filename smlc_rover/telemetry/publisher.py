@@ -95,7 +95,8 @@ class Telemetry:
         self._pending: deque[tuple[str, Any]] = deque()
         self._capacity = queue_size
         self._queries: deque[tuple[str, zenoh.Query]] = deque()
-        self._query_bucket = TokenBucket(max_queries_per_s, max(1.0, max_queries_per_s * QUERY_BURST_S))
+        self.query_limit = TokenBucket(max_queries_per_s, max(1.0, max_queries_per_s * QUERY_BURST_S))
+        """The status and params queries answered: at most `rate` a second, `burst` at once."""
         self._query_lock = threading.Lock()  # Zenoh may run queryable callbacks concurrently
         self._poll_interval = poll_interval
         self._stop = threading.Event()
@@ -184,8 +185,8 @@ class Telemetry:
         with self._query_lock:
             if len(self._queries) >= QUERY_QUEUE_SIZE:
                 refused = "the query queue is full"
-            elif not self._query_bucket.take():
-                refused = f"over {self._query_bucket.rate:g} queries/s"
+            elif not self.query_limit.take():
+                refused = f"over {self.query_limit.rate:g} queries/s"
             else:
                 self._queries.append((kind, query))
                 return None

@@ -203,6 +203,12 @@ def test_the_telemetry_history_is_configured_from_the_service_config():
         assert (history.sample_cache, history.event_cache, history.heartbeat_s) == (7, 9, 0.25)
 
 
+def test_the_query_limit_is_configured_from_the_service_config():
+    with running_service("telemetry.max_queries_per_s=7") as rig:
+        assert rig.service.started.wait(10)
+        assert rig.service.telemetry.query_limit.rate == 7.0
+
+
 def test_a_lead_lost_for_blind_cruise_seconds_brings_the_rover_to_a_stop():
     with running_service("failsafe.blind_cruise=1") as rig:
         assert wait_for(lambda: active(rig) and rig.service.acc.regime == "follow", 5.0)
