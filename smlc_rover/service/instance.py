@@ -5,7 +5,9 @@ opens the MAVLink link, and writes its pid and endpoint into it; a second servic
 same vehicle refuses to start with a message naming the first. The kernel drops the lock
 when the process ends (even on SIGKILL), so a stale file never blocks a restart. The
 exclusive bind of the link (smlc_rover.mavlink.udp) covers a second service for another
-vehicle id on the same port; its error names the holder from the lock files here.
+vehicle id on the same port; its error names the holder from the lock files here. A
+checkpoint file has a lock of its own beside it (`.{name}.lock`): two vehicles configured
+with one checkpoint path would overwrite each other's learned state.
 """
 
 from __future__ import annotations
@@ -46,9 +48,10 @@ def lock_directory(lock_dir: str | None, checkpoint_path: str | None) -> Path | 
 class InstanceLock:
     """The held lock of this process; `release` (or process exit) frees it."""
 
-    def __init__(self, directory: Path, vehicle_id: str, endpoint: str) -> None:
-        """Take the lock or raise InstanceError naming the service that holds it."""
-        self.path = directory / f"smlc-rover-{vehicle_id}.lock"
+    def __init__(self, path: Path, claim: str, endpoint: str) -> None:
+        """Take the lock file `path` or raise InstanceError: `claim` (what its holder does)
+        and who holds it."""
+        self.path = path
         try:
             self._fd: int | None = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
@@ -59,10 +62,21 @@ class InstanceLock:
             holder = _read(self.path) or "another process"
             os.close(self._fd)
             self._fd = None
-            raise InstanceError(
-                f"vehicle {vehicle_id!r} is already controlled by {holder} (lock {self.path}); stop it first"
-            ) from None
+            raise InstanceError(f"{claim} by {holder} (lock {self.path}); stop it first") from None
         self.record(endpoint)
+
+    @classmethod
+    def for_vehicle(cls, directory: Path, vehicle_id: str, endpoint: str) -> InstanceLock:
+        """The lock of vehicle `vehicle_id` in the state directory."""
+        path = directory / f"smlc-rover-{vehicle_id}.lock"
+        return cls(path, f"vehicle {vehicle_id!r} is already controlled", endpoint)
+
+    @classmethod
+    def for_checkpoint(cls, checkpoint: str | Path, endpoint: str) -> InstanceLock:
+        """The lock of a checkpoint file, beside it."""
+        checkpoint = Path(checkpoint)
+        path = checkpoint.parent / f".{checkpoint.name}.lock"
+        return cls(path, f"checkpoint {checkpoint} is already written", endpoint)
 
     def record(self, endpoint: str) -> None:
         """Name this process and its endpoint (as bound: port 0 becomes the OS's pick) in the file."""

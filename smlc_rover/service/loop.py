@@ -17,6 +17,7 @@ import math
 import threading
 import time
 from collections import Counter
+from pathlib import Path
 from typing import Any
 
 from pymavlink import mavutil
@@ -133,6 +134,7 @@ class ControlService:
         )
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
         self._instance: InstanceLock | None = None
+        self._checkpoint_lock: InstanceLock | None = None
         self.state = State.WAITING
         self.counters: Counter[str] = Counter()
         self.lead_loss = LeadLoss(config.failsafe)
@@ -172,12 +174,20 @@ class ControlService:
         lock_dir = lock_directory(cfg.instance.lock_dir, cfg.checkpoint.path)
         try:
             if lock_dir is not None:
-                self._instance = InstanceLock(lock_dir, cfg.telemetry.vehicle_id, cfg.mavlink.endpoint)
+                self._instance = InstanceLock.for_vehicle(
+                    lock_dir, cfg.telemetry.vehicle_id, cfg.mavlink.endpoint
+                )
             self._link = VehicleLink.open(cfg.mavlink, clock=self.clock, limits=cfg.limits)
             bound = self._link.local_address
             listening = cfg.mavlink.parsed_endpoint.kind in ("udpin", "tcpin")
-            if self._instance is not None and bound and listening:  # port 0: the OS's pick
-                self._instance.record(f"{cfg.mavlink.parsed_endpoint.kind}:{bound[0]}:{bound[1]}")
+            endpoint = cfg.mavlink.endpoint
+            if bound and listening:  # port 0: the OS's pick
+                endpoint = f"{cfg.mavlink.parsed_endpoint.kind}:{bound[0]}:{bound[1]}"
+            if self._instance is not None:
+                self._instance.record(endpoint)
+            checkpoint = cfg.checkpoint.path
+            if checkpoint is not None and Path(checkpoint).parent.is_dir():  # one writer per file
+                self._checkpoint_lock = InstanceLock.for_checkpoint(checkpoint, endpoint)
         except (InstanceError, LinkError) as exc:
             holder = None
             if isinstance(exc, LinkError) and "already bound" in str(exc):
@@ -185,8 +195,10 @@ class ControlService:
                     cfg.mavlink.parsed_endpoint.number
                 )
             log.error("cannot start: %s%s", exc, f" (held by {holder})" if holder else "")
-            if self._instance is not None:
-                self._instance.release()
+            if self._link is not None:
+                self._link.close()
+                self._link = None
+            self._release_locks()
             return 1
         if cfg.telemetry.enabled:
             self._start_telemetry()
@@ -247,6 +259,12 @@ class ControlService:
         if not started:
             log.warning("telemetry unavailable (%s): controlling without it", self._telemetry.error)
 
+    def _release_locks(self) -> None:
+        """Free the vehicle's and the checkpoint's locks (if taken)."""
+        for lock in (self._instance, self._checkpoint_lock):
+            if lock is not None:
+                lock.release()
+
     def _shutdown(self) -> None:
         """Throttle 0 and release if we were driving, save, tell systemd, close everything."""
         self.notifier.stopping("stopping")
@@ -260,8 +278,7 @@ class ControlService:
             self._telemetry.close()
         if link is not None:
             link.close()
-        if self._instance is not None:
-            self._instance.release()
+        self._release_locks()
         self.notifier.close()
         summary = {**self.latency.summary(), "missed_periods": self.counters["missed_periods"]}
         log.info(

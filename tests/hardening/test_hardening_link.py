@@ -107,6 +107,44 @@ def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_
         thread.join(timeout=5)
 
 
+def test_two_vehicles_configured_with_one_checkpoint_refuse_to_share_it(tmp_path, caplog):
+    """Two vehicles writing one checkpoint file would overwrite each other's learned state."""
+    path = tmp_path / "learned.json"
+    checkpoint = f"checkpoint.path={str(path)!r}"
+    first = ControlService(service_config(0, checkpoint, "telemetry.enabled=false"))
+    thread = threading.Thread(target=first.run, daemon=True)
+    thread.start()
+    try:
+        assert first.started.wait(10)
+        port = first.link.local_address[1]
+        other = ControlService(
+            service_config(0, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other")
+        )
+        codes: list[int] = []
+        runner = threading.Thread(target=lambda: codes.append(other.run()), daemon=True)
+        with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
+            runner.start()
+            assert wait_for(lambda: bool(codes) or other.started.is_set(), 10.0)
+        other.stop()  # if it did start (the failure being tested), it must not linger
+        runner.join(timeout=5)
+        assert codes == [1]
+        holder = f"smlc-rover pid {os.getpid()} on udpin:127.0.0.1:{port}"
+        assert f"checkpoint {path} is already written by {holder}" in caplog.text
+    finally:
+        first.stop()
+        thread.join(timeout=5)
+    again = ControlService(
+        service_config(0, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other")
+    )
+    thread = threading.Thread(target=again.run, daemon=True)
+    thread.start()
+    try:
+        assert again.started.wait(10)  # the first one stopped: its lock went with it
+    finally:
+        again.stop()
+        thread.join(timeout=5)
+
+
 def test_a_second_smlc_rover_run_on_the_port_refuses_naming_the_first(tmp_path):
     config = tmp_path / "rover.toml"
     config.write_text('[mavlink]\nendpoint = "udpin:127.0.0.1:0"\n[telemetry]\nenabled = false\n')
