@@ -8,6 +8,8 @@ import re
 import socket
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 from hardening_helpers import FloodProcess
@@ -82,13 +84,24 @@ def test_the_udp_port_is_bound_exclusively():
         first.close()
 
 
-def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_path, caplog):
-    checkpoint = f"checkpoint.path={str(tmp_path / 'learned.json')!r}"
-    first = ControlService(service_config(0, checkpoint, "telemetry.enabled=false"))
-    thread = threading.Thread(target=first.run, daemon=True)
+@contextmanager
+def started_service(*overrides: str) -> Iterator[ControlService]:
+    """A service (telemetry off) running in a thread until the block ends; started, or the
+    block does not run."""
+    service = ControlService(service_config(0, "telemetry.enabled=false", *overrides))
+    thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
     try:
-        assert first.started.wait(10)
+        assert service.started.wait(10), "the service did not start"
+        yield service
+    finally:
+        service.stop()
+        thread.join(timeout=5)
+
+
+def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_path, caplog):
+    checkpoint = f"checkpoint.path={str(tmp_path / 'learned.json')!r}"
+    with started_service(checkpoint) as first:
         port = first.link.local_address[1]
         second = ControlService(service_config(port, checkpoint, "telemetry.enabled=false"))
         with caplog.at_level(logging.ERROR, logger="smlc_rover.service"):
@@ -102,20 +115,13 @@ def test_a_second_service_for_the_vehicle_refuses_to_start_naming_the_first(tmp_
             assert other_vehicle.run() == 1
         assert "already bound by another process" in caplog.text
         assert f"held by smlc-rover pid {os.getpid()}" in caplog.text
-    finally:
-        first.stop()
-        thread.join(timeout=5)
 
 
 def test_two_vehicles_configured_with_one_checkpoint_refuse_to_share_it(tmp_path, caplog):
     """Two vehicles writing one checkpoint file would overwrite each other's learned state."""
     path = tmp_path / "learned.json"
     checkpoint = f"checkpoint.path={str(path)!r}"
-    first = ControlService(service_config(0, checkpoint, "telemetry.enabled=false"))
-    thread = threading.Thread(target=first.run, daemon=True)
-    thread.start()
-    try:
-        assert first.started.wait(10)
+    with started_service(checkpoint) as first:
         port = first.link.local_address[1]
         other = ControlService(
             service_config(0, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other")
@@ -130,19 +136,8 @@ def test_two_vehicles_configured_with_one_checkpoint_refuse_to_share_it(tmp_path
         assert codes == [1]
         holder = f"smlc-rover pid {os.getpid()} on udpin:127.0.0.1:{port}"
         assert f"checkpoint {path} is already written by {holder}" in caplog.text
-    finally:
-        first.stop()
-        thread.join(timeout=5)
-    again = ControlService(
-        service_config(0, checkpoint, "telemetry.enabled=false", "telemetry.vehicle_id=other")
-    )
-    thread = threading.Thread(target=again.run, daemon=True)
-    thread.start()
-    try:
-        assert again.started.wait(10)  # the first one stopped: its lock went with it
-    finally:
-        again.stop()
-        thread.join(timeout=5)
+    with started_service(checkpoint, "telemetry.vehicle_id=other"):
+        pass  # the first one stopped: its lock went with it
 
 
 def test_a_second_smlc_rover_run_on_the_port_refuses_naming_the_first(tmp_path):
@@ -193,80 +188,74 @@ def test_a_configured_autopilot_address_is_the_only_one_ever_answered():
             end.close()
 
 
-def test_a_silent_autopilot_is_released_and_a_restarted_one_found_again():
+@contextmanager
+def clocked_link() -> Iterator[tuple[VehicleLink, list[float], Peer, Peer]]:
+    """A udpin link releasing silent peers after 5 s of a clock the test sets (`now[0]`),
+    and two would-be autopilots on its port."""
     now = [0.0]
     link = VehicleLink.open(
         MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
     )
-    port = link.local_address[1]
-    first, restarted = Peer(port, 1), Peer(port, 1)
+    first, second = Peer(link.local_address[1], 1), Peer(link.local_address[1], 1)
     try:
-        first.send(first.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        yield link, now, first, second
+    finally:
+        for end in (link, first, second):
+            end.close()
+
+
+def rover_heartbeat(peer: Peer) -> None:
+    """An ArduPilot rover's heartbeat (disarmed, HOLD) from `peer`."""
+    peer.send(peer.mav.heartbeat_encode(10, 3, 0, 0, 4))
+
+
+def test_a_silent_autopilot_is_released_and_a_restarted_one_found_again():
+    with clocked_link() as (link, now, first, restarted):
+        rover_heartbeat(first)
         assert wait_for(lambda: bool(link.poll()), 2.0)
         assert link.peer[1] == first.conn.port.getsockname()[1]
         now[0] = 6.0  # silent for longer than peer_release_timeout
         link.poll()
         assert link.peer is None and link.counters.peers_released == 1
-        restarted.send(restarted.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        rover_heartbeat(restarted)
         assert wait_for(lambda: bool(link.poll()), 2.0)
         assert link.peer[1] == restarted.conn.port.getsockname()[1]
-    finally:
-        for end in (link, first, restarted):
-            end.close()
 
 
 def test_a_released_autopilots_heading_is_never_used_for_the_next_one():
     """What the decoder learnt from a released autopilot (yaw, boot time) is gone: the next
     one's first position, before its own ATTITUDE, has no heading (not one 9000 s old)."""
-    now = [0.0]
-    link = VehicleLink.open(
-        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
-    )
-    port = link.local_address[1]
-    first, restarted = Peer(port, 1), Peer(port, 1)
     invalid: list[Invalid] = []
+    with clocked_link() as (link, now, first, restarted):
 
-    def reasons() -> list[str]:
-        """Why the positions polled so far were invalid."""
-        invalid.extend(e for e in link.poll() if isinstance(e, Invalid))
-        return [e.reason for e in invalid]
+        def reasons() -> list[str]:
+            """Why the positions polled so far were invalid."""
+            invalid.extend(e for e in link.poll() if isinstance(e, Invalid))
+            return [e.reason for e in invalid]
 
-    try:
-        first.send(first.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        rover_heartbeat(first)
         first.send(first.mav.attitude_encode(9_000_000, 0, 0, 0.3, 0, 0, 0))
         assert wait_for(lambda: not reasons() and link.counters.received.get("ATTITUDE") == 1, 2.0)
         now[0] = 6.0  # silent for longer than peer_release_timeout
         link.poll()
         assert link.peer is None
-        restarted.send(restarted.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        rover_heartbeat(restarted)
         restarted.send(restarted.mav.local_position_ned_encode(2_000, 1.0, 0, 0, 0, 0, 0))
         assert wait_for(lambda: bool(reasons()), 2.0)
         assert reasons() == ["no heading yet (no ATTITUDE received)"]
-    finally:
-        for end in (link, first, restarted):
-            end.close()
 
 
 def test_a_stalled_service_does_not_release_an_autopilot_whose_datagrams_are_waiting():
     """Silence is judged after reading the socket: a loop stalled past peer_release_timeout
     (SIGSTOP, a slow disk) finds the autopilot's datagrams queued and keeps it pinned, and a
     stranger that spoke meanwhile is dropped, not pinned in its place."""
-    now = [0.0]
-    link = VehicleLink.open(
-        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
-    )
-    port = link.local_address[1]
-    autopilot, stranger = Peer(port, 1), Peer(port, 1)
-    try:
-        autopilot.send(autopilot.mav.heartbeat_encode(10, 3, 0, 0, 4))
+    with clocked_link() as (link, now, autopilot, stranger):
+        rover_heartbeat(autopilot)
         assert wait_for(lambda: bool(link.poll()), 2.0)
         pinned = link.peer
-        stranger.send(stranger.mav.heartbeat_encode(10, 3, 0, 0, 4))
-        autopilot.send(autopilot.mav.heartbeat_encode(10, 3, 0, 0, 4))
+        rover_heartbeat(stranger)
+        rover_heartbeat(autopilot)
         now[0] = 11.0  # the loop comes back after a stall longer than peer_release_timeout
         assert wait_for(lambda: bool(link.poll()), 2.0)
         assert link.peer == pinned and link.counters.peers_released == 0
         assert link.counters.strangers == 1
-    finally:
-        for end in (link, autopilot, stranger):
-            end.close()

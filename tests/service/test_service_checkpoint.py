@@ -63,12 +63,23 @@ def refused_warm_start(path: Path, caplog: pytest.LogCaptureFixture) -> str:
     return message
 
 
-def test_a_deeply_nested_checkpoint_is_refused_naming_the_file(tmp_path, caplog):
+@pytest.mark.parametrize(
+    "content, reason",
+    [
+        (
+            f'{{"format": 1, "fingerprint": "{FINGERPRINT}", "states": {"[" * 100_000}'.encode(),
+            "nested too deeply",
+        ),
+        (b"\x80\xff\x00binary", "not UTF-8 text"),
+    ],
+    ids=["deeply nested", "binary"],
+)
+def test_a_file_that_cannot_be_a_checkpoint_is_refused_naming_it(tmp_path, caplog, content, reason):
     path = tmp_path / "learned.json"
-    path.write_text(f'{{"format": 1, "fingerprint": "{FINGERPRINT}", "states": {"[" * 100_000}')
-    with pytest.raises(CheckpointError, match=rf"^checkpoint {re.escape(str(path))}: nested too deeply"):
+    path.write_bytes(content)
+    with pytest.raises(CheckpointError, match=rf"^checkpoint {re.escape(str(path))}: {reason}"):
         load_checkpoint(path, FINGERPRINT)
-    assert "nested too deeply" in refused_warm_start(path, caplog)
+    assert reason in refused_warm_start(path, caplog)
 
 
 def test_a_fifo_at_the_checkpoint_path_is_refused_without_blocking(tmp_path, caplog):
@@ -79,14 +90,6 @@ def test_a_fifo_at_the_checkpoint_path_is_refused_without_blocking(tmp_path, cap
     finally:  # a reader blocked in open() (the bug) is let go by a writer; none: ENXIO
         with contextlib.suppress(OSError):
             os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
-
-
-def test_a_binary_checkpoint_is_refused_naming_the_file(tmp_path, caplog):
-    path = tmp_path / "learned.json"
-    path.write_bytes(b"\x80\xff\x00binary")
-    with pytest.raises(CheckpointError, match=rf"^checkpoint {re.escape(str(path))}: not UTF-8 text"):
-        load_checkpoint(path, FINGERPRINT)
-    assert "not UTF-8 text" in refused_warm_start(path, caplog)
 
 
 # ---- save errors -----------------------------------------------------------------------

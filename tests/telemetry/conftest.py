@@ -6,10 +6,10 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from telemetry_helpers import PREFIX, VEHICLE, free_endpoint
+from telemetry_helpers import PREFIX, VEHICLE, free_endpoint, started_telemetry
 
 from smlc_rover.telemetry import Telemetry, TelemetrySubscriber
-from smlc_rover.telemetry.zconfig import consumer_config, peer_config
+from smlc_rover.telemetry.zconfig import consumer_config
 
 
 @pytest.fixture
@@ -28,14 +28,7 @@ def provided() -> dict[str, Any]:
 
 @pytest.fixture
 def telemetry(endpoint: str, provided: dict[str, Any]) -> Iterator[Telemetry]:
-    tel = Telemetry(
-        PREFIX,
-        VEHICLE,
-        zenoh_config=peer_config([endpoint]),
-        status=lambda: provided["status"],
-        params=lambda: provided["params"],
-    )
-    assert tel.start(), tel.error
+    tel = started_telemetry(endpoint, status=lambda: provided["status"], params=lambda: provided["params"])
     yield tel
     tel.close()
 

@@ -62,10 +62,17 @@ def stuck_status_provider() -> tuple[threading.Event, threading.Event, Callable[
     return entered, release, stuck_status
 
 
+def started_telemetry(endpoint: str, **options: Any) -> Telemetry:
+    """VEHICLE's Telemetry under PREFIX, a peer listening on `endpoint`, started; `options`
+    are the constructor's."""
+    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), **options)
+    assert tel.start(), tel.error
+    return tel
+
+
 def start_run(endpoint: str, history: PublisherHistory | None = None) -> Telemetry:
     """A service's telemetry that has just started on `endpoint`: its start-up events are out."""
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), queue_size=4096, history=history)
-    assert tel.start(), tel.error
+    tel = started_telemetry(endpoint, queue_size=4096, history=history)
     for event in START_UP:
         assert tel.publish_event({**event, "time": 0.0})
     return tel

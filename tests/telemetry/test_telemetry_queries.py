@@ -10,14 +10,14 @@ from typing import Any
 
 import pytest
 import zenoh
-from telemetry_helpers import PREFIX, VEHICLE, full_sample, stuck_status_provider
+from telemetry_helpers import PREFIX, VEHICLE, full_sample, started_telemetry, stuck_status_provider
 
 from smlc_rover.service.config import TelemetryConfig
 from smlc_rover.settings import ConfigError
-from smlc_rover.telemetry import Telemetry, TelemetrySubscriber, vehicle_keys
+from smlc_rover.telemetry import TelemetrySubscriber, vehicle_keys
 from smlc_rover.telemetry.publisher import QUERY_QUEUE_SIZE
 from smlc_rover.telemetry.ratelimit import TokenBucket
-from smlc_rover.telemetry.zconfig import consumer_config, peer_config
+from smlc_rover.telemetry.zconfig import consumer_config
 
 KEYS = vehicle_keys(PREFIX, VEHICLE)
 TIMEOUT = 10.0  # of each get: only reached if a query is neither answered nor dropped
@@ -106,8 +106,7 @@ def test_a_query_flood_never_drops_a_sample_or_an_event(endpoint, peer, drop_log
     """Queries used to take the sample queue's slots: with the worker busy, a flood filled it
     and the next samples were dropped ('telemetry queue is full')."""
     entered, release, stuck_status = stuck_status_provider()
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status, queue_size=8)
-    assert tel.start(), tel.error
+    tel = started_telemetry(endpoint, status=stuck_status, queue_size=8)
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     try:
         assert sub.wait_until(lambda: tel.matched, timeout=5.0)
@@ -151,15 +150,12 @@ class CountingMapping(Mapping[str, Any]):
 def test_a_reply_body_is_encoded_once_per_provided_object(endpoint):
     """The worker rebuilt and re-encoded the reply for every query, so a flood cost a core."""
     provided = {"status": CountingMapping({"state": "ACTIVE"}), "params": CountingMapping({"k": 1.0})}
-    tel = Telemetry(
-        PREFIX,
-        VEHICLE,
-        zenoh_config=peer_config([endpoint]),
+    tel = started_telemetry(
+        endpoint,
         status=lambda: provided["status"],
         params=lambda: provided["params"],
         max_queries_per_s=1000.0,  # this test's queries all within the burst
     )
-    assert tel.start(), tel.error
     sub = TelemetrySubscriber(consumer_config([endpoint]), VEHICLE, PREFIX)
     try:
         assert sub.wait_alive(VEHICLE) and sub.wait_until(lambda: tel.matched, timeout=5.0)
@@ -187,8 +183,7 @@ def test_a_reply_body_is_encoded_once_per_provided_object(endpoint):
 def test_queries_over_the_rate_are_dropped_unanswered_counted_and_logged_once(endpoint, peer, drop_log):
     """No query was ever refused: 1300-2500 queries/s from one peer took a quarter to half a core."""
     # One token and a refill of one per 1000 s: exactly the first query is answered.
-    tel = Telemetry(PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), max_queries_per_s=0.001)
-    assert tel.start(), tel.error
+    tel = started_telemetry(endpoint, max_queries_per_s=0.001)
     other = zenoh.open(consumer_config([endpoint]))  # the limit holds over all peers
     try:
         first, ours, theirs = Flood(peer), Flood(peer), Flood(other)
@@ -210,10 +205,7 @@ def test_queries_over_the_rate_are_dropped_unanswered_counted_and_logged_once(en
 def test_a_stalled_worker_holds_a_bounded_number_of_queries(endpoint, peer):
     """Queries waiting for a busy worker are bounded on their own; the rest are dropped."""
     entered, release, stuck_status = stuck_status_provider()
-    tel = Telemetry(
-        PREFIX, VEHICLE, zenoh_config=peer_config([endpoint]), status=stuck_status, max_queries_per_s=1e6
-    )
-    assert tel.start(), tel.error
+    tel = started_telemetry(endpoint, status=stuck_status, max_queries_per_s=1e6)
     try:
         gets = Flood(peer)
         gets.send(1)
