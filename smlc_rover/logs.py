@@ -40,11 +40,13 @@ class RepeatFilter(logging.Filter):
         """False for a repeat within the interval; the next one passing says how many were."""
         if self.interval <= 0:
             return True
-        key, now = (record.name, getattr(record, "repeat_key", None) or _kind(record)), self.clock()
+        text = _message(record)  # formatted once: a flood drops thousands of records
+        key = (record.name, getattr(record, "repeat_key", None) or _NUMBER.sub("#", text))
+        now = self.clock()
         last, dropped = self._kinds.get(key, (None, 0))
         if last is not None and now - last < self.interval:
             self._kinds[key] = (last, dropped + 1)
-            self._examples[key] = _message(record)
+            self._examples[key] = text
             return False
         if dropped and last is not None:
             record.msg = f"{record.msg} [{dropped} more like this in {now - last:.0f} s]"
@@ -72,11 +74,6 @@ def _message(record: logging.LogRecord) -> str:
         return record.getMessage()
     except (TypeError, ValueError):  # bad arguments: logging reports those itself
         return str(record.msg)
-
-
-def _kind(record: logging.LogRecord) -> str:
-    """The record's message with every number masked."""
-    return _NUMBER.sub("#", _message(record))
 
 
 def _interval(text: str) -> float:
