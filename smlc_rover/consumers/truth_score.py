@@ -26,6 +26,11 @@ HELD_MAX = 30_000
 """Truth records held (the oldest go first) and samples waiting for the truth to reach their
 time (beyond it they go unpaired), per vehicle: 300 s at 100 Hz."""
 
+BEFORE_TRUTH_MAX = 1000
+"""Follow samples held per vehicle until its first truth record arrives (10 s at 100 Hz):
+the truth and the samples come from two publishers, with no order between them, so the
+first samples the truth covers may arrive before it; older ones go unpaired."""
+
 SpacingPolicy = tuple[float, float]
 """(headway h [s], standstill d0 [m]) of the service's spacing policy."""
 
@@ -142,7 +147,8 @@ class _Pairing:
 class TruthScore:
     """Judges each vehicle whose truth is recorded; `policy_of(vehicle)` gives its (h, d0) or
     raises PolicyUnknown with the reason. It is asked at the vehicle's first ACTIVE follow
-    sample after its first truth record, and after a failure again POLICY_RETRY_S later
+    sample after its first truth record (or at that record, if follow samples arrived before
+    it: they wait, BEFORE_TRUTH_MAX at most), and after a failure again POLICY_RETRY_S later
     (`clock`, monotonic seconds); a service restart (its time going back) asks again."""
 
     def __init__(
@@ -152,15 +158,16 @@ class TruthScore:
         self._clock = clock
         self._pairings: dict[str, _Pairing] = {}
         self._failed: dict[str, tuple[str, float]] = {}  # vehicle -> (why, when)
-        self._before_truth: dict[str, int] = {}  # follow samples of vehicles without truth yet
+        self._before_truth: dict[str, deque[tuple[float, float, float]]] = {}
+        """Follow samples (time, gap, speed) of vehicles without a truth record yet."""
+        self._lost_before_truth: dict[str, int] = {}  # ... and how many of them the bound dropped
 
     def add(self, batch: Batch) -> None:
         """The batch's truth records first, then its samples."""
         for record in batch.truth:
             pairing = self._pairings.get(record["vehicle"])
             if pairing is None:
-                pairing = self._pairings[record["vehicle"]] = _Pairing()
-                pairing.unpaired = self._before_truth.pop(record["vehicle"], 0)
+                pairing = self._start(record["vehicle"])
             pairing.add_truth(record["physics_time"], record["gap"], record["ego_speed"])
         for sample in batch.samples:
             if sample["state"] != "ACTIVE" or sample["regime"] != "follow":
@@ -170,7 +177,7 @@ class TruthScore:
             vehicle = sample["vehicle"]
             pairing = self._pairings.get(vehicle)
             if pairing is None:
-                self._before_truth[vehicle] = self._before_truth.get(vehicle, 0) + 1
+                self._hold(vehicle, (sample["time"], sample["gap"], sample["ego_speed"]))
                 continue
             if sample["time"] < pairing.last_sample:
                 pairing.policy = None  # a restarted service may follow another policy
@@ -178,6 +185,27 @@ class TruthScore:
                 pairing.add_sample(sample["time"], sample["gap"], sample["ego_speed"])
             else:
                 pairing.unpaired += 1
+
+    def _hold(self, vehicle: str, believed: tuple[float, float, float]) -> None:
+        """Keep a follow sample of a vehicle whose truth has not arrived yet (the oldest go,
+        counted, beyond BEFORE_TRUTH_MAX)."""
+        held = self._before_truth.setdefault(vehicle, deque())
+        if len(held) >= BEFORE_TRUTH_MAX:
+            held.popleft()
+            self._lost_before_truth[vehicle] = self._lost_before_truth.get(vehicle, 0) + 1
+        held.append(believed)
+
+    def _start(self, vehicle: str) -> _Pairing:
+        """The pairing of a vehicle at its first truth record, with the samples held for it."""
+        pairing = self._pairings[vehicle] = _Pairing()
+        pairing.unpaired = self._lost_before_truth.pop(vehicle, 0)
+        held = self._before_truth.pop(vehicle, ())
+        if held and self._known(vehicle, pairing):
+            for believed in held:
+                pairing.add_sample(*believed)
+        else:
+            pairing.unpaired += len(held)
+        return pairing
 
     def _known(self, vehicle: str, pairing: _Pairing) -> bool:
         """Whether the vehicle's policy is known, asking for it if it is due."""

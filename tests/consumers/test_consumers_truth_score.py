@@ -7,7 +7,7 @@ import math
 import pytest
 
 from smlc_rover.consumers.feed import Batch
-from smlc_rover.consumers.truth_score import POLICY_RETRY_S, PolicyUnknown, TruthScore
+from smlc_rover.consumers.truth_score import BEFORE_TRUTH_MAX, POLICY_RETRY_S, PolicyUnknown, TruthScore
 
 
 def truth(t: float, gap: float, speed: float = 1.0, vehicle: str = "r1") -> dict:
@@ -51,6 +51,24 @@ def test_samples_the_truth_does_not_cover_are_counted_unpaired() -> None:
     (verdict,) = score.verdicts()
     assert verdict.samples == 1  # 0.015 only: 0.005 is before the truth, 0.05 after it
     assert verdict.unpaired == 3
+
+
+def test_samples_arriving_before_the_truth_that_covers_them_are_paired() -> None:
+    """Samples and truth come from two publishers: the first samples may arrive first."""
+    score = TruthScore(lambda vehicle: (0.0, 0.0))
+    score.add(batch([sample(0.01, 1.0), sample(0.02, 2.0)]))  # before any truth of r1
+    score.add(batch(truths=[truth(0.01, 1.0), truth(0.02, 2.0)]))
+    (verdict,) = score.verdicts()
+    assert verdict.samples == 2 and verdict.unpaired == 0
+    assert verdict.belief_vs_truth_rms == 0.0
+
+
+def test_samples_held_for_the_truth_are_bounded() -> None:
+    score = TruthScore(lambda vehicle: (0.0, 0.0))
+    score.add(batch([sample(0.01 * k, 1.0) for k in range(BEFORE_TRUTH_MAX + 5)]))
+    score.add(batch(truths=[truth(0.0, 1.0), truth(0.01 * (BEFORE_TRUTH_MAX + 5), 1.0)]))
+    (verdict,) = score.verdicts()
+    assert verdict.samples == BEFORE_TRUTH_MAX and verdict.unpaired == 5  # the oldest dropped
 
 
 def test_a_restarted_simulator_never_pairs_the_old_runs_samples() -> None:
