@@ -356,12 +356,19 @@ class Endpoint:
         self._reported = (self.counters.bad_total() + self.counters.refused, -math.inf)
 
     def step(self) -> None:
-        """Advance the world one period with the autopilot's output."""
+        """Advance the world one period with the autopilot's output (its truth is published
+        once the next period's batch is out: `publish_truth`)."""
         throttle, braking = self.autopilot.output(self.t)
         self.world.step(throttle, braking)
+        self._drain_events()
+
+    def publish_truth(self) -> None:
+        """Put the true state of the period just emitted on the truth channel (if enabled).
+
+        After `emit_period`, not in `step`: in lockstep the controller then works on the
+        batch while the truth is encoded and put (the same record, off the turn's path)."""
         if self.truth is not None:
             self.truth.publish(self.t, self.world.sample)
-        self._drain_events()
 
     def _finished(self) -> bool:
         duration = self.config.clock.duration
@@ -377,8 +384,11 @@ class Endpoint:
             while not self._stop.is_set() and not self.handlers.gcs_heard:
                 self.poll(POLL_MAX)
         clock.start()
+        stepped = False
         while not self._stop.is_set():
             self.emit_period()
+            if stepped:
+                self.publish_truth()
             if self._finished():
                 break
             clock.begin_period(self.awaited_ms())
@@ -388,6 +398,7 @@ class Endpoint:
                 self.poll(min(POLL_MAX, clock.remaining()))
                 self._acknowledged = False  # a stale one stopped the handling: go on
             self.step()
+            stepped = True
 
     def _resend(self) -> None:
         """Send the unacknowledged period's batch again, to the controller (or every link)."""

@@ -51,6 +51,8 @@ log = logging.getLogger("smlc_rover.service")
 mavlink = mavutil.mavlink
 
 SENDING_STATES = (State.ACTIVE, State.FAILSAFE)
+Publication = tuple[Snapshot, AccStep | None, float | None, float]
+"""A step's telemetry: its snapshot, ACC step, throttle sent and latency [us] (`_publish`)."""
 SNAPSHOT_REFRESH_STEPS = 10  # status and params answers are refreshed every 10 steps
 
 
@@ -309,12 +311,15 @@ class ControlService:
             missed = schedule.due(now, self.vehicle.new_ego_position)
             if missed:
                 self.counters["missed_periods"] += missed
+            sample: Publication | None = None
             if missed is not None and self.lockstep and self.vehicle.new_ego_position:
                 with link.one_datagram():  # the throttle and the acknowledgement together
-                    self._step(received_perf, now)
+                    sample = self._step(received_perf, now)
                     link.send_lockstep_ack(round(now * 1000))  # done: the SITL may go on
             elif missed is not None:
-                self._step(received_perf, now)
+                sample = self._step(received_perf, now)
+            if sample is not None:  # after the acknowledgement: the SITL's turn meanwhile
+                self._publish(*sample)
             if heartbeat.due(now):
                 link.send_heartbeat()
             if checkpoint.due(now):  # written by another thread: a slow disk never holds the loop
@@ -367,8 +372,9 @@ class ControlService:
                 result.result,
             )
 
-    def _step(self, received_perf: float, now: float) -> None:
-        """One control step: estimate, decide the state, act, publish.
+    def _step(self, received_perf: float, now: float) -> Publication | None:
+        """One control step: estimate, decide the state, act; what to publish of it (None for
+        an ACTIVE step without new state, which has no sample).
 
         received_perf: time.perf_counter() when the step's input was read (for the latency).
         """
@@ -424,8 +430,9 @@ class ControlService:
         latency_us = (time.perf_counter() - received_perf) * 1e6
         if throttle is not None:  # a step that sent a throttle: what the latency is about
             self.latency.add(latency_us)
-        if acc_step is not None or self.state is not State.ACTIVE:  # an ACTIVE step without
-            self._publish(snap, acc_step, throttle, latency_us)  # new state has no sample
+        if acc_step is None and self.state is State.ACTIVE:
+            return None
+        return (snap, acc_step, throttle, latency_us)
 
     def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
         """FAILSAFE while the throttle has not gone out for failsafe.delivery_timeout."""
