@@ -34,6 +34,8 @@ class TruthTap:
         from smlc_rover.telemetry.zconfig import peer_config
 
         self.queue: deque[TruthRecord] = deque(maxlen=QUEUE_MAX)
+        self._filed: deque[bytes] = deque(maxlen=QUEUE_MAX)
+        """Payloads received, not yet decoded."""
         self.overflow = 0
         """Records dropped because nobody drained the queue in time."""
         self.latest = -math.inf
@@ -58,24 +60,41 @@ class TruthTap:
         ]
 
     def _on_sample(self, sample: Any) -> None:
-        record = json.loads(sample.payload.to_bytes())
+        """File the payload; it is decoded by the reader (`take`, `wait_last`), never in Zenoh's
+        thread, which in the demo shares the process with the control loop."""
+        payload = sample.payload.to_bytes()
         with self._cond:
+            if len(self._filed) == self._filed.maxlen:
+                self.overflow += 1
+            self._filed.append(payload)
+            self._cond.notify_all()
+
+    def _decoded(self) -> deque[TruthRecord]:
+        """The records, once what was filed is decoded (call with the lock held)."""
+        while self._filed:
+            record = json.loads(self._filed.popleft())
             if len(self.queue) == self.queue.maxlen:
                 self.overflow += 1
             self.queue.append(TruthRecord(record["time"], record["gap"], record["ego_speed"]))
             self.latest = max(self.latest, record["time"])
-            self._cond.notify_all()
+        return self.queue
 
     def wait_last(self, t: float, timeout: float) -> bool:
         """Wait until a record of time >= t has arrived (the run's last one); False on timeout."""
+
+        def arrived() -> bool:
+            self._decoded()
+            return self.latest >= t
+
         with self._cond:
-            return self._cond.wait_for(lambda: self.latest >= t, timeout)
+            return self._cond.wait_for(arrived, timeout)
 
     def take(self) -> list[TruthRecord]:
         """Every record received since the last call, oldest first."""
         with self._cond:
-            items = list(self.queue)
-            self.queue.clear()
+            queue = self._decoded()
+            items = list(queue)
+            queue.clear()
         return items
 
     def close(self) -> None:

@@ -22,7 +22,7 @@ from typing import Any
 
 import zenoh
 
-Decode = Callable[[zenoh.Sample], Any]  # a sample's item, or None if it is rejected
+Decode = Callable[[zenoh.Sample], Any]  # a sample's item as the subscriber keeps it (None: refused)
 Release = Callable[[str, list[Any]], None]  # (stream, items): called with the lock held
 
 
@@ -55,7 +55,7 @@ class Backfill:
         self._worker.start()
 
     def admit(self, sample: zenoh.Sample, stream: str, item: Any, decode: Decode) -> bool:
-        """True if `item` (decoded from `sample`) is to be delivered now; call with the lock held.
+        """True if `item` (the subscriber's, of `sample`) is to be delivered now; call with the lock held.
 
         The first sample of a publisher whose sequence number is past 0 starts a fetch and
         is held, as are that publisher's next samples, until the fetch is done.
@@ -86,7 +86,7 @@ class Backfill:
                 self._release(job.stream, fetched + self._held.pop(job.source))
 
     def _fetch(self, job: _Fetch) -> list[Any]:
-        """The decoded samples the publisher's cache still holds before `job.first`, in order."""
+        """The items of the samples the publisher's cache still holds before `job.first`, in order."""
         found: dict[int, Any] = {}
         try:
             replies = self._session.get(

@@ -57,12 +57,14 @@ def test_sigterm_mid_run_keeps_every_received_sample(tmp_path, telemetry, zconf)
         assert wait_for(lambda: telemetry.published >= 300, timeout=10)
         cli.proc.send_signal(signal.SIGTERM)
         status, lines, stderr = cli.finish(timeout=15)
-        still_publishing = telemetry.published
+        written = int(re.search(r"wrote (\d+) samples", lines[-1]).group(1)) if status == 0 else -1
+        # The publisher goes on after the recorder stops (its worker puts every 5 ms, and the
+        # recorder may be gone within that): the recorder stopped mid-run if it goes past.
+        still_publishing = wait_for(lambda: telemetry.published > written, timeout=10)
     assert status == 0, stderr
     report = lines[-1]
-    written = int(re.search(r"wrote (\d+) samples", report).group(1))
     assert "0 samples dropped" in report and "0 payloads refused" in report
-    assert 300 <= written < still_publishing, "the recorder must have been stopped mid-run"
+    assert 300 <= written and still_publishing, "the recorder must have been stopped mid-run"
 
     messages, schemas, metadata = read_mcap(out)
     assert len(messages) == written
