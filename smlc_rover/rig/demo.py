@@ -43,6 +43,11 @@ DEMO_SITL_SPIN_US = 500.0
 `control.lockstep_spin_us`). Both polls yield the CPU (spin_wait), so the service process's
 other threads (telemetry, Zenoh, the subscriber) still get the second core. Medians of 3 on
 the 2-core VM at a load of ~1.5: 3.4 s with neither polling, 2.7 s with both at 500 us."""
+DEMO_STREAMS_OFF = ("rates.global_position_int=0", "rates.distance_sensor=0")
+"""The vehicle's streams the demo's service never reads (its lead comes over MAVLink, its
+position from LOCAL_POSITION_NED), switched off as a companion's port on a rover would have
+them (ArduPilot's SRn_ rates are per port): 2 of the 7 frames of every period, which both
+sides built or decoded for nothing (the demo's telemetry is bit-identical without them)."""
 TRUTH_BURST = 10
 """Truth records the SITL puts at once (`truth.burst`) when only `run_rig`'s tap hears them:
 it reads them at the end of the run, so one wake-up of Zenoh's sender and of the tap's
@@ -394,7 +399,11 @@ def run_demo(
 
     duration = duration if duration is not None else get_scenario(scenario).duration
     config = demo_service_config(scenario, profile)
-    sitl_set = [f"profile.kind={profile}", f"clock.lockstep_spin_us={DEMO_SITL_SPIN_US}"]
+    sitl_set = [
+        f"profile.kind={profile}",
+        f"clock.lockstep_spin_us={DEMO_SITL_SPIN_US}",
+        *DEMO_STREAMS_OFF,
+    ]
     run = run_rig(
         config,
         scenario,
