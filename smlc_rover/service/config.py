@@ -135,7 +135,9 @@ class TelemetryConfig:
     and lossy subscribers the publisher caches the last `sample_cache` samples and
     `event_cache` events of the run, and sends a miss-detection heartbeat every
     `heartbeat_s` (docs/telemetry.md). It answers at most `max_queries_per_s` status and
-    params queries per second over all peers, so a query flood cannot starve the loop."""
+    params queries per second over all peers, so a query flood cannot starve the loop. Its
+    worker puts what the loop queued every `publish_interval_s`: a sample waits that long
+    at most, and each wake-up of the worker costs more CPU than the puts it makes."""
 
     enabled: bool = True
     prefix: str = "smlc"
@@ -146,9 +148,11 @@ class TelemetryConfig:
     event_cache: int = 1000
     heartbeat_s: float = 0.5
     max_queries_per_s: float = 50.0
+    publish_interval_s: float = 0.02
 
     def __post_init__(self) -> None:
         require_in(self.decimation, "decimation", 1, 100_000, "steps")
+        require_in(self.publish_interval_s, "publish_interval_s", 0.001, 0.1, "s")
         require_in(self.sample_cache, "sample_cache", 1, 1_000_000, "samples")
         require_in(self.event_cache, "event_cache", 1, 1_000_000, "events")
         require_in(self.heartbeat_s, "heartbeat_s", 0.01, 60.0, "s")

@@ -252,6 +252,7 @@ class ControlService:
                 params=lambda: self._params,
                 history=history,
                 max_queries_per_s=t.max_queries_per_s,
+                poll_interval=t.publish_interval_s,
             )
             started = self._telemetry.start()
         except Exception as exc:  # Telemetry.start never raises; this guards the constructor

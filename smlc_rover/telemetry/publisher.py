@@ -2,7 +2,7 @@
 
 The control loop only ever touches a bounded deque: `publish_sample` stamps the
 sample and appends it (dropping, and counting, when full). A worker thread wakes
-every `poll_interval` (5 ms), drains the deque and owns every data-plane Zenoh
+every `poll_interval` (5 ms; the service's 20 ms), drains the deque and owns every data-plane Zenoh
 call: it encodes and puts samples and events, and answers queries. Polling,
 rather than a blocking queue, spares the loop a thread wake-up (a syscall) per
 sample. Queryable callbacks only append the query to a queue of its own (so a
