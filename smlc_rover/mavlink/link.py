@@ -53,6 +53,11 @@ log = logging.getLogger(__name__)
 Event = Sample | IntervalResult
 _READ_CHUNK = 4096
 _SIGNATURE_REASON = "Invalid signature"
+# What the loop sends every step, built as wire.Fields (pymavlink's message objects cost more
+# to build than the frame does to pack); the frames are the same.
+_MANUAL_CONTROL = wire.builder(mavlink.MAVLink_manual_control_message)
+_RC_CHANNELS_OVERRIDE = wire.builder(mavlink.MAVLink_rc_channels_override_message)
+_SYSTEM_TIME = wire.builder(mavlink.MAVLink_system_time_message)
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,7 +226,7 @@ class VehicleLink:
 
         time_unix_usec 0 (unknown) so that no autopilot takes it as a clock to set.
         """
-        self._send(self._conn.mav.system_time_encode(0, time_boot_ms))
+        self._send(_SYSTEM_TIME(0, time_boot_ms))
 
     def send_throttle(self, throttle: float) -> None:
         """Command throttle in [-1, 1] (clipped; NaN/inf sends 0 and is counted)."""
@@ -245,10 +250,10 @@ class VehicleLink:
             z = INT16_MAX if throttle is None else manual_control_z(throttle)
             steer = 0 if throttle is not None and s.steering == "neutral" else INT16_MAX
             # Rover reads only y (steering) and z (throttle); x and r are marked unused.
-            msg = self._conn.mav.manual_control_encode(s.vehicle_system, INT16_MAX, steer, z, INT16_MAX, 0)
+            msg = _MANUAL_CONTROL(s.vehicle_system, INT16_MAX, steer, z, INT16_MAX, 0)
         else:
             pwm = None if throttle is None else rc_pwm(throttle, s.rc_pwm_min, s.rc_pwm_trim, s.rc_pwm_max)
-            msg = self._conn.mav.rc_channels_override_encode(
+            msg = _RC_CHANNELS_OVERRIDE(
                 s.vehicle_system, s.vehicle_component, *rc_override_channels(s.rc_throttle_channel, pwm)
             )
         if self._send(msg) and throttle is not None:

@@ -203,15 +203,29 @@ class Fields:
         """The pymavlink message of these values."""
         return self.layout.cls(*self.values)
 
+    def get_type(self) -> str:
+        """The message's type name, as pymavlink's `get_type`."""
+        return cast(str, self.layout.cls.msgname)
+
 
 def builder(cls: Any) -> Callable[..., Message]:
     """What builds an encodable `cls` message from its constructor's positional values:
     `Fields` for a hot type, the pymavlink class itself for any other (and for every type
-    when pymavlink speaks MAVLink 1)."""
+    when pymavlink speaks MAVLink 1). Values left out take the constructor's defaults, as
+    the constructor does (MAVLink 2 extension fields: 0)."""
     layout = BY_CLASS.get(cls)
     if layout is None:
         return cast(Callable[..., Message], cls)
-    return lambda *values: Fields(layout, values)
+    defaults: tuple[Any, ...] = cls.__init__.__defaults__ or ()
+    fields = len(layout.index)
+
+    def build(*values: Any) -> Fields:
+        missing = fields - len(values)
+        if 0 < missing <= len(defaults):  # trailing fields the constructor defaults
+            values += defaults[-missing:]
+        return Fields(layout, values)  # too few or too many: its TypeError names the type
+
+    return build
 
 
 def frame(mav: Codec, msg: Message) -> bytes:

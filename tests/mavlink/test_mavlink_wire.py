@@ -162,14 +162,20 @@ def test_frames_of_field_values_equal_pymavlink(cls: Any, signing: bool) -> None
         assert (lean.seq, lean.signing.timestamp) == (reference.seq, reference.signing.timestamp)
 
 
-def test_fields_read_by_name_and_need_every_value() -> None:
+def test_fields_read_by_name_and_need_every_value_the_constructor_needs() -> None:
     msg = mavlink.MAVLink_highres_imu_message(*range(15), id=7)
     fields = as_fields(msg)
     assert (fields.time_usec, fields.fields_updated, fields.id) == (0, 14, 7)
+    assert fields.get_type() == msg.get_type() == "HIGHRES_IMU"
     with pytest.raises(AttributeError):
         fields.no_such_field  # noqa: B018
-    with pytest.raises(TypeError, match="HIGHRES_IMU: 15 values for 16 fields"):
-        wire.builder(mavlink.MAVLink_highres_imu_message)(*range(15))
+    build = wire.builder(mavlink.MAVLink_highres_imu_message)
+    defaulted = build(*range(15))  # the extension field `id` left out: 0, as pymavlink's
+    lean, reference = (mavlink.MAVLink(io.BytesIO(), 1, 1) for _ in range(2))
+    plain = mavlink.MAVLink_highres_imu_message(*range(15))
+    assert defaulted.id == 0 and wire.frame(lean, defaulted) == pymavlink_frame(reference, plain)
+    with pytest.raises(TypeError, match="HIGHRES_IMU: 14 values for 16 fields"):
+        build(*range(14))  # a field without a default left out
     assert wire.builder(COLD[0]) is COLD[0]  # other types: pymavlink builds and packs them
 
 
