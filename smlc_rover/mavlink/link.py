@@ -43,7 +43,7 @@ from smlc_rover.mavlink.encoders import (
 )
 from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
 from smlc_rover.mavlink.messages import DEFAULT_LIMITS, Decoder, Invalid, Sample, VehicleStatus
-from smlc_rover.mavlink.pinning import PeerPins, resolve_address
+from smlc_rover.mavlink.pinning import PeerPins, RecentAddresses, resolve_address
 from smlc_rover.mavlink.udp import Address, PinnedUdp
 from smlc_rover.spin_wait import select_readable
 
@@ -53,6 +53,9 @@ log = logging.getLogger(__name__)
 Event = Sample | IntervalResult
 _READ_CHUNK = 4096
 _SIGNATURE_REASON = "Invalid signature"
+VEHICLE_SENDERS_KEPT = 1024
+"""How many of the addresses the vehicle system spoke from are remembered (the newest; about
+200 kB), so that none of them is pinned as the lead."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,6 +112,8 @@ class VehicleLink:
         self._errors: Counter[str] = Counter()
         self._backlog: list[Event] = []  # results produced outside poll, returned by it
         self._pins = _pins(settings, connection)
+        self._vehicle_senders = RecentAddresses(VEHICLE_SENDERS_KEPT)
+        """Where the vehicle system spoke from (the pinned autopilot's address from its proof on)."""
         self.throttle_sent_at: float | None = None
         """When (link clock) the last throttle command left (None: never)."""
 
@@ -360,7 +365,10 @@ class VehicleLink:
 
         From the autopilot's address: anything (the lead routed by it too). From the lead's
         own address: only the lead system. From a stranger: the vehicle autopilot's heartbeat
-        pins the autopilot; once it is pinned, the lead system pins the lead's address.
+        pins the autopilot; once it is pinned, the lead system pins the lead's address. An
+        address the vehicle system speaks from elsewhere is an autopilot, not the lead: it is
+        never pinned as the lead, and a lead pinned there is released (red team: a returning
+        autopilot that routes the lead, after a stranger took the vehicle).
         """
         pins = self._pins
         if pins is None or sender is None or msg.get_type() in ("BAD_DATA",):
@@ -374,6 +382,11 @@ class VehicleLink:
             elif system == s.lead_system and pins.addresses["lead"] == sender:
                 pins.heard("lead", now)
             return True
+        if system == s.vehicle_system:
+            self._vehicle_senders.note(sender)
+            if name == "lead" and pins.release("lead"):
+                _log_not_the_lead("released", sender)
+                name = None  # a stranger now: it may prove itself the autopilot
         if name == "lead":
             pins.heard("lead", now)
             return system == s.lead_system
@@ -392,6 +405,9 @@ class VehicleLink:
                 return True
             return False
         if "lead" in pins.addresses and pins.unpinned("lead") and system == s.lead_system:
+            if sender in self._vehicle_senders:
+                _log_not_the_lead("refused", sender)
+                return False
             pins.pin("lead", sender, now)
             key = {"repeat_key": f"lead {sender}"}
             log.info("MAVLink lead %d heard at %s:%d", system, *sender, extra=key)
@@ -485,6 +501,17 @@ def _pins(settings: MavlinkSettings, connection: Any) -> PeerPins | None:
     if settings.lead_system is not None:
         fixed["lead"] = resolve_address(settings.lead_address)
     return PeerPins(connection, "vehicle", fixed, settings.peer_release_timeout)
+
+
+def _log_not_the_lead(action: str, sender: Address) -> None:
+    """Say that the lead was `action` at `sender` because the vehicle system speaks from there
+    (every address its own line, as the pins' lines)."""
+    log.warning(
+        "MAVLink lead %s at %s:%d: the vehicle's system speaks from there, an autopilot is not the lead",
+        action,
+        *sender,
+        extra={"repeat_key": f"not the lead {action} {sender}"},
+    )
 
 
 def _reset_parser(mav: Any) -> None:

@@ -87,13 +87,20 @@ class PeerPins:
             and not any(m != n and b == a and not silent(m) for m, b in self.addresses.items())
         ]
         for name in gone:
-            self.addresses[name] = None
-            self.released += 1
-        if gone:
-            self._apply()
-        else:
+            self.release(name)
+        if not gone:
             self._oldest_heard = self._releasable_heard()
         return gone
+
+    def release(self, name: str) -> bool:
+        """Unpin peer `name` so that it must prove itself again (never a fixed one); True if it
+        was pinned."""
+        if name in self.fixed or self.addresses[name] is None:
+            return False
+        self.addresses[name] = None
+        self.released += 1
+        self._apply()
+        return True
 
     def _releasable_heard(self) -> float:
         """When the longest-silent peer pinned on proof was last heard; inf if none is, or if
@@ -112,6 +119,28 @@ class PeerPins:
         conn.admitted = {a for a in self.addresses.values() if a is not None}
         conn.open = any(a is None for a in self.addresses.values())
         self._oldest_heard = self._releasable_heard()
+
+
+class RecentAddresses:
+    """The last `size` distinct addresses noted: a flood from many source ports makes it
+    forget the longest unnoted, never grow past its size."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._noted: dict[Address, None] = {}
+        """In the order last noted, oldest first."""
+
+    def note(self, address: Address) -> None:
+        """Remember `address` as the newest."""
+        noted = self._noted
+        noted.pop(address, None)
+        noted[address] = None
+        if len(noted) > self.size:
+            del noted[next(iter(noted))]
+
+    def __contains__(self, address: object) -> bool:
+        """Whether `address` is among the last `size` noted."""
+        return address in self._noted
 
 
 def parse_address(text: str) -> Address:

@@ -8,16 +8,18 @@ import re
 import socket
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterator
+from contextlib import closing, contextmanager
+from typing import Any
 
 import pytest
 from hardening_helpers import FloodProcess
-from mavlink_helpers import Peer
+from mavlink_helpers import LEAD, Peer, mavlink
 from process_helpers import Cli
 from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
 
-from smlc_rover.mavlink import LinkError, MavlinkSettings, VehicleLink
+from smlc_rover.logs import RepeatFilter
+from smlc_rover.mavlink import LeadSample, LinkError, MavlinkSettings, VehicleLink
 from smlc_rover.mavlink.messages import Invalid
 from smlc_rover.service.loop import ControlService
 
@@ -189,12 +191,13 @@ def test_a_configured_autopilot_address_is_the_only_one_ever_answered():
 
 
 @contextmanager
-def clocked_link() -> Iterator[tuple[VehicleLink, list[float], Peer, Peer]]:
+def clocked_link(**settings: Any) -> Iterator[tuple[VehicleLink, list[float], Peer, Peer]]:
     """A udpin link releasing silent peers after 5 s of a clock the test sets (`now[0]`),
-    and two would-be autopilots on its port."""
+    and two would-be autopilots on its port; `settings` are more MavlinkSettings."""
     now = [0.0]
     link = VehicleLink.open(
-        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0), clock=lambda: now[0]
+        MavlinkSettings(endpoint="udpin:127.0.0.1:0", peer_release_timeout=5.0, **settings),
+        clock=lambda: now[0],
     )
     first, second = Peer(link.local_address[1], 1), Peer(link.local_address[1], 1)
     try:
@@ -259,3 +262,83 @@ def test_a_stalled_service_does_not_release_an_autopilot_whose_datagrams_are_wai
         assert wait_for(lambda: bool(link.poll()), 2.0)
         assert link.peer == pinned and link.counters.peers_released == 0
         assert link.counters.strangers == 1
+
+
+def routed_lead(autopilot: Peer) -> None:
+    """A lead position from `autopilot`'s socket, as an autopilot routes the lead's messages."""
+    lead = mavlink.MAVLink(None, srcSystem=LEAD, srcComponent=1)
+    autopilot.raw(bytes(lead.local_position_ned_encode(1_000, 0.0, 20.0, 0, 0, 2.0, 0).pack(lead)))
+
+
+def exchange(link: VehicleLink, send: Callable[[], None]) -> list[Any]:
+    """The events of what `send` sends, polled until some come or it is counted a stranger's."""
+    strangers, events = link.counters.strangers, []
+
+    def done() -> bool:
+        events.extend(link.poll())
+        return bool(events) or link.counters.strangers > strangers
+
+    send()
+    assert wait_for(done, 2.0)
+    return events
+
+
+def lead_taken(link: VehicleLink, send: Callable[[], None]) -> bool:
+    """Whether what `send` sends is taken in as the lead's."""
+    return any(isinstance(e, LeadSample) for e in exchange(link, send))
+
+
+LEAD_LINK = {"lead_system": LEAD, "track_heading_deg": 0.0}
+
+
+def test_an_autopilot_back_after_a_stranger_took_the_vehicle_is_never_pinned_as_the_lead(caplog):
+    """Red team: the autopilot silent past peer_release_timeout, a stranger proved itself the
+    vehicle, and the autopilot back, routing the lead, was pinned as the lead. Its lead is
+    refused (a stranger's, one line per address), and the lead's own address is still free."""
+    with (
+        clocked_link(**LEAD_LINK) as (link, now, autopilot, stranger),
+        closing(Peer(link.local_address[1], LEAD)) as lead,
+    ):
+        rover_heartbeat(autopilot)
+        assert lead_taken(link, lambda: routed_lead(autopilot))  # routed: the lead's pin is its own
+        now[0] = 6.0  # both silent for longer than peer_release_timeout
+        link.poll()
+        assert link.peer is None and link.counters.peers_released == 2
+        assert exchange(link, lambda: rover_heartbeat(stranger))
+        with caplog.at_level(logging.WARNING, logger="smlc_rover.mavlink.link"):
+            strangers = link.counters.strangers
+            for _ in range(3):
+                assert not lead_taken(link, lambda: routed_lead(autopilot))
+        assert link.counters.strangers == strangers + 3
+        port = autopilot.conn.port.getsockname()[1]
+        refusals = [r for r in caplog.records if "not the lead" in r.msg]
+        assert len(refusals) == 3 and all(f"{port})" in r.repeat_key for r in refusals)  # its own kind
+        repeat = RepeatFilter(10.0, clock=lambda: now[0])  # the journal's rate limit
+        assert [r.getMessage() for r in refusals if repeat.filter(r)] == [
+            f"MAVLink lead refused at 127.0.0.1:{port}: the vehicle's system speaks from there, "
+            "an autopilot is not the lead"
+        ]
+        assert lead_taken(
+            link, lambda: lead.send(lead.mav.local_position_ned_encode(2_000, 0, 21.0, 0, 0, 2.0, 0))
+        )
+        assert link.counters.peers_pinned == 4  # the autopilot and its lead, the stranger, the lead
+
+
+def test_an_autopilot_pinned_as_the_lead_is_released_once_it_speaks_as_the_vehicle():
+    """The other order: a stranger proves itself first, and the autopilot's first datagram is a
+    routed lead position, pinned as the lead's (nothing says otherwise yet). Its heartbeat
+    releases that pin, its lead is refused from then on, and once the stranger is released
+    the autopilot proves itself and its routed lead is the lead's again."""
+    with clocked_link(**LEAD_LINK) as (link, now, autopilot, stranger):
+        assert exchange(link, lambda: rover_heartbeat(stranger))
+        assert lead_taken(link, lambda: routed_lead(autopilot))
+        now[0] = 3.0
+        assert exchange(link, lambda: rover_heartbeat(autopilot)) == []  # the vehicle is the stranger's
+        assert link.counters.peers_released == 1  # the lead's pin at the autopilot's address
+        assert not lead_taken(link, lambda: routed_lead(autopilot))
+        now[0] = 6.0  # the stranger silent for longer than peer_release_timeout
+        link.poll()
+        assert link.peer is None
+        assert exchange(link, lambda: rover_heartbeat(autopilot))
+        assert link.peer[1] == autopilot.conn.port.getsockname()[1]
+        assert lead_taken(link, lambda: routed_lead(autopilot))

@@ -1,6 +1,7 @@
-"""Peer pins: a lead routed by the autopilot stays pinned while the autopilot is heard."""
+"""Peer pins: a lead routed by the autopilot stays pinned while the autopilot is heard; the
+addresses the vehicle system spoke from are remembered within a bound."""
 
-from smlc_rover.mavlink.pinning import PeerPins
+from smlc_rover.mavlink.pinning import PeerPins, RecentAddresses
 from smlc_rover.mavlink.udp import PinnedUdp
 
 AUTOPILOT = ("127.0.0.1", 45001)
@@ -48,3 +49,14 @@ def test_peers_are_never_released_with_timeout_zero():
         assert pins.expire(1e9) == [] and not conn.open
     finally:
         conn.close()
+
+
+def test_recent_addresses_keep_the_newest_noted_and_never_grow_past_their_size():
+    """A flood of vehicle-system senders from many ports cannot grow the link's memory."""
+    recent = RecentAddresses(2)
+    first, second, third = AUTOPILOT, ("127.0.0.1", 45002), ("127.0.0.1", 45003)
+    recent.note(first)
+    recent.note(second)
+    recent.note(first)  # noted again: the newest
+    recent.note(third)
+    assert first in recent and third in recent and second not in recent
