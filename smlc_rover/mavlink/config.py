@@ -100,7 +100,8 @@ class MavlinkSettings:
     On UDP the link talks to one autopilot address: autopilot_address (HOST:PORT) if set,
     else the first sender of a valid heartbeat from vehicle_system/vehicle_component; the
     lead's data come through it or from lead_address (else the first sender of the lead
-    system once the autopilot is known). Everything else is dropped and counted. A proven
+    system once the autopilot is known, never an address the vehicle system speaks from).
+    Everything else is dropped and counted. A proven
     (not configured) peer silent for peer_release_timeout s is released so that a
     restarted one is found again (0: never; 1..3600 s otherwise).
 
