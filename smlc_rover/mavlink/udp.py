@@ -5,32 +5,57 @@ and share the traffic) and, listening, keeps every sender as a destination (a fl
 10 000 source ports fans every outgoing frame out to 10 000 addresses). Here the socket
 is bound exclusively and frames go to `destination` only; datagrams from addresses that
 are not `admitted` are dropped unread while `open` is false, and counted.
+
+On Linux a socket opened with `report_refused` also hears when the destination's port is
+closed (an ICMP port unreachable for a datagram sent there): `recv` raises
+ConnectionRefusedError. Without it (the service's links) the kernel ignores such ICMP
+errors on an unconnected socket, as before.
 """
 
 from __future__ import annotations
 
 import errno
 import socket
+import sys
 
 from pymavlink import mavutil
 
 Address = tuple[str, int]
 READS_PER_RECV = 256
 """Datagrams from strangers skipped in one `recv` before it returns (a flood cannot hold it)."""
+IP_RECVERR = 11
+"""Linux's socket option (<linux/in.h>; Python's socket module lacks it) that queues ICMP
+errors on an unconnected UDP socket instead of dropping them."""
+ERROR_CMSG_SPACE = socket.CMSG_SPACE(32)
+"""Room for one queued error's control message: sock_extended_err and the ICMP sender."""
 
 
 class PinnedUdp(mavutil.mavudp):
     """One UDP socket: listening (udpin) or sending to a fixed address (udpout)."""
 
-    def __init__(self, host: str, port: int, listen: bool, source_system: int, source_component: int) -> None:
-        """Bind host:port exclusively (listen), or send to host:port from the port the OS picks."""
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        listen: bool,
+        source_system: int,
+        source_component: int,
+        report_refused: bool = False,
+    ) -> None:
+        """Bind host:port exclusively (listen), or send to host:port from the port the OS picks.
+
+        report_refused: `recv` raises ConnectionRefusedError once the destination's port is
+        reported closed (Linux only; elsewhere nothing is reported)."""
         self.port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.report_refused = report_refused and sys.platform == "linux"
         try:
             fixed = None if listen else (socket.gethostbyname(host), port)
             if fixed is None:
                 self.port.bind((host, port))
             else:  # a loopback peer is answered from loopback only
                 self.port.bind(("127.0.0.1" if fixed[0].startswith("127.") else "0.0.0.0", 0))
+            if self.report_refused:
+                self.port.setsockopt(socket.IPPROTO_IP, IP_RECVERR, 1)
         except OSError:
             self.port.close()
             raise
@@ -71,12 +96,19 @@ class PinnedUdp(mavutil.mavudp):
         return self.port.getsockname()
 
     def recv(self, n: int | None = None) -> bytes:
-        """The next datagram from an admitted sender (or any while open); b"" when none is ready."""
+        """The next datagram from an admitted sender (or any while open); b"" when none is ready.
+
+        With report_refused, ConnectionRefusedError when the destination's port was reported
+        closed since the last call."""
         for _ in range(READS_PER_RECV):
             try:
                 data, sender = self.port.recvfrom(65535)
             except OSError as exc:
                 if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    if self.report_refused and self._destination_refused():
+                        raise ConnectionRefusedError(
+                            errno.ECONNREFUSED, f"port closed at {self.destination}"
+                        ) from None
                     return b""
                 raise
             if self.open or sender in self.admitted:
@@ -84,6 +116,22 @@ class PinnedUdp(mavutil.mavudp):
                 return data
             self.strangers_dropped += 1
         return b""
+
+    def _destination_refused(self) -> bool:
+        """Empty the error queue (while it holds anything the socket stays readable); whether
+        it held a port unreachable for a datagram to the destination.
+
+        Each error names the address its datagram went to. This socket sends to its
+        destination only, so an error about another address is about an earlier destination
+        (a peer released since): no refusal of the current one."""
+        refused = False
+        while True:
+            try:
+                _, ancillary, _, address = self.port.recvmsg(0, ERROR_CMSG_SPACE, socket.MSG_ERRQUEUE)
+            except BlockingIOError:
+                return refused
+            if address == self.destination and _queued_errno(ancillary) == errno.ECONNREFUSED:
+                refused = True
 
     def write(self, buf: bytes) -> None:
         """Send `buf` to the destination only; counted as unsent while there is none."""
@@ -105,3 +153,11 @@ class PinnedUdp(mavutil.mavudp):
         held, self._held = self._held, None
         if held and self.destination is not None:
             self.port.sendto(b"".join(held), self.destination)
+
+
+def _queued_errno(ancillary: list[tuple[int, int, bytes]]) -> int | None:
+    """The errno of a queued error: the first field of its sock_extended_err (None if absent)."""
+    for level, kind, data in ancillary:
+        if level == socket.IPPROTO_IP and kind == IP_RECVERR and len(data) >= 4:
+            return int.from_bytes(data[:4], sys.byteorder)
+    return None
