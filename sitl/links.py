@@ -5,10 +5,15 @@ signing streams are per system as on a real network. Output frames are queued wi
 a release time (added latency) and written in batches: several frames per UDP
 datagram, as ArduPilot does. On UDP a datagram carries whole frames, so a partial
 frame left at its end is reported as truncated and discarded.
+
+A UDP link's ground station is pinned on its proof and released when it goes away: when
+the kernel reports its port closed (a listening link's socket asks for that), or after
+`peer_release_timeout` of silence. While none is pinned, nothing is encoded for the link.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 
 from pymavlink import mavutil
@@ -22,10 +27,14 @@ from smlc_rover.mavlink.udp import PinnedUdp
 from smlc_rover.mavlink.untyped import Message
 from smlc_rover.settings import ConfigError
 
+log = logging.getLogger("sitl")
+
 mavlink = mavutil.mavlink
 MAX_DATAGRAM = 1400
 SIGNING_EPOCH = 1420070400
 """MAVLink signing timestamps count 10 us units since 2015-01-01."""
+QueuedFrame = tuple[float, int, Message, int | None]
+"""A frame waiting to be written: release time [s], sending system, message, lockstep marker."""
 
 
 def load_signing_key(path: str) -> bytes:
@@ -37,12 +46,14 @@ def load_signing_key(path: str) -> bytes:
 
 
 def open_connection(url: str, sysid: int, compid: int) -> mavutil.mavfile:
-    """UDP links on an exclusively bound, single-peer socket; anything else as pymavlink opens
-    it. ValueError unless it speaks MAVLink 2 (pymavlink imported before `sitl` speaks 1)."""
+    """UDP links on an exclusively bound, single-peer socket (a listening one told when its
+    peer's port is closed); anything else as pymavlink opens it. ValueError unless it speaks
+    MAVLink 2 (pymavlink imported before `sitl` speaks 1)."""
     kind = url.partition(":")[0]
     if kind in ("udpin", "udpout", "udp"):
         endpoint = parse_endpoint(url)
-        conn = PinnedUdp(endpoint.address, endpoint.number, endpoint.kind == "udpin", sysid, compid)
+        listen = endpoint.kind == "udpin"
+        conn = PinnedUdp(endpoint.address, endpoint.number, listen, sysid, compid, report_refused=listen)
     else:
         conn = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid)
     try:
@@ -75,14 +86,19 @@ class Link:
         )
         self.strangers = 0
         """Messages from a sender that is not this link's peer: dropped, never answered."""
+        self.unaddressed = 0
+        """Frames released while the link had no destination (its ground station not proven
+        yet, or gone): never encoded."""
         self.conn.mav.robust_parsing = True
         self.datagram = isinstance(self.conn, mavutil.mavudp)
         self.encoders = {s: mavlink.MAVLink(self.conn, s, c) for s, c in systems}
         self.heard = False
         self.delivered_ms: int | None = None
         """The newest lockstep marker (an ego position's time_boot_ms) written this period."""
-        self._pending: list[tuple[float, bytes, int | None]] = []
+        self._pending: list[QueuedFrame] = []
         self._written: list[bytes] = []
+        self._unaddressed_frames: list[QueuedFrame] = []
+        """This period's frames released while the link had no destination (unencoded)."""
         if key is not None:
             self._setup_signing(key, link_id)
 
@@ -132,6 +148,9 @@ class Link:
             accepting = getattr(self.conn, "listen", None) is not None and self.conn.port is None
             try:
                 data = self.conn.recv(65536)
+            except ConnectionRefusedError:
+                self._release_refused_peer()
+                break
             except OSError:
                 break
             if not data:
@@ -172,6 +191,21 @@ class Link:
         """Strangers' messages seen and their datagrams dropped unread."""
         return self.strangers + getattr(self.conn, "strangers_dropped", 0)
 
+    def _release_refused_peer(self) -> None:
+        """Release the ground station whose port the kernel reported closed, so the link stops
+        streaming to it (unless peers are never released: peer_release_timeout 0)."""
+        pins = self.pins
+        if pins is None or pins.peer_release_timeout <= 0:
+            return
+        address = pins.addresses["gcs"]
+        if address is not None and pins.release("gcs"):
+            log.info(
+                "%s: the ground station at %s:%d closed its port: released; streams resume when "
+                "one proves itself",
+                self.url,
+                *address,
+            )
+
     def _discard_partial(self) -> Message:
         """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""
         mav = self.conn.mav
@@ -189,35 +223,65 @@ class Link:
             self.conn.fd = listen.fileno()
 
     def queue(self, sysid: int, msg: Message, release: float, marker: int | None = None) -> None:
-        """Encode `msg` as system `sysid` now; write it at simulation time `release`.
+        """Queue `msg` from system `sysid` for simulation time `release`; it is encoded when
+        written (`flush`), so nothing is encoded for a UDP link without a destination.
 
         `marker` tags the frame that a lockstep controller must acknowledge once written.
         """
-        self._pending.append((release, wire.frame(self.encoders[sysid], msg), marker))
+        self._pending.append((release, sysid, msg, marker))
 
     def new_period(self) -> None:
-        """Forget what the last period wrote (its marker and frames)."""
+        """Forget what the last period wrote (its marker and frames); release a peer silent for
+        peer_release_timeout (`read` and `admit` do too, but only once the socket is readable:
+        a silent peer's may never be)."""
         self.delivered_ms = None
         self._written.clear()
+        self._unaddressed_frames.clear()
+        if self.pins is not None:
+            self.pins.expire(time.monotonic())
 
     def resend(self) -> None:
-        """Write this period's frames again (for a lockstep controller that missed them)."""
+        """Write this period's frames again (for a lockstep controller that missed them), and
+        those released while the link had no destination if it has one now (a controller
+        that proved itself after the batch went out)."""
         for data in self._written:
             self._send(data)
+        if self._unaddressed_frames and self._addressed():
+            frames, self._unaddressed_frames = self._unaddressed_frames, []
+            self._write_frames(frames)
 
     def flush(self, now: float) -> None:
-        """Write every queued frame released by `now`, several frames per write."""
+        """Write every queued frame released by `now`, several frames per write. Without a
+        destination none is encoded: they count in `unaddressed` (and their markers as
+        delivered, as written to nowhere), kept for `resend`."""
         if not self._pending:
             return
         limit = now + 1e-9
         pending = self._pending
         due = [p for p in pending if p[0] <= limit]
         self._pending = [] if len(due) == len(pending) else [p for p in pending if p[0] > limit]
-        chunk: list[bytes] = []
-        size = 0
-        for _, frame, marker in due:
+        if self._addressed():
+            self._write_frames(due)
+            return
+        self.unaddressed += len(due)
+        self._unaddressed_frames += due
+        for *_, marker in due:
             if marker is not None:
                 self.delivered_ms = max(marker, self.delivered_ms or 0)
+
+    def _addressed(self) -> bool:
+        """Whether written frames go anywhere: a UDP link only once it has a destination."""
+        return self.pins is None or self.conn.destination is not None
+
+    def _write_frames(self, frames: list[QueuedFrame]) -> None:
+        """Encode `frames` and write them in as few datagrams as MAX_DATAGRAM allows; the
+        newest marker among them is delivered."""
+        chunk: list[bytes] = []
+        size = 0
+        for _, sysid, msg, marker in frames:
+            if marker is not None:
+                self.delivered_ms = max(marker, self.delivered_ms or 0)
+            frame = wire.frame(self.encoders[sysid], msg)
             if size + len(frame) > MAX_DATAGRAM:
                 self._write(b"".join(chunk))
                 chunk, size = [], 0

@@ -40,8 +40,13 @@ class Running:
         conn = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{self.port}", source_system=sysid, source_component=compid
         )
-        conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        announce(conn)
         return conn
+
+
+def announce(conn: mavutil.mavfile) -> None:
+    """Send a ground station's HEARTBEAT (from the GCS id, it proves the sender to a link)."""
+    conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
 
 @pytest.fixture
