@@ -47,10 +47,14 @@ from smlc_rover.telemetry.schema import (
 from smlc_rover.telemetry.zconfig import ConfigSource, consumer_config, load_config
 
 _POLL_S = 0.05
+MAX_PAYLOAD_BYTES = 65_536
+"""Larger payloads are refused on arrival, never filed: a sample is about 400 bytes, and the
+filed payloads wait for a reader (up to max_items of them per stream)."""
 
 Decoder = Callable[[bytes], dict[str, Any]]
-Filed = tuple[str, bytes]
-"""A payload as it arrived, not yet decoded: (key expression, payload)."""
+Filed = tuple[str, bytes | int]
+"""A payload as it arrived, not yet decoded: (key expression, payload), or the payload's size
+in its place when it is over MAX_PAYLOAD_BYTES (refused, in its turn, unread)."""
 SAMPLES, EVENTS, TRUTH = "telemetry", "event", "truth"  # the streams, named as their key's last chunk
 
 
@@ -169,8 +173,11 @@ class TelemetrySubscriber:
                 items.append(item)
         return items
 
-    def _decode(self, key: str, payload: bytes, decode: Decoder) -> dict[str, Any] | None:
+    def _decode(self, key: str, payload: bytes | int, decode: Decoder) -> dict[str, Any] | None:
         """The payload's item, or None after recording why it was rejected."""
+        if isinstance(payload, int):
+            self._rejected.append(f"{key}: payload of {payload} bytes, over {MAX_PAYLOAD_BYTES}: not read")
+            return None
         try:
             item = decode(payload)
             if item.get("vehicle") != vehicle_of(self.keys.prefix, key):
@@ -316,5 +323,7 @@ class TelemetrySubscriber:
 
 
 def _filed(sample: zenoh.Sample) -> Filed:
-    """A sample as filed for decoding later: its key and payload."""
-    return (str(sample.key_expr), sample.payload.to_bytes())
+    """A sample as filed for decoding later: its key and payload (its size, if too large)."""
+    payload = sample.payload
+    size = len(payload)
+    return (str(sample.key_expr), size if size > MAX_PAYLOAD_BYTES else payload.to_bytes())

@@ -54,15 +54,19 @@ def test_subscriber_rejects_unknown_schema_with_the_reason(endpoint):
         publisher.put(encode({**full_sample(), "schema": "v9", "seq": 0, "vehicle": VEHICLE}))
         publisher.put(b"{not json")
         publisher.put(encode({**full_sample(), "schema": "v1", "seq": 0, "vehicle": "other"}))
-        assert sub.wait_until(lambda: len(sub.rejected) == 3, timeout=5.0)
+        publisher.put(
+            encode({**full_sample(), "schema": "v1", "seq": 1, "vehicle": VEHICLE, "state": "x" * 70_000})
+        )
+        assert sub.wait_until(lambda: len(sub.rejected) == 4, timeout=5.0)
     finally:
         publisher.undeclare()
         sub.close()
         foreign.close()
-    first, second, third = sub.rejected
+    first, second, third, fourth = sub.rejected
     assert "unknown telemetry schema 'v9'" in first and key in first
     assert "payload is not JSON" in second
     assert "does not match the key" in third  # filed under its key, never under 'other'
+    assert "bytes, over 65536: not read" in fourth  # never held for a reader
 
     assert sub.samples() == []
 
