@@ -35,6 +35,10 @@ class Batch:
     truth: tuple[dict[str, Any], ...] = ()
 
 
+REASONS_REPORTED = 100
+"""Distinct refusal reasons a feed reports (and remembers); the rest are counted."""
+
+
 class LiveFeed:
     """Telemetry of one vehicle (or all, with `*`) as batches; payloads it cannot decode are refused."""
 
@@ -82,9 +86,11 @@ class LiveFeed:
         )
 
     def _refuse(self, reason: str) -> None:
-        """Count one refused payload; report its reason the first time it is seen."""
+        """Count one refused payload; report its reason the first time it is seen (the first
+        REASONS_REPORTED distinct ones: a flood of junk, each refused for its own value, is
+        only counted beyond them)."""
         self.refused += 1
-        if reason not in self._reasons:
+        if reason not in self._reasons and len(self._reasons) < REASONS_REPORTED:
             self._reasons.add(reason)
             if self._on_refused is not None:
                 self._on_refused(reason)

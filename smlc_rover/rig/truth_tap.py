@@ -11,6 +11,8 @@ from collections import deque
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
+from smlc_rover.telemetry.schema import SchemaError, decode_truth
+
 QUEUE_MAX = 1_000_000
 """Records held between two drains; beyond it the oldest are dropped and counted."""
 
@@ -38,6 +40,8 @@ class TruthTap:
         """Payloads received, not yet decoded."""
         self.overflow = 0
         """Records dropped because nobody drained the queue in time."""
+        self.refused = 0
+        """Payloads on the truth key that were not a valid record of this vehicle."""
         self.latest = -math.inf
         self._cond = threading.Condition()
         self.prefix, self.vehicle = prefix, vehicle
@@ -70,9 +74,16 @@ class TruthTap:
             self._cond.notify_all()
 
     def _decoded(self) -> deque[TruthRecord]:
-        """The records, once what was filed is decoded (call with the lock held)."""
+        """The records, once what was filed is decoded (call with the lock held); a payload
+        that is not a truth record of this vehicle is counted in `refused`, never raised."""
         while self._filed:
-            record = json.loads(self._filed.popleft())
+            try:
+                record = decode_truth(self._filed.popleft())
+            except SchemaError:
+                record = None
+            if record is None or record["vehicle"] != self.vehicle:
+                self.refused += 1
+                continue
             if len(self.queue) == self.queue.maxlen:
                 self.overflow += 1
             self.queue.append(TruthRecord(record["time"], record["gap"], record["ego_speed"]))

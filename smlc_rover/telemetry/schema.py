@@ -172,11 +172,26 @@ def _parse(payload: bytes | str | Mapping[str, Any]) -> dict[str, Any]:
         return dict(payload)
     try:
         data = json.loads(payload)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise SchemaError(f"payload is not JSON (or nested too deep): {exc!r}") from exc
+    except (ValueError, RecursionError) as exc:  # bad UTF-8 or JSON, an integer of > 4300 digits
+        raise SchemaError(f"payload is not JSON (or nested too deep): {shown(exc)}") from exc
     if not isinstance(data, dict):
         raise SchemaError(f"payload must be a JSON object, got {type(data).__name__}")
     return data
+
+
+SHOWN_MAX = 80
+"""Characters of a refused value quoted in its error: a payload's values are the sender's,
+and a reason is kept and printed (a 100 KB value must not become a 100 KB log line)."""
+
+
+def cut(text: str) -> str:
+    """`text`, cut to SHOWN_MAX characters (saying how long it was)."""
+    return text if len(text) <= SHOWN_MAX else f"{text[:SHOWN_MAX]}... ({len(text)} characters)"
+
+
+def shown(value: Any) -> str:
+    """repr(value), cut to SHOWN_MAX characters."""
+    return cut(repr(value))
 
 
 def _check_version(data: Mapping[str, Any]) -> None:
@@ -184,7 +199,7 @@ def _check_version(data: Mapping[str, Any]) -> None:
     version = data.get("schema")
     if version not in KNOWN_VERSIONS:
         known = ", ".join(KNOWN_VERSIONS)
-        raise UnknownSchemaError(f"unknown telemetry schema {version!r} (known: {known})")
+        raise UnknownSchemaError(f"unknown telemetry schema {shown(version)} (known: {known})")
 
 
 _JSON_TYPES: dict[str, tuple[type, ...]] = {
@@ -206,10 +221,10 @@ def _check_field(data: Mapping[str, Any], field: Field, where: str) -> None:
         return
     wrong_bool = isinstance(value, bool) and field.type != "boolean"
     if wrong_bool or not isinstance(value, _JSON_TYPES[field.type]):
-        raise SchemaError(f"{where}: field {field.name!r} must be a {field.type}, got {value!r}")
+        raise SchemaError(f"{where}: field {field.name!r} must be a {field.type}, got {shown(value)}")
     if field.choices and value not in field.choices:
         options = ", ".join(field.choices)
-        raise SchemaError(f"{where}: field {field.name!r} is {value!r}, not one of {options}")
+        raise SchemaError(f"{where}: field {field.name!r} is {shown(value)}, not one of {options}")
 
 
 def _validate(

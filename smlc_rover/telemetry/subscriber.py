@@ -39,10 +39,12 @@ from smlc_rover.telemetry.keys import (
 )
 from smlc_rover.telemetry.schema import (
     SchemaError,
+    cut,
     decode_event,
     decode_reply,
     decode_sample,
     decode_truth,
+    shown,
 )
 from smlc_rover.telemetry.zconfig import ConfigSource, consumer_config, load_config
 
@@ -61,10 +63,11 @@ SAMPLES, EVENTS, TRUTH = "telemetry", "event", "truth"  # the streams, named as 
 class _Stream:
     """One stream's payloads: filed by Zenoh's callback, decoded by the first reader."""
 
-    __slots__ = ("decode", "filed", "items")
+    __slots__ = ("decode", "filed", "items", "max_items")
 
     def __init__(self, decode: Decoder, max_items: int) -> None:
         self.decode = decode
+        self.max_items = max_items
         self.filed: deque[Filed] = deque(maxlen=max_items)
         self.items: deque[dict[str, Any]] = deque(maxlen=max_items)
 
@@ -142,7 +145,7 @@ class TelemetrySubscriber:
         the backfill, which may hold a new publisher's samples until the start of its run is
         fetched); it files the sender under its vehicle and `stream`, so its misses can be
         named."""
-        filed = self._streams[stream].filed
+        store = self._streams[stream]
 
         def on_sample(sample: zenoh.Sample) -> None:
             item = _filed(sample)
@@ -151,7 +154,7 @@ class TelemetrySubscriber:
                 if source is not None:
                     self._sources[source] = (self._vehicle_of(item[0]), stream)
                 if not backfill or self._backfill.admit(sample, stream, item, _filed):
-                    filed.append(item)
+                    self._file(store, [item])
                     self._cond.notify_all()
 
         return on_sample
@@ -163,6 +166,14 @@ class TelemetrySubscriber:
             return vehicle_of(self.keys.prefix, key)
         except KeyExprError:
             return "?"
+
+    def _file(self, stream: _Stream, items: list[Filed]) -> None:
+        """File `items` for the readers (lock held). Were the filed payloads to overflow, they
+        are decoded first: a late reader loses the oldest decoded items, as it always did,
+        and junk never pushes out a payload that was not yet read."""
+        if len(stream.filed) + len(items) > stream.max_items:
+            self._decoded(stream)
+        stream.filed.extend(items)
 
     def _decoded(self, stream: _Stream) -> deque[dict[str, Any]]:
         """The stream's items, once what was filed is decoded (call with the lock held)."""
@@ -176,14 +187,16 @@ class TelemetrySubscriber:
     def _decode(self, key: str, payload: bytes | int, decode: Decoder) -> dict[str, Any] | None:
         """The payload's item, or None after recording why it was rejected."""
         if isinstance(payload, int):
-            self._rejected.append(f"{key}: payload of {payload} bytes, over {MAX_PAYLOAD_BYTES}: not read")
+            self._rejected.append(
+                f"{cut(key)}: payload of {payload} bytes, over {MAX_PAYLOAD_BYTES}: not read"
+            )
             return None
         try:
             item = decode(payload)
             if item.get("vehicle") != vehicle_of(self.keys.prefix, key):
-                raise SchemaError(f"vehicle {item.get('vehicle')!r} does not match the key")
+                raise SchemaError(f"vehicle {shown(item.get('vehicle'))} does not match the key")
         except (SchemaError, KeyExprError) as exc:
-            self._rejected.append(f"{key}: {exc}")
+            self._rejected.append(f"{cut(key)}: {exc}")
             return None
         return item
 
@@ -198,7 +211,7 @@ class TelemetrySubscriber:
 
     def _release(self, stream: str, items: list[Filed]) -> None:
         """Deliver a new publisher's fetched start and held samples (the lock is held)."""
-        self._streams[stream].filed.extend(items)
+        self._file(self._streams[stream], items)
         self._cond.notify_all()
 
     def _on_miss(self, miss: zext.Miss) -> None:

@@ -122,11 +122,29 @@ def test_missing_field_is_named():
 
 
 @pytest.mark.parametrize(
-    "payload", [b"\xff\xfe", b"[1, 2]", b"not json", b"", b"[" * 100_000 + b"]" * 100_000]
+    "payload",
+    [
+        b"\xff\xfe",
+        b"[1, 2]",
+        b"not json",
+        b"",
+        b"[" * 100_000 + b"]" * 100_000,
+        b'{"schema": ' + b"1" * 5000 + b"}",  # beyond Python's 4300-digit integer limit (red team)
+    ],
 )
 def test_non_object_payloads_are_refused(payload):
     with pytest.raises(SchemaError, match="payload"):
         decode_sample(payload)
+
+
+@pytest.mark.parametrize(
+    "changes", [{"schema": "x" * 100_000}, {"state": "x" * 100_000}, {"gap": "x" * 100_000}]
+)
+def test_a_refusal_quotes_a_long_value_cut(changes):
+    """A reason is kept and printed by consumers: a 100 KB value must not become a 100 KB line."""
+    with pytest.raises(SchemaError) as refused:
+        decode_sample(wire(**changes))
+    assert len(str(refused.value)) < 300 and "(100002 characters)" in str(refused.value)
 
 
 def test_nullable_fields_accept_null():
