@@ -6,9 +6,10 @@ a release time (added latency) and written in batches: several frames per UDP
 datagram, as ArduPilot does. On UDP a datagram carries whole frames, so a partial
 frame left at its end is reported as truncated and discarded.
 
-A UDP link's ground station is pinned on its proof and released when it goes away: when
-the kernel reports its port closed (a listening link's socket asks for that), or after
-`peer_release_timeout` of silence. While none is pinned, nothing is encoded for the link.
+A UDP link's ground station is pinned on its proof; nothing is written to it while the
+kernel reports its port closed (a listening link's socket asks for that), until it speaks
+again, and it is released after `peer_release_timeout` of silence. While nothing is
+written, nothing is encoded for the link.
 """
 
 from __future__ import annotations
@@ -149,7 +150,7 @@ class Link:
             try:
                 data = self.conn.recv(65536)
             except ConnectionRefusedError:
-                self._release_refused_peer()
+                self._mute_refused_peer()
                 break
             except OSError:
                 break
@@ -179,6 +180,8 @@ class Link:
         pins.expire(now)
         if pins.name_of(sender) == "gcs":
             pins.heard("gcs", now)
+            if self.conn.destination is None:  # muted on a refusal: it speaks, so it listens
+                self.conn.destination = sender
             return True
         if pins.unpinned("gcs") and proves:
             pins.pin("gcs", sender, now)
@@ -191,20 +194,20 @@ class Link:
         """Strangers' messages seen and their datagrams dropped unread."""
         return self.strangers + getattr(self.conn, "strangers_dropped", 0)
 
-    def _release_refused_peer(self) -> None:
-        """Release the ground station whose port the kernel reported closed, so the link stops
-        streaming to it (unless peers are never released: peer_release_timeout 0)."""
-        pins = self.pins
-        if pins is None or pins.peer_release_timeout <= 0:
+    def _mute_refused_peer(self) -> None:
+        """Stop writing to the ground station whose port the kernel reported closed, but keep
+        it pinned: a forged port unreachable (red team) must not hand the link to a stranger.
+        Its next message resumes the streams (`admit`); silence releases it after
+        peer_release_timeout, as any peer."""
+        address = self.conn.destination
+        if address is None or self.pins is None or self.pins.name_of(address) != "gcs":
             return
-        address = pins.addresses["gcs"]
-        if address is not None and pins.release("gcs"):
-            log.info(
-                "%s: the ground station at %s:%d closed its port: released; streams resume when "
-                "one proves itself",
-                self.url,
-                *address,
-            )
+        self.conn.destination = None
+        log.info(
+            "%s: the ground station at %s:%d closed its port: not streamed to until it speaks again",
+            self.url,
+            *address,
+        )
 
     def _discard_partial(self) -> Message:
         """Drop a frame cut short at the end of a datagram, reported as BAD_DATA."""

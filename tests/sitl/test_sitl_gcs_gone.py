@@ -1,4 +1,5 @@
-"""A ground station that goes away stops costing the SITL work: released, nothing encoded for it."""
+"""A ground station that goes away stops costing the SITL work: nothing encoded for it, and
+released after its silence; a forged refusal cannot hand its link to a stranger."""
 
 from __future__ import annotations
 
@@ -74,7 +75,7 @@ def lockstep_with_gcs_link(start_sitl) -> Iterator[tuple[Running, LockstepClient
         controller.close()
 
 
-def test_a_ground_station_that_closes_its_port_is_released_and_a_new_one_streamed_to(
+def test_a_ground_station_that_closes_its_port_is_muted_not_replaced_and_resumes_when_it_speaks(
     lockstep_with_gcs_link: tuple[Running, LockstepClient], caplog: pytest.LogCaptureFixture
 ) -> None:
     caplog.set_level(logging.INFO, logger="sitl")
@@ -89,19 +90,28 @@ def test_a_ground_station_that_closes_its_port_is_released_and_a_new_one_streame
     gone = _address(first)
     first.close()
     t = _step(controller)  # this period's batch goes to the closed port
-    assert until(lambda: _gcs(link) is None)
-    assert running.endpoint.t == t  # released in the first period after the close
+    assert until(lambda: link.conn.destination is None)
+    assert running.endpoint.t == t  # muted in the first period after the close
     sequences, skipped, unsent = _sequences(link), link.unaddressed, link.conn.unsent
     for _ in range(3):
         _step(controller)
     assert _sequences(link) == sequences and link.conn.unsent == unsent  # nothing encoded, written
     assert link.unaddressed > skipped
-    released = [r.getMessage() for r in caplog.records if "closed its port: released" in r.getMessage()]
-    assert len(released) == 1 and f"{gone[0]}:{gone[1]}" in released[0]
-    announce(second)  # as a ground station does once a second
-    assert until(lambda: _gcs(link) == _address(second))
-    _step(controller)
-    wait_for(second, "LOCAL_POSITION_NED")
+    muted = [r.getMessage() for r in caplog.records if "closed its port: not streamed" in r.getMessage()]
+    assert len(muted) == 1 and f"{gone[0]}:{gone[1]}" in muted[0]
+    announce(second)  # a refusal (forgeable: red team) hands the link to no stranger
+    strangers = link.strangers_total
+    assert until(lambda: link.strangers_total > strangers) and _gcs(link) == gone
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as back:  # the station, back on its port
+        back.bind(gone)
+        encoder = mavutil.mavlink.MAVLink(None, 255, 190)
+        heartbeat = encoder.heartbeat_encode(
+            mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+        )
+        back.sendto(heartbeat.pack(encoder), ("127.0.0.1", link.local_port))
+        assert until(lambda: link.conn.destination == gone)
+        _step(controller)
+        assert select_readable([back.fileno()], 5.0) == [back.fileno()]  # streamed to again
     second.close()
 
 
