@@ -268,9 +268,13 @@ class Link:
             return
         self.unaddressed += len(due)
         self._unaddressed_frames += due
-        for *_, marker in due:
-            if marker is not None:
-                self.delivered_ms = max(marker, self.delivered_ms or 0)
+        self._deliver_markers(due)
+
+    def _deliver_markers(self, frames: list[QueuedFrame]) -> None:
+        """Note the newest lockstep marker among `frames` as delivered this period."""
+        markers = [marker for *_, marker in frames if marker is not None]
+        if markers:
+            self.delivered_ms = max(*markers, self.delivered_ms or 0)
 
     def _addressed(self) -> bool:
         """Whether written frames go anywhere: a UDP link only once it has a destination."""
@@ -279,11 +283,10 @@ class Link:
     def _write_frames(self, frames: list[QueuedFrame]) -> None:
         """Encode `frames` and write them in as few datagrams as MAX_DATAGRAM allows; the
         newest marker among them is delivered."""
+        self._deliver_markers(frames)
         chunk: list[bytes] = []
         size = 0
-        for _, sysid, msg, marker in frames:
-            if marker is not None:
-                self.delivered_ms = max(marker, self.delivered_ms or 0)
+        for _, sysid, msg, _marker in frames:
             frame = wire.frame(self.encoders[sysid], msg)
             if size + len(frame) > MAX_DATAGRAM:
                 self._write(b"".join(chunk))

@@ -68,6 +68,7 @@ class _Stream:
     def __init__(self, decode: Decoder, max_items: int) -> None:
         self.decode = decode
         self.max_items = max_items
+        """The bound of both deques (a deque's maxlen is typed optional)."""
         self.filed: deque[Filed] = deque(maxlen=max_items)
         self.items: deque[dict[str, Any]] = deque(maxlen=max_items)
 
