@@ -16,8 +16,10 @@ the position's slope.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import compress, product
+from operator import mul
 
 import numpy as np
 
@@ -134,8 +136,19 @@ def steady_state_gain(
     return p_k @ h.T @ np.linalg.inv(h @ p_k @ h.T + r)
 
 
+Rows = tuple[tuple[float, ...], ...]
+"""A filter's update x+ = M x + K z as rows [M_r | K_r], applied to the list x + z."""
+
+
 class KinematicFilter:
-    """Steady-state Kalman filter of one vehicle's longitudinal kinematics."""
+    """Steady-state Kalman filter of one vehicle's longitudinal kinematics.
+
+    The gains are computed with numpy, once per model; the update (a 4x7 product at most)
+    runs on plain floats. In the service's loop, which runs with cold caches after each
+    sleep, that costs about 20 us a step less than numpy's calls, and the update does not
+    depend on the BLAS kernel chosen for the CPU (some fuse multiply-adds, which round
+    differently).
+    """
 
     def __init__(self, config: FilterConfig) -> None:
         self.config = config
@@ -143,8 +156,8 @@ class KinematicFilter:
         self._n_meas = min(n, len(_CHANNELS))
         self._has_bias = config.states > n  # a speed-offset state after the kinematics
         self._std = np.array([config.position_std, config.speed_std, config.accel_std])
-        self._x: np.ndarray | None = None
-        self._cache: dict[tuple[int, tuple[int, ...], bool], tuple[np.ndarray, np.ndarray]] = {}
+        self._x: list[float] | None = None
+        self._cache: dict[tuple[int, tuple[int, ...], bool], Rows] = {}
 
     @property
     def initialised(self) -> bool:
@@ -155,21 +168,23 @@ class KinematicFilter:
         """Forget the state; the next measurement re-initialises it."""
         self._x = None
 
-    def _model(self, dt: float, measured: tuple[int, ...], with_bias: bool) -> tuple[np.ndarray, np.ndarray]:
-        """(M, K) with x+ = M x + K z, M = (I - K H) A, for this dt and set of measured channels.
+    def _model(self, dt: float, measured: tuple[int, ...], with_bias: bool) -> Rows:
+        """The rows [M_r | K_r] of x+ = M x + K z, M = (I - K H) A, for this dt and set of
+        measured channels.
 
         Computed once per (dt to 0.1 ms, channels) and cached; the cache keeps the
         MODEL_CACHE_SIZE most recent, so a jittery clock cannot grow it without bound.
         """
         key = (round(dt * 1e4), measured, with_bias)
-        model = self._cache.get(key)
-        if model is None:
+        rows = self._cache.get(key)
+        if rows is None:
             if len(self._cache) >= MODEL_CACHE_SIZE:
                 del self._cache[next(iter(self._cache))]
             a, q, h, r = _model_matrices(self.config, dt, measured, self._std, with_bias)
             gain = steady_state_gain(a, q, h, r)
-            model = self._cache[key] = ((np.eye(len(a)) - gain @ h) @ a, gain)
-        return model
+            propagate = (np.eye(len(a)) - gain @ h) @ a
+            rows = self._cache[key] = tuple(map(tuple, np.hstack([propagate, gain]).tolist()))
+        return rows
 
     def update(self, measurement: Measurement, dt: float) -> Kinematics:
         """Predict over dt, correct with the finite channels of `measurement`, return the estimate."""
@@ -179,44 +194,50 @@ class KinematicFilter:
         if x is None:
             if not measured:
                 raise ValueError("the first measurement of a filter needs at least one channel")
-            x = self._x = np.zeros(self.config.states)
-            x[list(measured)] = [z_all[i] for i in measured]
+            x = self._x = [0.0] * self.config.states
+            for i in measured:
+                x[i] = float(z_all[i])
             return self.estimate()
         if not dt > 0:
             raise ValueError(f"estimator dt must be > 0, got {dt}")
         order = self._order
         if not measured:
-            x[:order] = _transition(order, dt) @ x[:order]
+            x[:order] = _product(_transition(order, dt).tolist(), x[:order])
             return self.estimate()
         # Every channel measured, z is the measurement itself (and the offset, if there is
         # one, is learned: no correction below).
-        z = z_all if len(measured) == len(z_all) else [z_all[i] for i in measured]
+        z = list(z_all) if len(measured) == len(z_all) else [z_all[i] for i in measured]
         # The offset is learned from a position and a speed together: the speed alone cannot
         # tell an offset from a speed (and a position alone says nothing of the offset).
         # Otherwise the speed is corrected by the offset learned so far.
         learns_bias = self._has_bias and 0 in measured and 1 in measured
         if self._has_bias and not learns_bias and 1 in measured:
             z = [v - x[order] if channel == 1 else v for channel, v in zip(measured, z)]
-        propagate, gain = self._model(dt, measured, learns_bias)
-        # x+ = M x + K z; ndarray.dot is the @ of the same BLAS call, without the ufunc overhead.
-        if len(propagate) == len(x):
-            x = self._x = propagate.dot(x)
-            x += gain.dot(z)
-        else:  # the offset is held: only the kinematics are updated
-            x[:order] = propagate.dot(x[:order]) + gain.dot(z)
+        rows = self._model(dt, measured, learns_bias)
+        # x+ = M x + K z, on every state or, the offset held, on the kinematics only
+        kept = len(rows)
+        x[:kept] = _product(rows, x[:kept] + z)
         return self.estimate()
 
     def estimate(self) -> Kinematics:
         """The current estimate (jerk 0 for an order-3 filter; without the speed offset)."""
-        if self._x is None:
+        x = self._x
+        if x is None:
             raise ValueError("the filter has no measurement yet")
-        if self._has_bias:
-            return Kinematics(*self._x.tolist()[: self._order])
-        return Kinematics(*self._x.tolist())
+        return Kinematics(*x[: self._order])
 
     @property
     def speed_bias(self) -> float:
         """The estimated offset of the speed channel [m/s] (0 when it is not estimated)."""
         if self._x is None or not self._has_bias:
             return 0.0
-        return float(self._x[self.config.order])
+        return self._x[self.config.order]
+
+
+def _product(rows: Sequence[Sequence[float]], v: list[float]) -> list[float]:
+    """The matrix `rows` times the vector v, row by row, in plain floats (a loop: a
+    comprehension costs a tenth more at this size)."""
+    out = []
+    for row in rows:
+        out.append(sum(map(mul, row, v)))
+    return out

@@ -178,8 +178,12 @@ class SMLCState:
 
 
 def _nest(flat: list[float], shape: tuple[int, ...]) -> list:
-    """A flat list as nested lists of `shape`."""
-    return np.asarray(flat).reshape(shape).tolist()
+    """A flat list as nested lists of `shape` (row-major, as numpy's reshape; in plain Python:
+    the service builds it in its loop every few steps, where numpy's calls cost most)."""
+    if len(shape) == 1:
+        return list(flat)
+    size = len(flat) // shape[0]
+    return [_nest(flat[i * size : (i + 1) * size], shape[1:]) for i in range(shape[0])]
 
 
 _Firing = tuple[float, float, list[float], list[float], list[float], list[float]]

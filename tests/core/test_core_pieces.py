@@ -11,6 +11,7 @@ from smlc_rover.core.baselines import PID, SMC, PIDConfig, SMCConfig
 from smlc_rover.core.estimator import (
     FilterConfig,
     KinematicFilter,
+    _model_matrices,
     _process_noise,
     _transition,
     steady_state_gain,
@@ -94,6 +95,34 @@ def test_estimator_predicts_through_missing_channels_and_rejects_bad_dt():
         filt.update(Measurement(1.0, 1.0), 0.0)
     with pytest.raises(ValueError, match="at least one channel"):
         KinematicFilter(FilterConfig(order=3)).update(Measurement(), 0.01)
+
+
+@pytest.mark.parametrize("bias_psd", [0.0, 1e-5])
+def test_estimator_update_is_the_kalman_steady_state_form(bias_psd: float):
+    """Each update is x+ = (I - K H) A x + K z with the steady-state gain K, on every set of
+    measured channels (the offset held where the speed comes alone): the matrix form, by
+    numpy, against the filter's plain-float rows."""
+    config = FilterConfig(order=4, process_psd=10.0, speed_std=0.05, accel_std=0.1, speed_bias_psd=bias_psd)
+    filt, dt = KinematicFilter(config), 0.01
+    x = np.zeros(config.states)
+    rng = random.Random(1)
+    filt.update(Measurement(0.0, 0.0, 0.0), dt)
+    std = np.array([config.position_std, config.speed_std, config.accel_std])
+    for k in range(200):
+        channels = [(0, 1, 2), (0, 1), (1,), (0,), (1, 2)][k % 5]
+        values = [rng.uniform(-2.0, 2.0) for _ in range(3)]
+        measurement = Measurement(*(values[i] if i in channels else math.nan for i in range(3)))
+        learns = bias_psd > 0 and 0 in channels and 1 in channels
+        z = np.array([values[i] for i in channels])
+        kept = config.states if learns or bias_psd == 0 else config.order
+        if bias_psd > 0 and not learns and 1 in channels:
+            z[channels.index(1)] -= x[config.order]  # the speed corrected by the offset held
+        a, q, h, r = _model_matrices(config, dt, channels, std, learns)
+        gain = steady_state_gain(a, q, h, r)
+        x[:kept] = (np.eye(kept) - gain @ h) @ a @ x[:kept] + gain @ z
+        est = filt.update(measurement, dt)
+        assert list(est) == pytest.approx(x[: config.order].tolist(), rel=1e-9, abs=1e-12)
+    assert filt.speed_bias == pytest.approx(x[config.order] if bias_psd else 0.0, rel=1e-9, abs=1e-12)
 
 
 def _biased_speed_run(filt: KinematicFilter, offset: float, seconds: float) -> tuple[float, float]:
