@@ -38,6 +38,11 @@ SPIN_US = 200.0
 the endpoint answers an acknowledgement within about a hundred microseconds."""
 
 
+def _reads(_system: int, msgid: int) -> bool:
+    """Whether the client reads a message (wire.parse_datagram's `decodes`): all but IGNORED."""
+    return msgid not in IGNORED
+
+
 class PeriodState(NamedTuple):
     """What the client measured in one period: time, ego (x, v, a), lead (x, v) and range [m].
 
@@ -95,7 +100,8 @@ class LockstepClient:
                     continue
                 if self.conn.first_byte:  # answer in the endpoint's MAVLink version
                     self.conn.auto_mavlink_version(data)
-                self._inbox.extend(wire.parse_datagram(self.conn.mav, data, IGNORED))
+                messages = wire.parse_datagram(self.conn.mav, data, _reads)
+                self._inbox.extend(m for m in messages if type(m) is not wire.Undecoded)
                 continue
             msg = self._inbox.popleft()
             self._latest[(msg.get_srcSystem(), msg.get_type())] = msg

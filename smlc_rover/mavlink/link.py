@@ -7,6 +7,14 @@ MAVLink 1 frames, other system ids) is dropped and counted, never raised. On UDP
 talks to one autopilot address (smlc_rover.mavlink.pinning): senders from anywhere else
 are dropped unread and counted as strangers, and nothing is ever sent to them.
 
+Only what is read is decoded: the messages the Decoder has a handler for (the kinds of
+sample the link's user reads, `reads`) and the COMMAND_ACKs of the rate requests. On a
+datagram link every other frame that wire.parse_datagram takes is checked (CRC) but its
+payload never unpacked (wire.Undecoded); it is admitted, pins and keeps its peer alive, and
+is counted (received by type, foreign, MAVLink 1) as a decoded one, and the Decoder counts
+it ignored as "not used". Signed links and serial/TCP streams are pymavlink's parser's
+alone, which decodes everything, as before.
+
 Checked in ArduPilot's sources: MANUAL_CONTROL and RC_CHANNELS_OVERRIDE are accepted only
 from the GCS system id (SYSID_MYGCS, default 255; MAV_GCS_SYSID with an optional range
 MAV_GCS_SYSID_HI on recent versions, libraries/GCS_MAVLink/GCS.cpp) and MANUAL_CONTROL
@@ -24,7 +32,7 @@ import logging
 import math
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -42,7 +50,14 @@ from smlc_rover.mavlink.encoders import (
     rc_pwm,
 )
 from smlc_rover.mavlink.intervals import IntervalRequests, IntervalResult
-from smlc_rover.mavlink.messages import DEFAULT_LIMITS, Decoder, Invalid, Sample, VehicleStatus
+from smlc_rover.mavlink.messages import (
+    DEFAULT_LIMITS,
+    SAMPLE_KINDS,
+    Decoder,
+    Invalid,
+    Sample,
+    VehicleStatus,
+)
 from smlc_rover.mavlink.pinning import PeerPins, RecentAddresses, resolve_address
 from smlc_rover.mavlink.udp import Address, PinnedUdp
 from smlc_rover.spin_wait import select_readable
@@ -65,7 +80,8 @@ VEHICLE_SENDERS_KEPT = 1024
 
 @dataclass(frozen=True, slots=True)
 class LinkCounters:
-    """A snapshot of what the link has seen and sent since it opened."""
+    """A snapshot of what the link has seen and sent since it opened. `received` counts the
+    MAVLink 2 messages of the vehicle and lead systems by type, decoded or not."""
 
     received: dict[str, int]
     sent: dict[str, int]
@@ -101,16 +117,23 @@ class VehicleLink:
         datagram: bool,
         clock: Callable[[], float] = time.monotonic,
         limits: StateLimits = DEFAULT_LIMITS,
+        reads: Collection[type] = SAMPLE_KINDS,
     ) -> None:
+        """reads: the kinds of sample the caller reads (messages.Sample's); no other message's
+        payload is decoded."""
         self._s = settings
         self._conn = connection
         self._datagram = datagram
         self._clock = clock
-        self._decoder = Decoder(settings, limits)
+        self._decoder = Decoder(settings, limits, reads)
         self._intervals = IntervalRequests(settings.command_timeout, settings.command_retries)
         self._accepted = {settings.vehicle_system} | (
             {settings.lead_system} if settings.lead_system is not None else set()
         )
+        self._decoded = self._decoder.handled | {
+            (system, mavlink.MAVLINK_MSG_ID_COMMAND_ACK) for system in self._accepted
+        }
+        """(system id, message id) of the messages whose payload is decoded (`_decodes`)."""
         self._received: Counter[str] = Counter()
         self._sent: Counter[str] = Counter()
         self._foreign: Counter[int] = Counter()
@@ -128,11 +151,12 @@ class VehicleLink:
         settings: MavlinkSettings,
         clock: Callable[[], float] = time.monotonic,
         limits: StateLimits = DEFAULT_LIMITS,
+        reads: Collection[type] = SAMPLE_KINDS,
     ) -> VehicleLink:
         """Open the configured endpoint (MAVLink 2, signed if a key file is configured); samples
-        beyond `limits` are reported invalid."""
+        beyond `limits` are reported invalid, and only the kinds in `reads` are decoded."""
         connection, datagram = open_connection(settings)
-        return cls(settings, connection, datagram, clock, limits)
+        return cls(settings, connection, datagram, clock, limits, reads)
 
     def close(self) -> None:
         """Close the connection (does not touch the throttle: release it first)."""
@@ -442,10 +466,14 @@ class VehicleLink:
     def _parse(self, data: bytes) -> list[Any]:
         """Feed bytes to pymavlink's parser; on a datagram link a leftover partial frame is
         dropped so it cannot swallow the start of the next datagram, and the datagram's
-        leading hot frames are decoded by mavlink.wire (the same messages, faster)."""
+        leading frames are taken by mavlink.wire (the same messages, faster; those nothing
+        reads left undecoded)."""
         mav = self._conn.mav
         try:
-            messages = wire.parse_datagram(mav, data) if self._datagram else mav.parse_buffer(data) or []
+            if self._datagram:
+                messages = wire.parse_datagram(mav, data, self._decodes)
+            else:
+                messages = mav.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raises on some malformed input even when robust
             log.debug("MAVLink parser rejected input: %s", exc)
             self._errors["bad_data"] += 1
@@ -455,6 +483,11 @@ class VehicleLink:
             self._errors["bad_data"] += 1
             _reset_parser(mav)
         return messages
+
+    def _decodes(self, system: int, message_id: int) -> bool:
+        """Whether a frame's payload is decoded (wire.parse_datagram's `decodes`): only if
+        something reads its message from that system."""
+        return (system, message_id) in self._decoded
 
     def _handle(self, msg: Any) -> Event | None:
         """Count and filter one parsed message; decode it if it is ours."""

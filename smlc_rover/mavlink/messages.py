@@ -31,9 +31,9 @@ from __future__ import annotations
 import enum
 import math
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 from pymavlink import mavutil
 
@@ -190,6 +190,12 @@ class Invalid:
 
 
 Sample = VehicleStatus | EgoSample | LeadSample | GroundSpeed | RangeSample | EstimatorReport | Invalid
+SAMPLE_KINDS: frozenset[type] = frozenset(
+    {VehicleStatus, EgoSample, LeadSample, GroundSpeed, RangeSample, EstimatorReport}
+)
+"""Every kind of sample a Decoder makes (Invalid aside): one that reads them all decodes every
+message it knows."""
+Handler = Callable[[Any], Sample | None]
 
 
 def _latlon_problem(lat: int, lon: int) -> str | None:
@@ -209,15 +215,34 @@ def _nonfinite_or_beyond(values: dict[str, float], limit: float) -> str | None:
     return None
 
 
+def _message_id(name: str) -> int:
+    """The MAVLink id of message type `name`."""
+    return cast(int, getattr(mavlink, f"MAVLINK_MSG_ID_{name}"))
+
+
+def _serving(
+    handlers: dict[str, tuple[Handler, tuple[type, ...]]], reads: frozenset[type]
+) -> dict[str, Handler]:
+    """The handlers of the messages that serve a kind of sample in `reads`."""
+    return {name: handler for name, (handler, serves) in handlers.items() if not reads.isdisjoint(serves)}
+
+
 class Decoder:
     """Turns messages of the vehicle and lead systems into samples.
 
     State kept between messages: the latest vehicle yaw (for the heading projection), the
     latest vehicle boot time, and the geodetic origin. `ignored` counts messages that
-    were well formed but not for us (by reason).
+    were well formed but not for us (by reason). `reads`: the kinds of sample its user
+    reads; a message that serves none of them has no handler (`handled`), and a link does
+    not decode it.
     """
 
-    def __init__(self, settings: MavlinkSettings, limits: StateLimits = DEFAULT_LIMITS) -> None:
+    def __init__(
+        self,
+        settings: MavlinkSettings,
+        limits: StateLimits = DEFAULT_LIMITS,
+        reads: Collection[type] = SAMPLE_KINDS,
+    ) -> None:
         self._s = settings
         self._limits = limits
         self._fixed_heading = (
@@ -230,23 +255,44 @@ class Decoder:
             self._origin = (round(settings.origin_lat_deg * 1e7), round(settings.origin_lon_deg * 1e7))
         self._configured_origin = self._origin is not None
         self.ignored: Counter[str] = Counter()
-        self._ego: dict[str, Callable[[Any], Sample | None]] = {
-            "HEARTBEAT": self._heartbeat,
-            "ATTITUDE": self._attitude,
-            "LOCAL_POSITION_NED": self._ego_local_position,
-            "HIGHRES_IMU": self._highres_imu,
-            "SCALED_IMU": self._scaled_imu,
-            "VFR_HUD": self._vfr_hud,
-            "DISTANCE_SENSOR": self._distance_sensor,
-            "GPS_GLOBAL_ORIGIN": self._global_origin,
-            "EKF_STATUS_REPORT": self._ekf_status,
-        }
-        self._lead: dict[str, Callable[[Any], Sample | None]] = {
-            "HEARTBEAT": self._heartbeat,
-            "LOCAL_POSITION_NED": self._lead_local_position,
-            "GLOBAL_POSITION_INT": self._lead_global_position,
-            "FOLLOW_TARGET": self._follow_target,
-        }
+        kinds = frozenset(reads)
+        # Each message's handler and the kinds of sample it serves: those it makes, and the
+        # heading (ATTITUDE) and origin (GPS_GLOBAL_ORIGIN) that others are placed with.
+        self._ego = _serving(
+            {
+                "HEARTBEAT": (self._heartbeat, (VehicleStatus,)),
+                "ATTITUDE": (self._attitude, (EgoSample, LeadSample)),
+                "LOCAL_POSITION_NED": (self._ego_local_position, (EgoSample,)),
+                "HIGHRES_IMU": (self._highres_imu, (EgoSample,)),
+                "SCALED_IMU": (self._scaled_imu, (EgoSample,)),
+                "VFR_HUD": (self._vfr_hud, (GroundSpeed,)),
+                "DISTANCE_SENSOR": (self._distance_sensor, (RangeSample,)),
+                "GPS_GLOBAL_ORIGIN": (self._global_origin, (LeadSample,)),
+                "EKF_STATUS_REPORT": (self._ekf_status, (EstimatorReport,)),
+            },
+            kinds,
+        )
+        self._lead = _serving(
+            {
+                "HEARTBEAT": (self._heartbeat, (VehicleStatus,)),
+                "LOCAL_POSITION_NED": (self._lead_local_position, (LeadSample,)),
+                "GLOBAL_POSITION_INT": (self._lead_global_position, (LeadSample,)),
+                "FOLLOW_TARGET": (self._follow_target, (LeadSample,)),
+            },
+            kinds,
+        )
+
+    @property
+    def handled(self) -> frozenset[tuple[int, int]]:
+        """(system id, message id) of every message a handler decodes: the vehicle's and the
+        lead's that serve a kind of sample read."""
+        systems = ((self._s.vehicle_system, self._ego), (self._s.lead_system, self._lead))
+        return frozenset(
+            (system, _message_id(name))
+            for system, handlers in systems
+            if system is not None
+            for name in handlers
+        )
 
     def forget_vehicle(self) -> None:
         """Drop what the last autopilot told (its yaw, boot time, and origin unless configured):

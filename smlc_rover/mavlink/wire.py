@@ -18,14 +18,17 @@ same work for `HOT_MESSAGES` in ~1 us to encode and ~2.5 us to decode, and nothi
   the packing itself).
 - Decoding (`parse_datagram`) takes the datagram's leading run of whole, unsigned,
   CRC-valid MAVLink 2 frames of a hot type and builds the same message objects pymavlink's
-  `decode` builds; everything from the first other byte on (other ids, MAVLink 1, signed
-  frames, bad CRC, truncated frames, junk) goes to pymavlink's parser exactly as before, as
-  does the whole datagram when the parser has a partial frame buffered, checks signatures,
-  or has a callback. Signed input is pymavlink's alone: its acceptance rules (per-stream
-  timestamps, the unsigned-message callback, the counters) are policy, not layout. Ids
-  the caller ignores (`skip`) are checked and counted but not built. At most `limit`
-  messages (FRAMES_PER_DATAGRAM) are read from one datagram; its tail stays unread in the
-  parser's buffer, where a datagram link drops it as it drops a partial frame.
+  `decode` builds. A frame in that run that the caller does not read (`decodes`) may be of
+  any id pymavlink knows: it is checked as pymavlink checks it (whole, MAVLink 2, no
+  incompat flag, the CRC with its crc_extra) and returned as `Undecoded`, its header
+  without its payload decoded. Everything from the first other byte on (unknown ids, a
+  read id that is not hot, MAVLink 1, signed frames, bad CRC, truncated frames, junk) goes
+  to pymavlink's parser exactly as before, decoded, as does the whole datagram when the
+  parser has a partial frame buffered, checks signatures, or has a callback. Signed input
+  is pymavlink's alone: its acceptance rules (per-stream timestamps, the unsigned-message
+  callback, the counters) are policy, not layout. At most `limit` messages
+  (FRAMES_PER_DATAGRAM) are read from one datagram; its tail stays unread in the parser's
+  buffer, where a datagram link drops it as it drops a partial frame.
 
 tests/mavlink/test_mavlink_wire.py proves the equivalence against pymavlink frame by frame,
 tests/hardening/test_hardening_wire.py under the fuzz command's hostile datagrams.
@@ -36,7 +39,7 @@ from __future__ import annotations
 import hashlib
 import operator
 import struct
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 from pymavlink import mavutil
@@ -177,6 +180,47 @@ LAYOUTS: dict[int, Layout] = {
 frames and parses everything itself, as it would without this module)."""
 BY_CLASS: dict[type, Layout] = {layout.cls: layout for layout in LAYOUTS.values()}
 """The same by pymavlink class (a message's `id` attribute may be a field: HIGHRES_IMU's)."""
+CRC_EXTRAS: dict[int, bytes] = (
+    {msgid: bytes([cls.crc_extra]) for msgid, cls in mavlink.mavlink_map.items()} if MAVLINK2 else {}
+)
+"""The crc_extra of every message id pymavlink knows: what checking a frame that is not
+decoded takes (`Undecoded`); none when pymavlink speaks MAVLink 1, as LAYOUTS."""
+
+Decodes = Callable[[int, int], bool]
+"""Whether the message of a frame from (system id, message id) is built (`parse_datagram`)."""
+
+
+class Undecoded:
+    """A whole, CRC-valid, unsigned MAVLink 2 frame whose payload was not decoded: what
+    pymavlink's message would tell of its header (type, id, sender, frame), no fields."""
+
+    __slots__ = ("_msgbuf", "_msgid", "_system", "_component")
+
+    def __init__(self, msgbuf: bytearray, msgid: int, system: int, component: int) -> None:
+        self._msgbuf = msgbuf
+        self._msgid = msgid
+        self._system = system
+        self._component = component
+
+    def get_type(self) -> str:
+        """The message's type name, as pymavlink's `get_type`."""
+        return cast(str, mavlink.mavlink_map[self._msgid].msgname)
+
+    def get_msgId(self) -> int:
+        """The message id, as pymavlink's `get_msgId`."""
+        return self._msgid
+
+    def get_srcSystem(self) -> int:
+        """The sender's system id, as pymavlink's `get_srcSystem`."""
+        return self._system
+
+    def get_srcComponent(self) -> int:
+        """The sender's component id, as pymavlink's `get_srcComponent`."""
+        return self._component
+
+    def get_msgbuf(self) -> bytearray:
+        """The whole frame, as pymavlink's `get_msgbuf`."""
+        return self._msgbuf
 
 
 class Fields:
@@ -296,33 +340,40 @@ def _lean(mav: Codec) -> bool:
 
 
 def parse_datagram(
-    mav: Codec, data: bytes, skip: Collection[int] = (), limit: int = FRAMES_PER_DATAGRAM
+    mav: Codec, data: bytes, decodes: Decodes | None = None, limit: int = FRAMES_PER_DATAGRAM
 ) -> list[Message]:
     """The messages `mav.parse_buffer(data)` returns (as a list), parser state included, up
-    to `limit` of them (ignored ones counted); the rest of `data` stays in `mav`'s buffer.
+    to `limit` of them; the rest of `data` stays in `mav`'s buffer.
 
     Whole hot frames at the start of `data` are decoded here; the rest goes to pymavlink.
-    `skip`: message ids the caller ignores, left out of the list; a hot frame of one is
-    checked and counted as pymavlink would, but no message object is built for it (building
-    is most of a decode: a lockstep client that reads 5 of a period's 8 messages saves 3).
+    `decodes(system, msgid)`: whether the caller reads that message (None: every one). A
+    frame of the leading run that it does not read, of any id pymavlink knows, is checked
+    as pymavlink checks it and returned as `Undecoded`: building the message is most of a
+    decode. What pymavlink parses comes decoded, as before.
     """
     if not _lean(mav):
-        return _without(_parse_buffer(mav, data, limit), skip)
+        return _parse_buffer(mav, data, limit)
     out: list[Message] = []
-    start, end, skipped = 0, len(data), 0
-    unpack_header, layouts, new_header = HEADER.unpack_from, LAYOUTS, mavlink.MAVLink_header
-    while len(out) + skipped < limit and end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
+    start, end = 0, len(data)
+    unpack_header, layouts, crc_extras = HEADER.unpack_from, LAYOUTS, CRC_EXTRAS
+    new_header = mavlink.MAVLink_header
+    while len(out) < limit and end - start >= HEADER_LEN + CRC_LEN and data[start] == MAGIC:
         mlen, incompat, compat, seq, system, component, id_low, id_high = unpack_header(data, start + 1)
-        layout = layouts.get(id_low | id_high << 16)
+        msgid = id_low | id_high << 16
         stop = start + HEADER_LEN + mlen + CRC_LEN
-        if layout is None or incompat or stop > end:
-            break
+        if incompat or stop > end:
+            break  # signed (or other flags), or cut short: pymavlink's
+        read = decodes is None or decodes(system, msgid)
+        layout = layouts.get(msgid) if read else None
+        crc_extra = crc_extras.get(msgid)
+        if crc_extra is None or (read and layout is None):
+            break  # an id pymavlink does not know, or one read that only pymavlink decodes
         msgbuf = bytearray(data[start:stop])
-        crc = crc16(layout.crc_extra, crc16(msgbuf[1:-CRC_LEN], 0xFFFF))
+        crc = crc16(crc_extra, crc16(msgbuf[1:-CRC_LEN], 0xFFFF))
         if crc != msgbuf[-2] | msgbuf[-1] << 8:
             break
-        if layout.msgid in skip:
-            skipped += 1
+        if layout is None:
+            out.append(Undecoded(msgbuf, msgid, system, component))
             start = stop
             continue
         if mlen < layout.size:  # truncated trailing zeros, as pymavlink pads them back
@@ -332,17 +383,17 @@ def parse_datagram(
         msg._msgbuf = msgbuf
         msg._payload = msgbuf[6:-CRC_LEN]  # sic: pymavlink's decode slices a v1 header's length
         msg._crc = crc
-        msg._header = new_header(layout.msgid, incompat, compat, mlen, seq, system, component)
+        msg._header = new_header(msgid, incompat, compat, mlen, seq, system, component)
         out.append(msg)
         start = stop
     if start:  # the parser's bookkeeping, as parse_char and its state machine leave it
         mav.total_bytes_received += start
-        mav.total_packets_received += len(out) + skipped
+        mav.total_packets_received += len(out)
         mav.expected_length = HEADER_LEN + CRC_LEN
         mav.have_prefix_error = False
     if start < end:
         rest = data[start:] if start else data
-        out.extend(_without(_parse_buffer(mav, rest, limit - len(out) - skipped), skip))
+        out.extend(_parse_buffer(mav, rest, limit - len(out)))
     return out
 
 
@@ -360,10 +411,3 @@ def _parse_buffer(mav: Codec, data: bytes, limit: int) -> list[Message]:
             break
         msg = mav.parse_char(b"")
     return out
-
-
-def _without(messages: list[Message], skip: Collection[int]) -> list[Message]:
-    """`messages` less those whose id is in `skip` (by get_msgId: HIGHRES_IMU has an `id` field)."""
-    if not skip:
-        return messages
-    return [msg for msg in messages if msg.get_msgId() not in skip]

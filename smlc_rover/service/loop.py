@@ -179,7 +179,9 @@ class ControlService:
                 self._instance = InstanceLock.for_vehicle(
                     lock_dir, cfg.telemetry.vehicle_id, cfg.mavlink.endpoint
                 )
-            self._link = VehicleLink.open(cfg.mavlink, clock=self.clock, limits=cfg.limits)
+            self._link = VehicleLink.open(
+                cfg.mavlink, clock=self.clock, limits=cfg.limits, reads=self.vehicle.reads
+            )
             bound = self._link.local_address
             listening = cfg.mavlink.parsed_endpoint.kind in ("udpin", "tcpin")
             endpoint = cfg.mavlink.endpoint

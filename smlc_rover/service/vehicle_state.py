@@ -201,6 +201,15 @@ class VehicleState:
         self._range: tuple[float, float | None, float] | None = None  # (time, distance, arrived)
         self.new_ego_position = False
 
+    @property
+    def reads(self) -> frozenset[type]:
+        """The kinds of sample `ingest` uses, and so all the link decodes: the lead's from
+        its source, the EKF's reports only when the service gates on them."""
+        kinds: set[type] = {VehicleStatus, EgoSample, RangeSample if self.lead_from_range else LeadSample}
+        if self.autopilot.ekf_flags:
+            kinds.add(EstimatorReport)
+        return frozenset(kinds)
+
     def ingest(self, event: object, now: float) -> None:
         """Take one decoded event from the link (the commonest kinds are tested first)."""
         if isinstance(event, EgoSample):

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import time
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import replace
 from typing import Any
 
@@ -10,19 +11,24 @@ import pytest
 from mavlink_helpers import LEAD, VEHICLE, Peer, mavlink, poll_until
 
 from smlc_rover.mavlink import MavlinkSettings, VehicleLink
+from smlc_rover.mavlink.messages import SAMPLE_KINDS
 
 
 @pytest.fixture
 def make_link() -> Iterator[Callable[..., tuple[VehicleLink, int]]]:
-    """Open VehicleLinks on free loopback udpin ports: make_link(**settings) -> (link, port)."""
+    """Open VehicleLinks on free loopback udpin ports: make_link(reads=..., clock=...,
+    **settings) -> (link, port); by default they read every kind of sample, on the
+    monotonic clock."""
     links: list[VehicleLink] = []
 
-    def make(**overrides: Any) -> tuple[VehicleLink, int]:
+    def make(
+        reads: Collection[type] = SAMPLE_KINDS, clock: Callable[[], float] = time.monotonic, **overrides: Any
+    ) -> tuple[VehicleLink, int]:
         settings = replace(
             MavlinkSettings(endpoint="udpin:127.0.0.1:0", vehicle_system=VEHICLE, lead_system=LEAD),
             **overrides,
         )
-        link = VehicleLink.open(settings)
+        link = VehicleLink.open(settings, clock=clock, reads=reads)
         links.append(link)
         address = link.local_address
         assert address is not None, "a udpin link reports the port it bound"

@@ -14,6 +14,7 @@ from mavlink_helpers import LEAD, VEHICLE, Peer, mavlink, poll_until
 
 from smlc_rover.mavlink import (
     EgoSample,
+    EstimatorReport,
     GroundSpeed,
     IntervalResult,
     Invalid,
@@ -25,6 +26,7 @@ from smlc_rover.mavlink import (
     wire,
 )
 from smlc_rover.mavlink.encoders import INT16_MAX, UINT16_MAX
+from smlc_rover.mavlink.messages import SAMPLE_KINDS
 from smlc_rover.ports import free_port
 
 MakeLink = Callable[..., tuple[VehicleLink, int]]
@@ -172,6 +174,104 @@ def test_every_supported_message_decodes_over_the_wire(connected: Connected, mak
     assert ahead.time == pytest.approx(55.0)
     assert ahead.measurement.position == pytest.approx(20.5, abs=1e-5)
     assert link.counters.received["ATTITUDE"] == 1 and link.counters.received["VFR_HUD"] == 1
+
+
+@pytest.fixture
+def decoded(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The type of every message built from a frame from now on, by wire's layouts or by
+    pymavlink's decode (this process's peers only send)."""
+    built: list[str] = []
+    lean_message, pymavlink_decode = wire.Layout.message, mavlink.MAVLink.decode
+
+    def lean(layout: wire.Layout, payload: Any, offset: int = 0) -> Any:
+        built.append(layout.cls.msgname)
+        return lean_message(layout, payload, offset)
+
+    def full(mav: Any, msgbuf: bytearray) -> Any:
+        msg = pymavlink_decode(mav, msgbuf)
+        built.append(msg.get_type())
+        return msg
+
+    monkeypatch.setattr(wire.Layout, "message", lean)
+    monkeypatch.setattr(mavlink.MAVLink, "decode", full)
+    return built
+
+
+def zeros(cls: Any) -> Any:
+    """A message of `cls` with every field 0."""
+    return cls(*(0 for _ in cls.fieldnames))
+
+
+SERVICE_READS = frozenset({VehicleStatus, EgoSample, LeadSample})
+"""What the service reads with a MAVLink lead and no EKF gate (VehicleState.reads)."""
+NEVER_READ = [
+    zeros(mavlink.MAVLink_sys_status_message),
+    zeros(mavlink.MAVLink_gps_raw_int_message),
+    zeros(mavlink.MAVLink_rc_channels_message),
+    zeros(mavlink.MAVLink_servo_output_raw_message),
+    zeros(mavlink.MAVLink_power_status_message),
+    mavlink.MAVLink_global_position_int_message(10, 470000000, 80000000, 0, 0, 100, 0, 0, 0),  # its own
+]
+"""What ArduPilot streams that no Decoder has a handler for (from the vehicle's system)."""
+INVALID_IF_DECODED = [
+    mavlink.MAVLink_distance_sensor_message(10, 500, 100, 300, 0, 0, 0, 0),  # min > max
+    mavlink.MAVLink_vfr_hud_message(0, math.nan, 0, 0, 0, 0),  # NaN groundspeed
+]
+
+
+@pytest.mark.parametrize(
+    ("reads", "decoded_too", "invalid"),
+    [(SERVICE_READS, [], 0), (SAMPLE_KINDS, ["DISTANCE_SENSOR", "EKF_STATUS_REPORT", "VFR_HUD"], 2)],
+    ids=["the service's reads", "every kind"],
+)
+def test_only_messages_read_are_decoded_and_every_one_is_counted(
+    connected: Connected,
+    make_peer: MakePeer,
+    decoded: list[str],
+    reads: Any,
+    decoded_too: list[str],
+    invalid: int,
+) -> None:
+    """A message nothing reads is received and counted by type, and ignored as "not used",
+    but never decoded: those that would be invalid are not reported."""
+    link, vehicle = connected(reads=reads)
+    lead = make_peer(vehicle.port, LEAD)
+    del decoded[:]  # the fixture's heartbeat
+    ekf = mavlink.MAVLink_ekf_status_report_message(0x1F, 0, 0, 0, 0, 0)
+    for msg in (*NEVER_READ, *INVALID_IF_DECODED, ekf):
+        vehicle.send(msg)
+    vehicle.send(vehicle.mav.attitude_encode(20, 0, 0, 0.0, 0, 0, 0))
+    vehicle.send(vehicle.mav.local_position_ned_encode(30, 1.0, 0, 0, 0.5, 0, 0))
+    lead.send(lead.mav.local_position_ned_encode(40, 6.0, 0, 0, 1.0, 0, 0))
+    events = poll_until(link, lambda e: bool(of_type(e, EgoSample) and of_type(e, LeadSample)))
+    assert sorted(decoded) == sorted(["ATTITUDE", "LOCAL_POSITION_NED", "LOCAL_POSITION_NED", *decoded_too])
+    counters = link.counters
+    sent = [msg.get_type() for msg in (*NEVER_READ, *INVALID_IF_DECODED, ekf)]
+    assert {name: counters.received[name] for name in sent} == dict.fromkeys(sent, 1)
+    assert counters.ignored == {"not used": len(sent) - len(decoded_too)}
+    assert counters.invalid_samples == len(of_type(events, Invalid)) == invalid
+    assert len(of_type(events, EstimatorReport)) == (EstimatorReport in reads)
+
+
+def test_messages_left_undecoded_keep_the_pinned_autopilot_alive(
+    make_link: MakeLink, make_peer: MakePeer, decoded: list[str]
+) -> None:
+    """Liveness is the header's: an undecoded message from the autopilot's address keeps the
+    pinned autopilot from being released, as a decoded one does; a stranger's is dropped."""
+    clock = [0.0]  # the link's clock, stepped by the test
+    link, port = make_link(reads=SERVICE_READS, clock=lambda: clock[0], peer_release_timeout=1.0)
+    vehicle, stranger = make_peer(port, VEHICLE), make_peer(port, VEHICLE)
+    rover_heartbeat(vehicle)
+    poll_until(link, lambda e: bool(of_type(e, VehicleStatus)))
+    assert link.peer == ("127.0.0.1", vehicle.conn.port.getsockname()[1])
+    for step in range(1, 4):
+        clock[0] = step * 0.8  # more than the release timeout in all, less between two messages
+        vehicle.send(zeros(mavlink.MAVLink_sys_status_message))
+        stranger.send(zeros(mavlink.MAVLink_sys_status_message))
+        poll_until(link, lambda e: link.counters.received.get("SYS_STATUS", 0) >= step)  # noqa: B023
+    assert link.peer is not None and link.counters.peers_released == 0
+    assert link.counters.received["SYS_STATUS"] == 3 and link.counters.strangers >= 1
+    assert decoded == ["HEARTBEAT"]
 
 
 def test_nan_fields_arrive_as_invalid_samples(connected: Connected) -> None:

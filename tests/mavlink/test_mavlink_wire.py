@@ -369,21 +369,52 @@ def test_signature_checking_parser_is_pymavlink_alone() -> None:
         assert lean.signing.reject_count == reference.signing.reject_count
 
 
-def test_skipped_ids_are_left_out_and_counted_as_pymavlink_counts_them() -> None:
-    """parse_datagram(..., skip) is the full parse less the skipped ids, parser state included,
-    whether a skipped frame is in the lean run or in what pymavlink parses."""
+def _header(msg: Any) -> tuple[Any, ...]:
+    """What a message tells of its frame without its fields (all an Undecoded tells)."""
+    return (msg.get_type(), msg.get_msgId(), msg.get_srcSystem(), msg.get_srcComponent(), msg.get_msgbuf())
+
+
+def _text_frames(rng: random.Random, source: Any) -> bytes:
+    """Frames of types with text fields (no lean layout), as pymavlink writes them."""
+    texts = [COLD[0](b"SYSID_MYGCS", 255.0, 1, 10, 3), COLD[1](6, rng.randbytes(8).hex().encode(), 0, 0)]
+    return b"".join(pymavlink_frame(source, msg) for msg in rng.sample(texts, rng.randint(1, 2)))
+
+
+def test_frames_not_read_are_checked_but_not_decoded() -> None:
+    """parse_datagram(..., decodes) is pymavlink's parse, parser state included, but for the
+    frames of the leading run that are not read, of any id pymavlink knows: those are
+    Undecoded, with the header and frame of pymavlink's message. What pymavlink parses
+    (after the run) comes decoded, read or not."""
     rng = random.Random(8)
-    skip = frozenset(cls.id for cls in rng.sample(HOT, len(HOT) // 2)) | {COLD[2].id}
+    unread = frozenset(cls.id for cls in rng.sample(HOT, len(HOT) // 2)) | {cls.id for cls in COLD}
+    source, _ = encoder(rng)
     lean, reference = parser(), parser()
-    left_out = 0
+    undecoded: set[str] = set()
+    decoded_unread = 0
     for data in _hostile_datagrams(rng, 3000):
+        data = _text_frames(rng, source) + data if rng.random() < 0.3 else data
         want = reference.parse_buffer(data) or []
-        got = wire.parse_datagram(lean, data, skip)
-        kept = [m for m in want if m.get_msgId() not in skip]
-        assert same(got, kept), data.hex()
+        got = wire.parse_datagram(lean, data, lambda _system, msgid: msgid not in unread)
+        assert len(got) == len(want), data.hex()
+        for mine, theirs in zip(got, want):
+            if type(mine) is wire.Undecoded:
+                assert theirs.get_msgId() in unread and _header(mine) == _header(theirs), data.hex()
+                undecoded.add(mine.get_type())
+            else:
+                assert same(mine, theirs), data.hex()
+                decoded_unread += theirs.get_msgId() in unread
         assert same(state(lean), state(reference)), data.hex()
-        left_out += len(want) - len(kept)
-    assert left_out > 500
+    assert {"PARAM_VALUE", "STATUSTEXT", "TIMESYNC"} <= undecoded  # not hot: no lean layout
+    assert len(undecoded) == len(unread) and decoded_unread > 100
+
+
+def test_whether_a_frame_is_read_may_depend_on_its_sender() -> None:
+    vehicle, lead = mavlink.MAVLink(io.BytesIO(), 1, 1), mavlink.MAVLink(io.BytesIO(), 2, 1)
+    msg = mavlink.MAVLink_global_position_int_message(1000, 470000000, 80000000, 0, 0, 100, 0, 0, 0)
+    data = pymavlink_frame(vehicle, msg) + pymavlink_frame(lead, msg)
+    got = wire.parse_datagram(parser(), data, lambda system, _msgid: system == 2)
+    assert [type(m) for m in got] == [wire.Undecoded, mavlink.MAVLink_global_position_int_message]
+    assert got[0].get_srcSystem() == 1 and got[1].lat == 470000000
 
 
 @pytest.mark.parametrize("kind", ["hot", "cold", "hot then cold"])
