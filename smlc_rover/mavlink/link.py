@@ -288,6 +288,25 @@ class VehicleLink:
         if self._send(msg) and throttle is not None:
             self.throttle_sent_at = self._clock()
 
+    def request_mode(self, custom_mode: int) -> None:
+        """Ask the vehicle for ArduPilot Rover mode `custom_mode` (MAV_CMD_DO_SET_MODE); a
+        refusal in its COMMAND_ACK is logged."""
+        self._send(
+            self._conn.mav.command_long_encode(
+                self._s.vehicle_system,
+                self._s.vehicle_component,
+                mavlink.MAV_CMD_DO_SET_MODE,
+                0,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                custom_mode,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        )
+
     def request_intervals(self, rates: Mapping[int, float]) -> None:
         """Ask for message rates {message id: Hz}; sent and resent by `poll` until acked.
 
@@ -519,12 +538,15 @@ class VehicleLink:
         return event
 
     def _command_ack(self, msg: Any) -> IntervalResult | None:
-        """Settle the rate request in flight with the vehicle's COMMAND_ACK."""
+        """Settle the rate request in flight with the vehicle's COMMAND_ACK (a mode change's
+        is logged if refused)."""
         result = None
-        if (
-            msg.get_srcSystem() == self._s.vehicle_system
-            and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
-        ):
+        from_vehicle = msg.get_srcSystem() == self._s.vehicle_system
+        if from_vehicle and msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+            if msg.result != mavlink.MAV_RESULT_ACCEPTED:
+                log.warning("vehicle refused the mode change (result %d)", msg.result)
+            return None
+        if from_vehicle and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self._intervals.acknowledge(msg.result, self._clock())
         if result is None and msg.result != mavlink.MAV_RESULT_IN_PROGRESS:
             self._errors["stray_ack"] += 1

@@ -88,6 +88,8 @@ class FailsafeConfig:
     ego; negative for a virtual reference the rover may pass, as paper-acc's) fails safe.
     A lead lost for blind_cruise s brings the rover to a stop (cruise limit 0) until a lead
     is seen again (0: cruise on at the speed it had, without a time limit).
+    action: what FAILSAFE does beyond throttle 0, which coasts: "hold" also asks the
+    autopilot for HOLD, which brakes to a stop (the pilot re-engages by selecting MANUAL).
     Ranges: docs/hardening.md.
     """
 
@@ -102,6 +104,7 @@ class FailsafeConfig:
     delivery_timeout: float = 0.5
     min_gap: float = 0.0
     blind_cruise: float = 5.0
+    action: Literal["coast", "hold"] = "coast"
 
     def __post_init__(self) -> None:
         require_in(self.state_timeout, "state_timeout", 0.001, 10.0, "s")

@@ -25,7 +25,7 @@ from pymavlink import mavutil
 from smlc_rover import __version__
 from smlc_rover.core.acc import AccStep, AdaptiveCruise
 from smlc_rover.core.types import Kinematics
-from smlc_rover.mavlink import EgoSample, IntervalResult, LinkError, VehicleLink
+from smlc_rover.mavlink import EgoSample, IntervalResult, Invalid, LinkError, RoverMode, VehicleLink
 from smlc_rover.service.autopilot_health import RateWatch
 from smlc_rover.service.checkpoint import Checkpointer
 from smlc_rover.service.clocks import MonotonicClock, ServiceClock, VehicleClock
@@ -38,7 +38,7 @@ from smlc_rover.service.instance import (
     port_holder,
 )
 from smlc_rover.service.latency import LatencyHistogram
-from smlc_rover.service.policy import DeliveryWatch, LeadLoss, RecoveryHold
+from smlc_rover.service.policy import DeliveryWatch, HoldRequests, LeadLoss, RecoveryHold
 from smlc_rover.service.schedule import Periodic, StepSchedule
 from smlc_rover.service.sdnotify import SdNotifier
 from smlc_rover.service.states import Decision, State, decide
@@ -142,6 +142,7 @@ class ControlService:
         self.lead_loss = LeadLoss(config.failsafe)
         self.recovery = RecoveryHold(config.failsafe.recovery_steps)
         self.delivery = DeliveryWatch(config.failsafe.delivery_timeout)
+        self.hold_requests = HoldRequests(config.failsafe.action == "hold")
         self.schedule = StepSchedule(config.control.period, config.control.trigger, self.lockstep)
         self._ready_sent = False
         self._link: VehicleLink | None = None
@@ -311,11 +312,14 @@ class ControlService:
             received_perf = time.perf_counter()
             now = self._take_in(events)
             self._watch_rates(now)
-            missed = schedule.due(now, self.vehicle.new_ego_position)
+            # A position arrived: a new one, or one refused (NaN: the step fails safe), whose
+            # period a lockstep SITL still waits to see acknowledged.
+            position = self.vehicle.new_ego_position or self._refused_position(events)
+            missed = schedule.due(now, position)
             if missed:
                 self.counters["missed_periods"] += missed
             sample: Publication | None = None
-            if missed is not None and self.lockstep and self.vehicle.new_ego_position:
+            if missed is not None and self.lockstep and position:
                 with link.one_datagram():  # the throttle and the acknowledgement together
                     sample = self._step(received_perf, now)
                     link.send_lockstep_ack(round(now * 1000))  # done: the SITL may go on
@@ -344,6 +348,14 @@ class ControlService:
             else:
                 self.vehicle.ingest(event, received_at)
         return self.clock()
+
+    def _refused_position(self, events: list[Any]) -> bool:
+        """Whether `events` hold the vehicle's LOCAL_POSITION_NED refused as invalid."""
+        vehicle = self.config.mavlink.vehicle_system
+        return any(
+            isinstance(e, Invalid) and e.message == "LOCAL_POSITION_NED" and e.system_id == vehicle
+            for e in events
+        )
 
     def _watch_rates(self, now: float) -> None:
         """Ask for the message rates again when the position stream went quiet."""
@@ -431,11 +443,23 @@ class ControlService:
             link.send_throttle(0.0)
             link.release_throttle()
         latency_us = (time.perf_counter() - received_perf) * 1e6
+        self._ask_for_hold(snap, now)
         if throttle is not None:  # a step that sent a throttle: what the latency is about
             self.latency.add(latency_us)
         if acc_step is None and self.state is State.ACTIVE:
             return None
         return (snap, acc_step, throttle, latency_us)
+
+    def _ask_for_hold(self, snap: Snapshot, now: float) -> None:
+        """With failsafe.action "hold", ask the autopilot for HOLD, which brakes to a stop
+        (throttle 0 alone coasts); the vehicle leaves MANUAL, and the service with it."""
+        in_manual = snap.status is not None and snap.status.mode == RoverMode.MANUAL
+        if not self.hold_requests.due(self.state is State.FAILSAFE, in_manual, now):
+            return
+        assert self._link is not None
+        self._link.request_mode(RoverMode.HOLD)
+        self.counters["hold_requested"] += 1
+        self._event("warning", "failsafe: asked the autopilot for HOLD (failsafe.action)")
 
     def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
         """FAILSAFE while the throttle has not gone out for failsafe.delivery_timeout."""

@@ -1,5 +1,6 @@
 """The failsafe and lead-loss policies that hold state across steps: recovery hysteresis,
-throttle delivery, and the cruise limit when the lead is lost (no I/O: the loop acts)."""
+throttle delivery, asking for HOLD, and the cruise limit when the lead is lost (no I/O:
+the loop acts)."""
 
 from __future__ import annotations
 
@@ -56,6 +57,26 @@ class DeliveryWatch:
     def feeds_watchdog(self, now: float, interval: float) -> bool:
         """False within `interval` of an overdue step."""
         return now - self._late_at >= interval
+
+
+class HoldRequests:
+    """When FAILSAFE asks the autopilot for HOLD (failsafe.action "hold"): as it starts, then
+    every `resend` s while the vehicle is still in MANUAL (a lost command is sent again)."""
+
+    def __init__(self, enabled: bool, resend: float = 1.0) -> None:
+        self.enabled = enabled
+        self.resend = resend
+        self._asked_at: float | None = None
+
+    def due(self, failsafe: bool, in_manual: bool, now: float) -> bool:
+        """Whether to ask for HOLD at `now`."""
+        if not (self.enabled and failsafe and in_manual):
+            self._asked_at = None  # the next failsafe asks at once
+            return False
+        if self._asked_at is not None and now - self._asked_at < self.resend:
+            return False
+        self._asked_at = now
+        return True
 
 
 class PolicyEvent(NamedTuple):

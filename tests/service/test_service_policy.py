@@ -7,7 +7,7 @@ import pytest
 
 from smlc_rover.core.types import Kinematics
 from smlc_rover.service.config import FailsafeConfig
-from smlc_rover.service.policy import DeliveryWatch, LeadLoss, RecoveryHold
+from smlc_rover.service.policy import DeliveryWatch, HoldRequests, LeadLoss, RecoveryHold
 from smlc_rover.service.schedule import Periodic, StepSchedule
 from smlc_rover.service.states import Decision, State
 from smlc_rover.service.vehicle_state import Snapshot
@@ -104,3 +104,15 @@ def test_lead_loss_cruises_at_the_speed_of_the_moment_then_stops():
     stop = policy.update(snapshot(6.1, None))
     assert stop.event == ("warning", "lead lost for 5 s: stopping") and policy.speed_limit == 0.0
     assert policy.update(snapshot(7.0, lead)).lead == lead and math.isinf(policy.speed_limit)
+
+
+def test_hold_requests_ask_as_failsafe_starts_then_every_resend_while_in_manual():
+    hold = HoldRequests(enabled=True, resend=1.0)
+    assert hold.due(failsafe=True, in_manual=True, now=10.0)  # at once
+    assert not hold.due(True, True, 10.5)
+    assert hold.due(True, True, 11.0)  # the command may have been lost: again
+    assert not hold.due(True, False, 11.5)  # in HOLD (or any mode but MANUAL): done
+    assert not hold.due(False, True, 12.0)  # the failsafe is over
+    assert hold.due(True, True, 12.1)  # the next one asks at once
+    never = HoldRequests(enabled=False)
+    assert not any(never.due(True, True, t) for t in (0.0, 5.0, 10.0))
