@@ -56,13 +56,18 @@ Publication = tuple[Snapshot, AccStep | None, float | None, float]
 SNAPSHOT_REFRESH_STEPS = 10  # status and params answers are refreshed every 10 steps
 
 
-def requested_rates(config: ServiceConfig) -> dict[int, float]:
-    """The message rates [Hz] the service asks the vehicle for."""
+IMU_MESSAGES = (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, mavlink.MAVLINK_MSG_ID_SCALED_IMU)
+"""Where the acceleration comes from, preferred first: HIGHRES_IMU (m/s^2 as floats) is only
+in ArduPilot builds for boards with more than 1 MB of flash; SCALED_IMU (mG) is in all."""
+
+
+def requested_rates(config: ServiceConfig, imu: int = IMU_MESSAGES[0]) -> dict[int, float]:
+    """The message rates [Hz] the service asks the vehicle for, the acceleration from `imu`
+    (one IMU message: both at the control rate would bring every acceleration twice)."""
     rate = config.control.rate_hz
     rates = {
         mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: rate,
-        mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: rate,
-        mavlink.MAVLINK_MSG_ID_SCALED_IMU: rate,
+        imu: rate,
         mavlink.MAVLINK_MSG_ID_ATTITUDE: min(rate, 50.0),
     }
     if config.lead.source == "range":
@@ -135,6 +140,8 @@ class ControlService:
             alignment=config.alignment,
         )
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
+        self._imu = IMU_MESSAGES[0]
+        """The IMU message asked for: the preferred one until the vehicle refuses its rate."""
         self._instance: InstanceLock | None = None
         self._checkpoint_lock: InstanceLock | None = None
         self.state = State.WAITING
@@ -372,20 +379,25 @@ class ControlService:
     def _request_rates(self, now: float) -> None:
         """Ask the vehicle for every rate the service needs (autopilot_health.RateWatch)."""
         assert self._link is not None
-        self._link.request_intervals(requested_rates(self.config))
+        self._link.request_intervals(requested_rates(self.config, self._imu))
         self._rate_watch.requested(now)
 
     def _interval_result(self, result: IntervalResult) -> None:
-        """Log how the vehicle answered a rate request."""
+        """Log how the vehicle answered a rate request; a refused IMU message gives way to
+        the next one of IMU_MESSAGES."""
         if result.accepted:
             self.counters["intervals_accepted"] += 1
-        else:
-            self.counters["intervals_refused"] += 1
-            log.info(
-                "vehicle refused or ignored the rate of message %d (result %s)",
-                result.message_id,
-                result.result,
-            )
+            return
+        self.counters["intervals_refused"] += 1
+        log.info(
+            "vehicle refused or ignored the rate of message %d (result %s)",
+            result.message_id,
+            result.result,
+        )
+        if result.message_id == self._imu and self._imu != IMU_MESSAGES[-1]:
+            self._imu = IMU_MESSAGES[IMU_MESSAGES.index(self._imu) + 1]
+            assert self._link is not None
+            self._link.request_intervals({self._imu: self.config.control.rate_hz})
 
     def _step(self, received_perf: float, now: float) -> Publication | None:
         """One control step: estimate, decide the state, act; what to publish of it (None for

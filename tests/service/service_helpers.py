@@ -40,6 +40,7 @@ class Faults:
     yaw: float = 0.0  # a spoofed heading [rad]
     lead_offset: float = 0.0  # a spoofed lead position offset [m]
     vehicle_type: int = mavutil.mavlink.MAV_TYPE_GROUND_ROVER  # the heartbeat's MAV_TYPE
+    refused_rates: frozenset[int] = frozenset()  # message ids whose rate requests are refused
 
 
 @dataclass
@@ -62,6 +63,7 @@ class ScriptedVehicle:
     rate: float = 100.0
     faults: Faults = field(default_factory=Faults)
     commands: list[Command] = field(default_factory=list)
+    rates_requested: list[int] = field(default_factory=list)  # message ids, in order
 
     def __post_init__(self) -> None:
         self.vehicle = mavutil.mavlink_connection(
@@ -128,6 +130,12 @@ class ScriptedVehicle:
             if msg.get_type() == "MANUAL_CONTROL":  # INT16_MAX releases: no override, 0
                 self.throttle = 0.0 if msg.z == 0x7FFF else msg.z / 1000.0
                 self.commands.append(Command(time.monotonic(), msg.z))
+            elif msg.get_type() == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                message_id = int(msg.param1)
+                self.rates_requested.append(message_id)
+                refused = message_id in self.faults.refused_rates
+                result = mavlink.MAV_RESULT_FAILED if refused else mavlink.MAV_RESULT_ACCEPTED
+                self.vehicle.mav.command_ack_send(msg.command, result)
 
     def wait_states(self, count: int, timeout: float = 5.0) -> bool:
         """Wait until `count` more state periods have gone out (time for the service to act)."""
@@ -174,14 +182,15 @@ class Rig:
 
 
 @contextmanager
-def running_service(*overrides: str) -> Iterator[Rig]:
-    """The service in a thread against a scripted vehicle, with telemetry on loopback."""
+def running_service(*overrides: str, faults: Faults | None = None) -> Iterator[Rig]:
+    """The service in a thread against a scripted vehicle (with `faults` from the start),
+    with telemetry on loopback."""
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     service = ControlService(service_config(0, *overrides), zenoh_config=peer_config(listen=(endpoint,)))
     thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
     telemetry = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
-    vehicle = ScriptedVehicle(bound_port(service)).start()
+    vehicle = ScriptedVehicle(bound_port(service), faults=faults or Faults()).start()
     try:
         yield Rig(service, vehicle, telemetry, thread)
     finally:

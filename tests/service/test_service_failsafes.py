@@ -229,3 +229,21 @@ def test_a_lead_lost_for_blind_cruise_seconds_brings_the_rover_to_a_stop():
             ]
 
         assert wait_for(lambda: lead_events()[-1] == "lead acquired", 3.0), lead_events()
+
+
+HIGHRES_IMU = mavutil.mavlink.MAVLINK_MSG_ID_HIGHRES_IMU
+SCALED_IMU = mavutil.mavlink.MAVLINK_MSG_ID_SCALED_IMU
+
+
+def test_the_service_asks_for_one_imu_message_and_falls_back_when_it_is_refused():
+    """Both IMU messages at the control rate would bring every acceleration twice: the
+    service asks for HIGHRES_IMU, and for SCALED_IMU only once the vehicle refuses it."""
+    with running_service() as rig:
+        assert wait_for(lambda: rig.service.counters["intervals_accepted"] >= 3, 10.0)
+        assert HIGHRES_IMU in rig.vehicle.rates_requested
+        assert SCALED_IMU not in rig.vehicle.rates_requested
+    with running_service(faults=Faults(refused_rates=frozenset({HIGHRES_IMU}))) as rig:
+        assert wait_for(lambda: SCALED_IMU in rig.vehicle.rates_requested, 10.0)
+        requested = rig.vehicle.rates_requested
+        assert requested.index(HIGHRES_IMU) < requested.index(SCALED_IMU)
+        assert wait_for(lambda: active(rig), 10.0)
