@@ -5,7 +5,10 @@ requests are resent from `poll` until acknowledged, sends never wait. Hostile in
 (random bytes, truncated frames, bad CRC, unknown ids, bad or missing signatures,
 MAVLink 1 frames, other system ids) is dropped and counted, never raised. On UDP the link
 talks to one autopilot address (smlc_rover.mavlink.pinning): senders from anywhere else
-are dropped unread and counted as strangers, and nothing is ever sent to them.
+are dropped unread and counted as strangers, and nothing is ever sent to them. The lead is
+a peer of its own only if its samples are read (`reads` has LeadSample; not when the lead
+comes from the range sensor). While a peer is unproven, strangers are read within a byte
+budget (mavlink.udp.STRANGER_BYTES_PER_S), so that a flood cannot starve the autopilot.
 
 Only what is read is decoded: the messages the Decoder has a handler for (the kinds of
 sample the link's user reads, `reads`) and the COMMAND_ACKs of the rate requests. On a
@@ -55,6 +58,7 @@ from smlc_rover.mavlink.messages import (
     SAMPLE_KINDS,
     Decoder,
     Invalid,
+    LeadSample,
     Sample,
     VehicleStatus,
 )
@@ -139,7 +143,11 @@ class VehicleLink:
         self._foreign: Counter[int] = Counter()
         self._errors: Counter[str] = Counter()
         self._backlog: list[Event] = []  # results produced outside poll, returned by it
-        self._pins = _pins(settings, connection)
+        self._lead_peer = settings.lead_system if LeadSample in reads else None
+        """The lead's system if the lead is a peer of its own (None: its samples are not read,
+        e.g. the lead comes from the range sensor: it is never pinned and never holds the link
+        open, as a peer that is never needed would never prove itself)."""
+        self._pins = _pins(settings, connection, self._lead_peer is not None)
         self._vehicle_senders = RecentAddresses(VEHICLE_SENDERS_KEPT)
         """Where the vehicle system spoke from (the pinned autopilot's address from its proof on)."""
         self.throttle_sent_at: float | None = None
@@ -402,13 +410,13 @@ class VehicleLink:
         pins = self._pins
         if pins is None or sender is None or msg.get_type() in ("BAD_DATA",):
             return True
-        s, now, system = self._s, self._clock(), msg.get_srcSystem()
+        s, now, system, lead = self._s, self._clock(), msg.get_srcSystem(), self._lead_peer
         name = pins.name_of(sender)
         if name == "vehicle":
             pins.heard("vehicle", now)
-            if system == s.lead_system and pins.unpinned("lead"):
+            if lead is not None and system == lead and pins.unpinned("lead"):
                 pins.pin("lead", sender, now)  # routed by the autopilot: no one else may claim it
-            elif system == s.lead_system and pins.addresses["lead"] == sender:
+            elif lead is not None and system == lead and pins.addresses["lead"] == sender:
                 pins.heard("lead", now)
             return True
         if system == s.vehicle_system:
@@ -418,7 +426,7 @@ class VehicleLink:
                 name = None  # a stranger now: it may prove itself the autopilot
         if name == "lead":
             pins.heard("lead", now)
-            return system == s.lead_system
+            return system == lead
         if pins.unpinned("vehicle"):
             if msg.get_type() == "HEARTBEAT" and (system, msg.get_srcComponent()) == (
                 s.vehicle_system,
@@ -433,7 +441,7 @@ class VehicleLink:
                 )
                 return True
             return False
-        if "lead" in pins.addresses and pins.unpinned("lead") and system == s.lead_system:
+        if lead is not None and system == lead and pins.unpinned("lead"):
             if sender in self._vehicle_senders:
                 _log_not_the_lead("refused", sender)
                 return False
@@ -531,12 +539,13 @@ class VehicleLink:
         return result
 
 
-def _pins(settings: MavlinkSettings, connection: Any) -> PeerPins | None:
-    """The autopilot's (and the lead's) address on a PinnedUdp link; None on other transports."""
+def _pins(settings: MavlinkSettings, connection: Any, lead_peer: bool) -> PeerPins | None:
+    """The autopilot's (and, with `lead_peer`, the lead's) address on a PinnedUdp link; None on
+    other transports."""
     if not isinstance(connection, PinnedUdp):
         return None
     fixed: dict[str, Address | None] = {"vehicle": resolve_address(settings.autopilot_address)}
-    if settings.lead_system is not None:
+    if lead_peer:
         fixed["lead"] = resolve_address(settings.lead_address)
     return PeerPins(connection, "vehicle", fixed, settings.peer_release_timeout)
 

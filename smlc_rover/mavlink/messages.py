@@ -2,7 +2,9 @@
 
 Every sample carries the sending system's own boot clock (time_boot_ms / time_usec in
 seconds): the vehicle's for ego samples, the lead system's for lead samples (two clocks
-that must not be compared). Positions and speeds are along the track: the local NED
+that must not be compared). The 64-bit stamps (time_usec, FOLLOW_TARGET's timestamp) are
+reduced to time_boot_ms's 32-bit milliseconds (`BOOT_MS_WRAP`): one clock per sender, which
+wraps every 49.7 days. Positions and speeds are along the track: the local NED
 north/east components projected on the vehicle's heading (ATTITUDE yaw, or a fixed
 configured track heading). Invalid values (NaN, inf, beyond the configured limits) are
 returned as `Invalid`, never passed on.
@@ -45,6 +47,14 @@ mavlink = mavutil.mavlink
 GRAVITY_MSS = 9.80665
 LOCATION_SCALING_FACTOR = 0.011131884502145034  # m per 1e-7 degree of latitude
 _BOOT_CLOCK_LIMIT_US = 1.0e15  # ~31 years: a larger time_usec is UNIX time, not boot time
+BOOT_MS_WRAP = 2**32
+"""Where time_boot_ms (uint32 ms) wraps: every 49.7 days of uptime. ArduPilot's 64-bit
+clocks (HIGHRES_IMU time_usec from micros64(), FOLLOW_TARGET timestamp) do not wrap there,
+while AP_HAL::millis() is millis64() cut to 32 bits; the decoder reduces the 64-bit stamps to
+the same wrapping milliseconds so that every stamp of one sender is on one clock (a wrap then
+looks like a sender restart of every message at once: one short recovery, not stamps of two
+clocks 49.7 days apart)."""
+_BOOT_US_WRAP = BOOT_MS_WRAP * 1000
 _NOT_A_VEHICLE = (
     mavlink.MAV_TYPE_GCS,
     mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
@@ -471,7 +481,7 @@ class Decoder:
             position=measurement.position if caps & _FOLLOW_POS else math.nan,
             speed=measurement.speed if caps & _FOLLOW_VEL else math.nan,
         )
-        return LeadSample(msg.timestamp * 1e-3, measurement, "FOLLOW_TARGET")
+        return LeadSample((msg.timestamp % BOOT_MS_WRAP) * 1e-3, measurement, "FOLLOW_TARGET")
 
     def _accel(self, msg: Any, time: float, xacc: float) -> EgoSample | Invalid:
         """Forward (body x) acceleration [m/s^2] as an ego sample, validated."""
@@ -481,13 +491,14 @@ class Decoder:
         return EgoSample(time, Measurement(accel=xacc), msg.get_type())
 
     def _highres_imu(self, msg: Any) -> EgoSample | Invalid | None:
-        """Acceleration of the primary IMU (id 0) in m/s^2, stamped in us since boot."""
+        """Acceleration of the primary IMU (id 0) in m/s^2, stamped in us since boot (reduced to
+        the wrapping ms clock's range, BOOT_MS_WRAP)."""
         if msg.id != 0:
             self.ignored["HIGHRES_IMU of a secondary IMU"] += 1
             return None
         if msg.time_usec > _BOOT_CLOCK_LIMIT_US:
             return self._invalid(msg, "time_usec is UNIX time, not time since boot")
-        time = msg.time_usec * 1e-6
+        time = (msg.time_usec % _BOOT_US_WRAP) * 1e-6  # on time_boot_ms's clock (BOOT_MS_WRAP)
         self._vehicle_time = time
         return self._accel(msg, time, msg.xacc)
 

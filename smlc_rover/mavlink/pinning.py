@@ -3,7 +3,10 @@
 Each peer (the service's "vehicle" and "lead", the SITL's "gcs") is either fixed by
 configuration or pinned to the first sender that proves itself (the caller decides
 what proof is); while any peer is unpinned, strangers' datagrams are still read (one
-of them may be the peer), afterwards they are dropped unread. A pinned peer silent for
+of them may be the peer) within a budget (udp.STRANGER_BYTES_PER_S: a flood cannot starve
+the peers already pinned), afterwards they are dropped unread. Only the peers the caller
+needs are named: one never needed would never prove itself and hold the link open for good
+(the service's lead when it comes from the range sensor). A pinned peer silent for
 `peer_release_timeout` seconds is released, so a restarted peer on a new port is found again
 (0: never released). Frames go to the `destination` peer only.
 """

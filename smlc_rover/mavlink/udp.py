@@ -4,7 +4,11 @@ pymavlink's `mavudp` binds with SO_REUSEADDR (so a second process can bind the s
 and share the traffic) and, listening, keeps every sender as a destination (a flood from
 10 000 source ports fans every outgoing frame out to 10 000 addresses). Here the socket
 is bound exclusively and frames go to `destination` only; datagrams from addresses that
-are not `admitted` are dropped unread while `open` is false, and counted.
+are not `admitted` are dropped unread while `open` is false, and counted. While `open`, a
+stranger's datagrams are read within a budget only (STRANGER_BYTES_PER_S, at most
+STRANGER_BURST_BYTES at once): the rest are dropped unread and counted, so that a flood from
+strangers while a peer still has to prove itself cannot starve the admitted peers, whose
+datagrams are always read.
 
 On Linux a socket opened with `report_refused` also hears when the destination's port is
 closed (an ICMP port unreachable for a datagram sent there): `recv` raises
@@ -17,12 +21,28 @@ from __future__ import annotations
 import errno
 import socket
 import sys
+import time
 
 from pymavlink import mavutil
 
 Address = tuple[str, int]
 READS_PER_RECV = 256
 """Datagrams from strangers skipped in one `recv` before it returns (a flood cannot hold it)."""
+STRANGER_BYTES_PER_S = 65536
+"""What strangers' datagrams may bring to be read (and so parsed) per second while `open`. The
+parse costs about 170 ns a byte (1386-byte datagrams of heartbeats, the wire path, measured on
+a loaded 2-CPU machine): at most ~11 ms a second, about 1 % of a CPU, however hard strangers
+flood. A peer that still has to prove itself needs one heartbeat; an autopilot streaming at
+the service's requested rates (100 Hz positions and IMUs, 50 Hz attitude) sends about
+20 kB/s, well within it, so without a flood nothing it sends is dropped."""
+STRANGER_BURST_BYTES = 8192
+"""The most of STRANGER_BYTES_PER_S saved up, so the most read from strangers in one poll:
+about 1.4 ms of parsing, within a 10 ms period. Above five of ArduPilot's (and the SITL's)
+datagrams, which carry at most ~1400 bytes; a stranger's datagram larger than this is
+never read."""
+STRANGER_DATAGRAM_COST = 64
+"""Bytes charged to the budget for each stranger's datagram read, on top of its length: a
+datagram costs ~7 us to parse however short (a flood of 1-byte datagrams is bounded too)."""
 IP_RECVERR = 11
 """Linux's socket option (<linux/in.h>; Python's socket module lacks it) that queues ICMP
 errors on an unconnected UDP socket instead of dropping them."""
@@ -77,6 +97,8 @@ class PinnedUdp(mavutil.mavudp):
         """Whether datagrams from strangers are read too (a peer still has to prove itself)."""
         self.last_sender: Address | None = None
         self.strangers_dropped = 0
+        self._stranger_budget = float(STRANGER_BURST_BYTES)
+        self._budget_at = time.monotonic()
         self.unsent = 0
         self._held: list[bytes] | None = None
         """Frames written while output is held (`hold`), sent by `release` as one datagram."""
@@ -96,7 +118,8 @@ class PinnedUdp(mavutil.mavudp):
         return self.port.getsockname()
 
     def recv(self, n: int | None = None) -> bytes:
-        """The next datagram from an admitted sender (or any while open); b"" when none is ready.
+        """The next datagram from an admitted sender (or, while open, a stranger's within the
+        budget: STRANGER_BYTES_PER_S); b"" when none is ready.
 
         With report_refused, ConnectionRefusedError when the destination's port was reported
         closed since the last call."""
@@ -111,11 +134,25 @@ class PinnedUdp(mavutil.mavudp):
                         ) from None
                     return b""
                 raise
-            if self.open or sender in self.admitted:
+            if sender in self.admitted or (self.open and self._within_budget(len(data))):
                 self.last_sender = sender
                 return data
             self.strangers_dropped += 1
         return b""
+
+    def _within_budget(self, size: int) -> bool:
+        """Whether a stranger's datagram of `size` bytes may be read now (then charged to the
+        budget, refilled at STRANGER_BYTES_PER_S up to STRANGER_BURST_BYTES)."""
+        now = time.monotonic()
+        saved = self._stranger_budget + (now - self._budget_at) * STRANGER_BYTES_PER_S
+        budget = min(float(STRANGER_BURST_BYTES), saved)
+        self._budget_at = now
+        cost = size + STRANGER_DATAGRAM_COST
+        if cost > budget:
+            self._stranger_budget = budget
+            return False
+        self._stranger_budget = budget - cost
+        return True
 
     def _destination_refused(self) -> bool:
         """Empty the error queue (while it holds anything the socket stays readable); whether

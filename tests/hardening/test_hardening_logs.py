@@ -33,8 +33,11 @@ def test_a_signing_flood_logs_one_line_and_a_count(tmp_path):
         for batch in range(FRAMES // BATCH):
             for _ in range(BATCH):
                 forger.send(forger.mav.heartbeat_encode(10, 3, 0, 0, 4))
-            assert wait_for(
-                lambda n=(batch + 1) * BATCH: link.poll() == [] and link.counters.signing_rejected >= n, 5.0
+            assert wait_for(  # each frame rejected, or dropped unread beyond the strangers' budget
+                lambda n=(batch + 1) * BATCH: (
+                    link.poll() == [] and link.counters.signing_rejected + link.counters.strangers >= n
+                ),
+                5.0,
             )
             if batch == FRAMES // BATCH // 2:
                 now[0] = 11.0  # the interval has passed: the next line carries the count
