@@ -206,6 +206,12 @@ class VehicleLink:
         return self._pins.addresses["vehicle"] if self._pins else None
 
     @property
+    def reads_strangers(self) -> bool:
+        """Whether a UDP link still reads strangers' datagrams (within their budget): a peer it
+        needs has not proven itself yet, or was released after silence."""
+        return bool(getattr(self._conn, "open", False)) and self._pins is not None
+
+    @property
     def local_address(self) -> tuple[str, int] | None:
         """The (host, port) a UDP link is bound to (the OS's choice for port 0); else None."""
         return getattr(self._conn, "local_address", None)

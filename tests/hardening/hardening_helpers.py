@@ -1,6 +1,8 @@
-"""Helpers of the hardening tests: a junk flood from many source ports, and its listeners.
+"""Helpers of the hardening tests: a junk flood from many source ports, and its listeners;
+a flood of full datagrams from one port.
 
-Run as a script (`FloodProcess`), it floods from a process of its own, as an attacker would.
+Run as a script (`FloodProcess`, `OnePortFlood`), it floods from a process of its own, as an
+attacker would.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 
 LISTENERS = 50  # flood sockets kept open to see whether anything is sent back to them
 
@@ -39,6 +42,50 @@ def received_anything(sockets: list[socket.socket]) -> bool:
     return False
 
 
+def heartbeat_datagram() -> bytes:
+    """1386 bytes of unsigned MAVLink 2 heartbeats of system 1, component 1 (the red team's):
+    each frame is well formed, so everything read of them is parsed to the end."""
+    import smlc_rover  # noqa: F401  (MAVLINK20=1 before pymavlink)
+
+    # isort: split
+    from pymavlink import mavutil
+
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    one = bytes(mav.heartbeat_encode(10, 3, 0x81, 0, 4).pack(mav))
+    return one * (1400 // len(one))
+
+
+def one_port_flood(port: int, seconds: float) -> int:
+    """heartbeat_datagram() to `port` from one source port as fast as it goes for `seconds`;
+    how many were sent."""
+    data, sent = heartbeat_datagram(), 0
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            for _ in range(50):
+                try:
+                    s.sendto(data, ("127.0.0.1", port))
+                    sent += 1
+                except OSError:  # the loopback queue is full for a moment
+                    pass
+            time.sleep(0.0005)
+    return sent
+
+
+class OnePortFlood:
+    """`one_port_flood` from another process (see FloodProcess)."""
+
+    def __init__(self, port: int, seconds: float) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, __file__, "one-port", str(port), str(seconds)], stdout=subprocess.PIPE, text=True
+        )
+
+    def wait(self, timeout: float) -> int:
+        """Block until the flood is over; how many datagrams it sent."""
+        out, _ = self.proc.communicate(timeout=timeout)
+        return int(out.strip())
+
+
 class FloodProcess:
     """`flood` from another process: the test's threads (an in-process service among them)
     do not share an interpreter lock with it, so what slows the service is the flood itself."""
@@ -62,7 +109,9 @@ class FloodProcess:
         return out.strip() != "silent"
 
 
-if __name__ == "__main__":
+if __name__ == "__main__" and sys.argv[1] == "one-port":
+    print(one_port_flood(int(sys.argv[2]), float(sys.argv[3])), flush=True)
+elif __name__ == "__main__":
     kept = flood(int(sys.argv[1]), int(sys.argv[2]))
     print("sent", flush=True)
     sys.stdin.readline()

@@ -13,7 +13,7 @@ from contextlib import closing, contextmanager
 from typing import Any
 
 import pytest
-from hardening_helpers import FloodProcess
+from hardening_helpers import FloodProcess, OnePortFlood
 from mavlink_helpers import LEAD, Peer, mavlink
 from process_helpers import Cli
 from service_helpers import ScriptedVehicle, running_service, service_config, wait_for
@@ -57,6 +57,48 @@ def test_a_10000_port_flood_changes_neither_where_nor_how_often_the_throttle_goe
         assert rig.service.link.peer == ("127.0.0.1", rig.vehicle.vehicle.port.getsockname()[1])
         assert rig.service.link.counters.strangers > 0
         assert time.monotonic() - start < 30
+
+
+def test_a_one_port_flood_while_a_needed_peer_is_unproven_does_not_starve_the_autopilot():
+    """Red team: while a peer is unproven every stranger's datagram was read and parsed; one
+    port sending 1386-byte datagrams of heartbeats knocked the ACTIVE service into FAILSAFE
+    and WAITING. Now strangers are read within a byte budget: the autopilot's state is still
+    read every period."""
+    # The lead (system 3) never speaks (the scripted lead is 2): it stays unproven, the link open.
+    with running_service("mavlink.lead_system=3") as rig:
+        assert wait_for(lambda: rig.service.state.value == "ACTIVE", 20.0)
+        link = rig.service.link
+        assert link.reads_strangers
+        before, _ = rate(rig.vehicle, 1.0)
+        flood = OnePortFlood(link.local_address[1], 4.0)
+        try:
+            during, gap = rate(rig.vehicle, 3.0)
+        finally:
+            sent = flood.wait(30)
+        assert rig.service.counters["entered_failsafe"] == 0
+        assert rig.service.counters["entered_waiting"] == 0
+        assert rig.service.state.value == "ACTIVE"
+        assert during >= 0.7 * 3 * before, (before, during)  # 100 Hz; slack for a loaded machine
+        assert gap < 0.25, gap
+        assert link.counters.strangers > sent // 2  # nearly all dropped unread
+        assert link.reads_strangers  # still waiting for the lead
+
+
+def test_a_lead_from_the_range_sensor_is_no_peer_the_link_closes_once_the_autopilot_proves_itself():
+    """Red team: with lead.source "range" and a lead_system set (the shipped 2), the lead's
+    system was still a peer to prove itself, never did, and held the link open for good."""
+    with running_service('lead.source="range"', "mavlink.lead_system=3") as rig:
+        link = rig.service.link
+        assert wait_for(lambda: link.peer is not None, 10.0)
+        assert not link.reads_strangers
+        stranger = Peer(link.local_address[1], 3)  # the lead's system, from a port of its own
+        try:
+            strangers = link.counters.strangers
+            stranger.send(stranger.mav.heartbeat_encode(10, 3, 0, 0, 4))
+            assert wait_for(lambda: link.counters.strangers > strangers, 2.0)
+        finally:
+            stranger.close()
+        assert link.counters.peers_pinned == 1  # the autopilot alone
 
 
 def test_a_stranger_proving_itself_later_is_never_answered():

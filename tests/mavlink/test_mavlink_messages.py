@@ -19,7 +19,7 @@ from smlc_rover.mavlink import (
     RangeSample,
     VehicleStatus,
 )
-from smlc_rover.mavlink.messages import GRAVITY_MSS, LOCATION_SCALING_FACTOR, Decoder
+from smlc_rover.mavlink.messages import BOOT_MS_WRAP, GRAVITY_MSS, LOCATION_SCALING_FACTOR, Decoder
 
 M = mavlink.MAVLink(None)  # only used to build message objects
 SETTINGS = MavlinkSettings(vehicle_system=VEHICLE, lead_system=LEAD)
@@ -176,6 +176,21 @@ def test_highres_imu_m_s2_and_microseconds(feed: Callable[..., Any]) -> None:
     assert "UNIX" in feed(decoder, unix).reason
     nan = M.highres_imu_encode(3_260_000, math.nan, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0)
     assert "xacc=nan" in feed(decoder, nan).reason
+
+
+def test_64_bit_stamps_are_on_the_wrapping_clock_of_time_boot_ms(feed: Callable[..., Any]) -> None:
+    """time_boot_ms (uint32) wraps after 49.7 days, HIGHRES_IMU's time_usec and FOLLOW_TARGET's
+    timestamp (uint64) do not: reduced, every stamp of a sender stays on one clock (red team:
+    an IMU 49.7 days ahead made every later position "already covered")."""
+    decoder = Decoder(replace(SETTINGS, track_heading_deg=0.0))
+    uptime_ms = BOOT_MS_WRAP + 1500  # 1.5 s past the wrap
+    imu = M.highres_imu_encode(uptime_ms * 1000 + 250, 0.5, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 20, 0, id=0)
+    position = feed(decoder, local_position(uptime_ms % BOOT_MS_WRAP, 1.0, 0.0, 0.5, 0.0))
+    assert feed(decoder, imu).time == pytest.approx(position.time + 250e-6) == pytest.approx(1.50025)
+    follow = M.follow_target_encode(
+        uptime_ms, 0b010, 0, 0, 0.0, [1.0, 0.0, 0.0], [0, 0, 0], [1, 0, 0, 0], [0, 0, 0], [0, 0, 0], 0
+    )
+    assert feed(decoder, follow, LEAD).time == pytest.approx(1.5)  # the lead's clock, reduced alike
 
 
 def test_vfr_hud_groundspeed_takes_the_latest_vehicle_time(feed: Callable[..., Any]) -> None:

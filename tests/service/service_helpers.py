@@ -60,6 +60,9 @@ class ScriptedVehicle:
 
     port: int
     rate: float = 100.0
+    uptime_ms: int = 0
+    """The autopilot's uptime when it starts: its time_boot_ms (uint32) wraps 2**32 ms after
+    boot, its HIGHRES_IMU time_usec (uint64) does not, as ArduPilot's (millis(), micros64())."""
     faults: Faults = field(default_factory=Faults)
     commands: list[Command] = field(default_factory=list)
 
@@ -103,7 +106,9 @@ class ScriptedVehicle:
             self._stop.wait(max(0.0, next_at - time.monotonic()))
 
     def _send_state(self, k: int, t: float) -> None:
-        mav, ms = self.vehicle.mav, int(round(t * 1000))
+        lead_ms = int(round(t * 1000))
+        boot_ms = self.uptime_ms + lead_ms
+        mav, ms = self.vehicle.mav, boot_ms % 2**32
         f = self.faults
         if k % 20 == 0:
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
@@ -118,9 +123,10 @@ class ScriptedVehicle:
             )
         x, v, a = self.plant.state
         mav.attitude_send(ms, 0.0, 0.0, f.yaw, 0.0, 0.0, 0.0)
-        mav.highres_imu_send(ms * 1000, a, 0.0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0b111, 0)
+        mav.highres_imu_send(boot_ms * 1000, a, 0.0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0b111, 0)
         if not f.no_lead:
-            self.lead.mav.local_position_ned_send(ms, 2.5 + 1.5 * t + f.lead_offset, 0.0, 0.0, 1.5, 0.0, 0.0)
+            lead_x = 2.5 + 1.5 * t + f.lead_offset
+            self.lead.mav.local_position_ned_send(lead_ms, lead_x, 0.0, 0.0, 1.5, 0.0, 0.0)
         mav.local_position_ned_send(ms, math.nan if f.nan_position else x, 0.0, 0.0, v, 0.0, 0.0)
 
     def _receive(self) -> None:
@@ -174,14 +180,15 @@ class Rig:
 
 
 @contextmanager
-def running_service(*overrides: str) -> Iterator[Rig]:
-    """The service in a thread against a scripted vehicle, with telemetry on loopback."""
+def running_service(*overrides: str, uptime_ms: int = 0) -> Iterator[Rig]:
+    """The service in a thread against a scripted vehicle (up `uptime_ms` when it starts),
+    with telemetry on loopback."""
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     service = ControlService(service_config(0, *overrides), zenoh_config=peer_config(listen=(endpoint,)))
     thread = threading.Thread(target=service.run, daemon=True)
     thread.start()
     telemetry = TelemetrySubscriber(consumer_config((endpoint,)), vehicle=VEHICLE_ID)
-    vehicle = ScriptedVehicle(bound_port(service)).start()
+    vehicle = ScriptedVehicle(bound_port(service), uptime_ms=uptime_ms).start()
     try:
         yield Rig(service, vehicle, telemetry, thread)
     finally:

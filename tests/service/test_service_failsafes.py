@@ -229,3 +229,24 @@ def test_a_lead_lost_for_blind_cruise_seconds_brings_the_rover_to_a_stop():
             ]
 
         assert wait_for(lambda: lead_events()[-1] == "lead acquired", 3.0), lead_events()
+
+
+def test_a_wrap_of_time_boot_ms_beside_highres_imu_costs_one_short_recovery():
+    """ArduPilot's time_boot_ms (uint32 ms) wraps after 49.7 days of uptime, HIGHRES_IMU's
+    time_usec (uint64) does not. Red team: the ego track then took every later position as
+    "already covered", and the service flapped ACTIVE <-> FAILSAFE ~4.7 times a second for
+    good. Now a wrap is one sender restart: at most one short FAILSAFE, then ACTIVE."""
+    wrap_after = 600  # state periods (6 s at 100 Hz): time to get ACTIVE first
+    with running_service(uptime_ms=2**32 - wrap_after * 10) as rig:
+        vehicle, counters = rig.vehicle, rig.service.counters
+        assert wait_for(lambda: rig.service.state.value == "ACTIVE", 20.0)
+        assert vehicle.states_sent < wrap_after - 100, "too slow to get ACTIVE before the wrap"
+        assert wait_for(lambda: vehicle.states_sent >= wrap_after - 50, 20.0)
+        failsafes = counters["entered_failsafe"]
+        assert wait_for(lambda: vehicle.states_sent >= wrap_after + 100, 20.0)  # 1 s after the wrap
+        assert rig.service.state.value == "ACTIVE"
+        recovered = counters["entered_failsafe"]
+        assert recovered - failsafes <= 1
+        assert wait_for(lambda: vehicle.states_sent >= wrap_after + 400, 20.0)  # 3 s more
+        assert counters["entered_failsafe"] == recovered  # the unfixed service flapped ~14 times
+        assert rig.service.state.value == "ACTIVE"
