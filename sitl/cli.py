@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from sitl.clock import LockstepStalled
 from sitl.config import SitlConfig, load_config
-from sitl.faults import NAN_SENSORS
+from sitl.faults import NAN_SENSORS, STUCK_ACCEL
 from smlc_rover.logs import add_repeat_option, configure_logging
 from smlc_rover.settings import ConfigError, to_mapping
 from smlc_rover.world.scenarios import SCENARIOS
@@ -142,6 +142,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="window when --nan-sensor reads NaN, repeatable",
     )
     p.add_argument(
+        "--stuck-accel",
+        choices=STUCK_ACCEL,
+        help="the ego accelerometer reads 0 (zero) or holds its value (frozen) in windows",
+    )
+    p.add_argument(
+        "--stuck-accel-window",
+        type=_window,
+        action="append",
+        metavar="START:END",
+        help="window when --stuck-accel applies, repeatable",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
@@ -178,6 +190,8 @@ OPTION_KEYS = {
     "lead_dropout": "faults.lead_dropouts",
     "nan_sensor": "faults.nan_sensor",
     "nan_window": "faults.nan_windows",
+    "stuck_accel": "faults.stuck_accel",
+    "stuck_accel_window": "faults.stuck_accel_windows",
 }
 
 

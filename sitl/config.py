@@ -27,6 +27,7 @@ LOCKSTEP_SPIN_MAX_US = 100_000.0
 TRUTH_BURST_MAX = 100
 """The most truth records held for one burst (~30 kB: well within one Zenoh batch)."""
 NanSensor = Literal["none", "position", "speed", "accel", "range"]
+StuckAccel = Literal["none", "zero", "frozen"]
 
 
 @dataclass(frozen=True)
@@ -204,11 +205,13 @@ class FaultConfig:
     lead_dropouts: tuple[Window, ...] = ()
     nan_sensor: NanSensor = "none"
     nan_windows: tuple[Window, ...] = ()
+    stuck_accel: StuckAccel = "none"
+    stuck_accel_windows: tuple[Window, ...] = ()
 
     def __post_init__(self) -> None:
         require(0.0 <= self.drop_probability <= 1.0, "drop_probability", "must be in [0, 1]")
         require(0.0 <= self.latency <= 10.0, "latency", "must be in [0, 10] s")
-        for key in ("outages", "lead_dropouts", "nan_windows"):
+        for key in ("outages", "lead_dropouts", "nan_windows", "stuck_accel_windows"):
             _check_windows(key, getattr(self, key))
 
 

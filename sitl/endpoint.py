@@ -18,7 +18,7 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import fields
+from dataclasses import fields, replace
 from typing import TYPE_CHECKING
 
 from sitl.autopilot import Autopilot
@@ -168,8 +168,12 @@ class Endpoint:
         """The current period as the message builders see it."""
         ap = self.autopilot
         ekf_flags, system_status = self.profile.health(self.t)
+        sample = self.profile.observe(self.world.sample)
+        stuck = self.world.faults.reported_accel(sample.t, sample.ego_measured[2])
+        if stuck is not None:  # after the profile: its noise would unstick the reading
+            sample = replace(sample, ego_measured=(*sample.ego_measured[:2], stuck))
         return View(
-            self.profile.observe(self.world.sample),
+            sample,
             ap.armed,
             ap.mode,
             self.counters.bad_total(),

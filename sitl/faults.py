@@ -1,4 +1,5 @@
-"""Injected faults: time windows, link drop/latency/outage, lead-sensor dropout, NaN sensors.
+"""Injected faults: time windows, link drop/latency/outage, lead-sensor dropout, NaN sensors,
+a stuck accelerometer.
 
 Pure and seeded, so a run with faults is as repeatable as one without. Times are
 simulation seconds; windows are half-open [start, end).
@@ -8,9 +9,10 @@ from __future__ import annotations
 
 import random
 
-from sitl.config import FaultConfig, NanSensor, Window
+from sitl.config import FaultConfig, NanSensor, StuckAccel, Window
 
 NAN_SENSORS: tuple[NanSensor, ...] = ("none", "position", "speed", "accel", "range")
+STUCK_ACCEL: tuple[StuckAccel, ...] = ("none", "zero", "frozen")
 
 
 class Windows:
@@ -57,12 +59,28 @@ class LinkFaults:
 
 
 class SensorFaults:
-    """Which sensors fail when: the lead sensor drops out; one sensor reads NaN in its windows."""
+    """Which sensors fail when: the lead sensor drops out; one sensor reads NaN in its windows;
+    the ego accelerometer reads 0 or holds its last value in its windows (valid, finite)."""
 
     def __init__(self, config: FaultConfig) -> None:
         self.lead_dropouts = Windows(config.lead_dropouts)
         self.nan_sensor: NanSensor = config.nan_sensor
         self.nan_windows = Windows(config.nan_windows)
+        self.stuck_accel: StuckAccel = config.stuck_accel
+        self.stuck_windows = Windows(config.stuck_accel_windows)
+        self._frozen: float | None = None
+
+    def reported_accel(self, t: float, accel: float) -> float | None:
+        """The acceleration the ego's IMU reports at time t instead of `accel` while it is
+        stuck (0, or the value it read when the window opened), None when it is not stuck."""
+        if self.stuck_accel == "none" or not self.stuck_windows.active(t):
+            self._frozen = None
+            return None
+        if self.stuck_accel == "zero":
+            return 0.0
+        if self._frozen is None:
+            self._frozen = accel
+        return self._frozen
 
     def lead_visible(self, t: float) -> bool:
         """Whether the lead is seen (its messages and the range sensor) at time t."""

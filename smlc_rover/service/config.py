@@ -15,6 +15,7 @@ from smlc_rover.core.presets import noisy_sensors_controller, noisy_sensors_esti
 from smlc_rover.core.spacing import SpacingPolicy
 from smlc_rover.core.types import ActuatorConfig, StateLimits
 from smlc_rover.mavlink import MavlinkSettings
+from smlc_rover.service.accel_check import AccelCheckConfig
 from smlc_rover.service.alignment import AlignmentConfig
 from smlc_rover.service.autopilot_health import AutopilotConfig
 from smlc_rover.settings import (
@@ -217,6 +218,7 @@ class ServiceConfig:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    accel_check: AccelCheckConfig = field(default_factory=AccelCheckConfig)
     instance: InstanceConfig = field(default_factory=InstanceConfig)
 
     def __post_init__(self) -> None:

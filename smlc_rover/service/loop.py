@@ -133,6 +133,7 @@ class ControlService:
             config.spacing.standstill,
             autopilot=config.autopilot,
             alignment=config.alignment,
+            accel_check=config.accel_check if config.accel_check.enabled else None,
         )
         self._rate_watch = RateWatch(config.autopilot, config.control.period)
         self._instance: InstanceLock | None = None
@@ -389,6 +390,8 @@ class ControlService:
             self.counters["estimator_errors"] += 1
             log.error("estimator error: %s", exc)
             snap = self.vehicle.snapshot(now)
+        if self.vehicle.events:
+            self._vehicle_events()
         decision = self._throttle_delivery(
             self.recovery.hold(
                 self.state,
@@ -436,6 +439,13 @@ class ControlService:
         if acc_step is None and self.state is State.ACTIVE:
             return None
         return (snap, acc_step, throttle, latency_us)
+
+    def _vehicle_events(self) -> None:
+        """Log, count and publish what the vehicle state noticed (an accelerometer distrusted)."""
+        for level, message, counter in self.vehicle.take_events():
+            if counter is not None:
+                self.counters[counter] += 1
+            self._event(level, message)
 
     def _throttle_delivery(self, decision: Decision, now: float) -> Decision:
         """FAILSAFE while the throttle has not gone out for failsafe.delivery_timeout."""

@@ -22,6 +22,7 @@ from smlc_rover.mavlink import (
     RangeSample,
     VehicleStatus,
 )
+from smlc_rover.service.accel_check import AccelCheck, AccelCheckConfig
 from smlc_rover.service.alignment import AlignmentConfig, ClockOffset, aligned
 from smlc_rover.service.autopilot_health import AutopilotConfig, EkfReport, estimate_problem
 from smlc_rover.service.config import JumpGate
@@ -62,10 +63,14 @@ class _Track:
         required: tuple[int, ...],
         gate: JumpGate | None = None,
         offset_window: float = 2.0,
+        accel_check: AccelCheckConfig | None = None,
     ) -> None:
         """gate = the position and speed jumps beyond the prediction that reject a sample;
-        offset_window = how long the sender's clock offset is judged over (alignment)."""
+        offset_window = how long the sender's clock offset is judged over (alignment);
+        accel_check = the check that leaves a disagreeing accelerometer out of the filter
+        (service.accel_check; None: the accelerometer is always trusted)."""
         self.filter = KinematicFilter(filter_config)
+        self.accel_check = AccelCheck(accel_check) if accel_check is not None else None
         self.clock = ClockOffset(offset_window)
         self.required = required
         self.gate = gate
@@ -90,6 +95,12 @@ class _Track:
             self.suspicion += 1.0
             return
         self.suspicion = max(0.0, self.suspicion - SUSPICION_DECAY)
+        check = self.accel_check
+        if check is not None:  # after the gate: a rejected speed says nothing of the accelerometer
+            if math.isfinite(measurement.speed):
+                check.add_speed(time, measurement.speed)
+            if math.isfinite(measurement.accel):
+                check.add_accel(time, measurement.accel)
         self.pending = _merge(self.pending, measurement)
         self.pending_time = time if self.pending_time is None else max(self.pending_time, time)
         if math.isfinite(measurement.position):
@@ -117,7 +128,10 @@ class _Track:
             return False  # keep the channels seen so far until the required ones arrive
         dt = 0.0 if self.last_time is None else self.pending_time - self.last_time
         if self.last_time is None or dt > 0:
-            self.estimate = self.filter.update(Measurement(*self.pending), dt)
+            pending = self.pending
+            if self.accel_check is not None and self.accel_check.distrusted:
+                pending = (pending[0], pending[1], math.nan)  # estimated from position and speed
+            self.estimate = self.filter.update(Measurement(*pending), dt)
             self.last_time = self.pending_time
         self.pending, self.pending_time = _NAN_MEASUREMENT, None
         return True
@@ -175,13 +189,15 @@ class VehicleState:
         standstill: float = 0.0,
         autopilot: AutopilotConfig | None = None,
         alignment: AlignmentConfig | None = None,
+        accel_check: AccelCheckConfig | None = None,
     ) -> None:
         """vehicle_system, vehicle_component: the autopilot, whose heartbeat alone counts;
         ego_gate (lead_gate) = the position and speed jumps that make an ego (lead) sample
         inconsistent; a lead whose first estimate lies within `standstill` m of the ego
         makes the state invalid until it is seen beyond it; `autopilot` gates on the
         autopilot's estimate health; `alignment` predicts both estimates to the instant of
-        each snapshot (service.alignment)."""
+        each snapshot (service.alignment); `accel_check` leaves an ego accelerometer that
+        disagrees with the speed out of the ego estimate (service.accel_check)."""
         self.alignment = alignment or AlignmentConfig()
         self.autopilot = autopilot or AutopilotConfig()
         self.ekf: EkfReport | None = None
@@ -190,7 +206,13 @@ class VehicleState:
         self.state_timeout = state_timeout
         self.standstill = standstill
         window = self.alignment.window
-        self.ego = _Track(estimator.ego, required=(0, 1), gate=ego_gate, offset_window=window)
+        self.ego = _Track(
+            estimator.ego, required=(0, 1), gate=ego_gate, offset_window=window, accel_check=accel_check
+        )
+        self._accel_distrusted = False
+        self.events: list[tuple[str, str, str | None]] = []
+        """(level, message, counter or None) of what the state noticed since the service last
+        took them (the service logs and publishes each, and counts those naming a counter)."""
         self.lead = _Track(estimator.lead, required=(0,), gate=lead_gate, offset_window=window)
         self.lead_inside: float | None = None
         """The gap [m] of a lead that appeared inside the standstill distance (None: none)."""
@@ -251,6 +273,9 @@ class VehicleState:
         """Update the estimators with what arrived since the last call and report their health."""
         backwards = self.ego.went_backwards
         self.ego.update()
+        check = self.ego.accel_check
+        if check is not None and check.distrusted is not self._accel_distrusted:
+            self._accel_event(check)
         self.new_ego_position = False
         if self.lead_from_range:
             self._lead_from_range()
@@ -280,6 +305,35 @@ class VehicleState:
             estimate_problem(self.autopilot, self.status, self.ekf, now),
             math.inf if self.first_status_at is None else now - self.first_status_at,
         )
+
+    def _accel_event(self, check: AccelCheck) -> None:
+        """A warning when the ego accelerometer becomes distrusted, a note when it is trusted again."""
+        self._accel_distrusted = check.distrusted
+        cfg = check.config
+        if check.distrusted:
+            self.events.append(
+                (
+                    "warning",
+                    f"ego accelerometer disagrees with the speed's rate of change by "
+                    f"{check.disagreement:+.2f} m/s^2 (accel_check.threshold {cfg.threshold:g}): "
+                    f"left out of the estimate until it agrees for {cfg.hold:g} s",
+                    "accel_distrusted",
+                )
+            )
+        else:
+            self.events.append(
+                (
+                    "info",
+                    f"ego accelerometer agrees with the speed again (for {cfg.hold:g} s, after "
+                    f"disagreeing by up to {check.peak:.2f} m/s^2): back in the estimate",
+                    None,
+                )
+            )
+
+    def take_events(self) -> list[tuple[str, str, str | None]]:
+        """The events since the last call, oldest first."""
+        events, self.events = self.events, []
+        return events
 
     def _open_fault(self, now: float) -> str | None:
         """The reason of the first fault seen within state_timeout of `now` (None: none open)."""

@@ -123,6 +123,28 @@ def test_sensor_faults_nan_and_dropout() -> None:
     assert not by_t[0.25].lead_visible and by_t[0.3].lead_visible
 
 
+@pytest.mark.parametrize("mode", ["zero", "frozen"])
+def test_a_stuck_accelerometer_reads_zero_or_its_value_at_the_window_start_then_recovers(mode) -> None:
+    faults = SensorFaults(FaultConfig(stuck_accel=mode, stuck_accel_windows=((1.0, 2.0),)))
+    assert faults.reported_accel(0.99, 0.3) is None
+    first = faults.reported_accel(1.0, 0.3)
+    assert first == (0.0 if mode == "zero" else 0.3)
+    assert faults.reported_accel(1.5, -1.7) == first  # valid, finite, and stuck
+    assert faults.reported_accel(2.0, -1.7) is None
+    assert faults.reported_accel(2.5, 0.0) is None
+
+
+def test_the_stuck_accelerometer_options_map_to_their_keys() -> None:
+    from sitl.cli import build_parser, overrides_of
+
+    args = build_parser().parse_args(["--stuck-accel", "frozen", "--stuck-accel-window", "16:32"])
+    assert 'faults.stuck_accel="frozen"' in overrides_of(args)
+    assert "faults.stuck_accel_windows=[[16.0, 32.0]]" in overrides_of(args)
+    assert FaultConfig().stuck_accel == "none"
+    with pytest.raises(ConfigError, match="stuck_accel_windows"):
+        FaultConfig(stuck_accel_windows=((2.0, 1.0),))
+
+
 def test_autopilot_throttle_rules_and_timeout() -> None:
     ap = Autopilot(override_timeout=0.5)
     assert not ap.throttle_input(0.5, 0.0)  # disarmed
