@@ -90,10 +90,12 @@ class AccelCheck:
         """A speed sample [m/s] stamped `time` (the sender's clock, s); non-finite ones are ignored."""
         if not self.config.enabled or not math.isfinite(speed):
             return
-        last, self._speed_time = self._speed_time, time
-        self._speed = speed
+        last = self._speed_time
         dt = math.inf if last is None else time - last
-        if not 0.0 < dt <= self.config.time_constant:  # the first, a gap, or time going back
+        if -self.config.time_constant <= dt <= 0.0:
+            return  # an older or repeated stamp (another message's clock): already covered
+        self._speed_time, self._speed = time, speed
+        if dt > self.config.time_constant or dt < 0.0:  # the first, a gap, or a sender's reboot
             self._restart()
             return
         self._speed_lp += self._alpha(dt) * (speed - self._speed_lp)
@@ -102,13 +104,14 @@ class AccelCheck:
         """An accelerometer sample [m/s^2] stamped `time`; judge it. Whether it is trusted."""
         if not self.config.enabled or not math.isfinite(accel):
             return self.trusted
-        last, self._accel_time = self._accel_time, time
+        last, tau = self._accel_time, self.config.time_constant
         dt = math.inf if last is None else time - last
+        if -tau <= dt <= 0.0:
+            return self.trusted  # an older or repeated stamp (HIGHRES_IMU's us beside SCALED_IMU's ms)
+        self._accel_time = time
         speed_time = self._speed_time
-        if not 0.0 < dt <= self.config.time_constant or (
-            speed_time is None or abs(time - speed_time) > self.config.time_constant
-        ):  # nothing to judge it against yet
-            self._restart()
+        if dt > tau or dt < 0.0 or speed_time is None or abs(time - speed_time) > tau:
+            self._restart()  # the first, a gap, a reboot, or no speed to judge it against
             return self.trusted
         self._accel_lp += self._alpha(dt) * (accel - self._accel_lp)
         assert self._speed is not None

@@ -108,6 +108,21 @@ def test_non_finite_samples_are_ignored_and_a_gap_restarts_the_low_passes():
     assert check.onsets == 0
 
 
+def test_two_imu_streams_on_clocks_of_different_resolution_are_judged_together():
+    """ArduPilot sends SCALED_IMU (ms) and HIGHRES_IMU (us): a stamp a fraction of a ms older
+    than the last is skipped, not a restart that would keep the check blind."""
+    check = AccelCheck(CFG)
+    trusted = []
+    for k in range(1000):
+        t = k * DT
+        v, a = braking(t)
+        check.add_speed(t, v)
+        reading = 0.0 if t >= 4.0 else a
+        trusted.append(check.add_accel(t + 0.000132, reading))  # HIGHRES_IMU, then
+        trusted.append(check.add_accel(math.floor(t * 1000) / 1000, reading))  # SCALED_IMU
+    assert not all(trusted) and check.onsets == 1
+
+
 def test_time_going_backwards_restarts_without_a_false_onset():
     check = AccelCheck(CFG)
     drive(check, 100.0, 101.0, lambda t: (2.0, 0.0), honest)
