@@ -24,6 +24,7 @@ from smlc_rover.mavlink import wire
 from smlc_rover.mavlink.config import parse_endpoint
 from smlc_rover.mavlink.connection import LinkError, SigningKeyError, read_signing_key, require_mavlink2
 from smlc_rover.mavlink.pinning import PeerPins
+from smlc_rover.mavlink.signing import setup_signing
 from smlc_rover.mavlink.udp import PinnedUdp
 from smlc_rover.mavlink.untyped import Message
 from smlc_rover.settings import ConfigError
@@ -32,8 +33,6 @@ log = logging.getLogger("sitl")
 
 mavlink = mavutil.mavlink
 MAX_DATAGRAM = 1400
-SIGNING_EPOCH = 1420070400
-"""MAVLink signing timestamps count 10 us units since 2015-01-01."""
 QueuedFrame = tuple[float, int, Message, int | None]
 """A frame waiting to be written: release time [s], sending system, message, lockstep marker."""
 
@@ -105,13 +104,8 @@ class Link:
 
     def _setup_signing(self, key: bytes, link_id: int) -> None:
         """Require signed input with `key` and sign every output frame."""
-        stamp = int((max(time.time(), SIGNING_EPOCH) - SIGNING_EPOCH) * 100_000)
         for mav, outgoing in [(self.conn.mav, False)] + [(e, True) for e in self.encoders.values()]:
-            mav.signing.secret_key = key
-            mav.signing.sign_outgoing = outgoing
-            mav.signing.allow_unsigned_callback = None
-            mav.signing.link_id = link_id
-            mav.signing.timestamp = stamp
+            setup_signing(mav, key, sign_outgoing=outgoing, link_id=link_id)
 
     @property
     def local_port(self) -> int:

@@ -14,6 +14,7 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from smlc_rover.mavlink.config import Endpoint, MavlinkSettings
+from smlc_rover.mavlink.signing import setup_signing
 from smlc_rover.mavlink.udp import PinnedUdp
 
 SIGNING_KEY_BYTES = 32
@@ -126,5 +127,7 @@ def open_connection(settings: MavlinkSettings) -> tuple[mavutil.mavfile, bool]:
         connection.close()
         raise
     if key is not None:
-        connection.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=_reject_unsigned)
+        setup_signing(
+            connection.mav, key, sign_outgoing=True, link_id=0, allow_unsigned_callback=_reject_unsigned
+        )
     return connection, endpoint.is_datagram

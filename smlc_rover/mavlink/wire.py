@@ -12,7 +12,7 @@ same work for `HOT_MESSAGES` in ~1 us to encode and ~2.5 us to decode, and nothi
   from and advanced on the pymavlink encoder's own `mav.seq` (the two can be mixed on one
   encoder), the x25 CRC with crc_extra by the fastcrc function pymavlink uses, and, when
   the encoder signs, the signature exactly as `sign_packet` makes it (the encoder's link id,
-  timestamp and key; the timestamp advances by one per frame). Any other message type is
+  timestamp and key; the timestamp advances by at least one per frame). Any other message type is
   packed by pymavlink. A hot message may also be given as `Fields` (`builder`): its
   constructor's values, framed without building pymavlink's object (which costs more than
   the packing itself).
@@ -309,10 +309,12 @@ def _frame(mav: Codec, layout: Layout, payload: bytes) -> bytes:
 
 
 def _signed(signing: Any, data: bytes) -> bytes:
-    """`data` with its signature appended, as pymavlink's `sign_packet` makes it."""
-    data += SIGNATURE_STAMP.pack(signing.link_id, signing.timestamp)[:7]
+    """`data` with its signature appended, as pymavlink's `sign_packet` makes it (the next
+    frame's timestamp one more: signing.ClockedSigning keeps it on the wall clock)."""
+    timestamp = signing.timestamp
+    data += SIGNATURE_STAMP.pack(signing.link_id, timestamp)[:7]
     signature = hashlib.sha256(signing.secret_key + data).digest()[:6]
-    signing.timestamp += 1
+    signing.timestamp = timestamp + 1
     return data + signature
 
 
