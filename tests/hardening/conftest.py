@@ -9,4 +9,5 @@ for helpers in ("service", "mavlink", "sitl"):
     if str(TESTS / helpers) not in sys.path:
         sys.path.insert(0, str(TESTS / helpers))
 
-from sitl_helpers import start_sitl  # noqa: E402, F401  (the fixture)
+from signing_helpers import wall_clock  # noqa: E402, F401  (a fixture)
+from sitl_helpers import start_sitl  # noqa: E402, F401  (a fixture)

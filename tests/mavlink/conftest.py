@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 from mavlink_helpers import LEAD, VEHICLE, Peer, mavlink, poll_until
+from signing_helpers import wall_clock  # noqa: F401  (a fixture)
 
 from smlc_rover.mavlink import MavlinkSettings, VehicleLink
 from smlc_rover.mavlink.messages import SAMPLE_KINDS

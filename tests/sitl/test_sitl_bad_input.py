@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import random
+import socket
 import time
 
+from pymavlink import mavutil
+from signing_helpers import forged_datagram
 from sitl_helpers import arm_manual, command, mavlink, until, wait_for
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
@@ -134,3 +137,23 @@ def test_a_restarted_ground_station_on_a_new_port_is_admitted_once_the_old_one_i
         ack = second.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
     second.close()
     assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_a_forged_frame_with_a_huge_timestamp_locks_no_ground_station_out(start_sitl, tmp_path) -> None:
+    key = bytes(range(32))
+    (tmp_path / "key").write_bytes(key)
+    running = start_sitl(f'link.signing_key="{tmp_path / "key"}"')
+    ep = running.endpoint
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:  # before the GCS speaks
+        stranger.sendto(forged_datagram(255, 190), ("127.0.0.1", running.port))
+    assert until(lambda: ep.counters.bad_signature >= 256)
+    signed = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{running.port}", source_system=255, source_component=190
+    )
+    try:
+        signed.setup_signing(key, sign_outgoing=True)  # its stream's link id is one of the 256
+        signed.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        assert command(signed, ARM, 1) == mavlink.MAV_RESULT_ACCEPTED
+        assert ep.autopilot.armed and ep.counters.bad_signature == 256
+    finally:
+        signed.close()
