@@ -35,7 +35,8 @@ from pymavlink import mavutil
 from smlc_rover.mavlink.untyped import Codec
 
 log = logging.getLogger(__name__)
-"""Each refusal logged as pymavlink logs it ("old timestamp", "bad new stream", "sig mismatch")."""
+"""Each refusal logged in pymavlink's words ("old timestamp", "bad new stream", "sig mismatch"); a stream
+is (link id, system, component)."""
 EPOCH = 1420070400
 """2015-01-01 00:00 UTC, the signing timestamps' origin [s since the Unix epoch]."""
 UNITS_PER_SECOND = 100_000
@@ -79,18 +80,18 @@ def check_signature(mav: Codec, msgbuf: bytearray, src_system: int, src_componen
     last = signing.stream_timestamps.get(stream)
     if last is not None:
         if timestamp <= last:  # a replay, or older than what this stream already sent
-            log.info("old timestamp on stream %s", stream)
+            log.info("MAVLink signing: old timestamp on stream %s", stream)
             return False
     elif timestamp + NEW_STREAM_WINDOW < signing.timestamp:
         behind = (signing.timestamp - timestamp) / UNITS_PER_SECOND
-        log.info("bad new stream %s: %.1f s behind our clock", stream, behind)
+        log.info("MAVLink signing: bad new stream %s, %.1f s behind our clock", stream, behind)
         return False
     signature = hashlib.sha256(signing.secret_key + msgbuf[:-6]).digest()[:6]
     if not hmac.compare_digest(signature, bytes(msgbuf[-6:])):
-        log.info("sig mismatch on stream %s", stream)
+        log.info("MAVLink signing: sig mismatch on stream %s", stream)
         return False
     if last is None:
-        log.info("new stream %s", stream)
+        log.info("MAVLink signing: new stream %s", stream)
     signing.stream_timestamps[stream] = timestamp
     signing.timestamp = max(signing.timestamp, timestamp)
     return True
