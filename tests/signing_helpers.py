@@ -16,14 +16,21 @@ from smlc_rover.mavlink import signing
 
 mavlink = mavutil.mavlink
 FORGED_TIMESTAMP = 2**48 - 2
+FORGED_LINK_IDS = 64
+"""The link ids a forged datagram poisons: every genuine sender of these tests signs with a
+lower one (GENUINE_LINK_ID, the service's 0, the SITL's links' 1, 2, ...), and 64 frames
+(2.2 KB) fit what a link still open to strangers reads of them at once
+(smlc_rover.mavlink.udp.STRANGER_BURST_BYTES): the forgery reaches the signature check."""
+GENUINE_LINK_ID = 7
+"""The link id the tests' signed peers sign with."""
 
 
 def forged_datagram(system: int, component: int = 1) -> bytes:
-    """256 HEARTBEATs as `system`/`component` in one datagram, one per link id, each with a
-    valid CRC, a signature by no one's key and the timestamp 2**48 - 2: what locked a
-    pymavlink receiver out of every stream of that system and component for good."""
+    """FORGED_LINK_IDS HEARTBEATs as `system`/`component` in one datagram, one per link id,
+    each with a valid CRC, a signature by no one's key and the timestamp 2**48 - 2: what
+    locked a pymavlink receiver out of those streams of that system and component for good."""
     frames = []
-    for link_id in range(256):
+    for link_id in range(FORGED_LINK_IDS):
         mav = mavlink.MAVLink(None, system, component)
         mav.signing.secret_key = bytes(32)  # nobody's key
         mav.signing.sign_outgoing = True

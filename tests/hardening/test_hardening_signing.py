@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from service_helpers import service_config, wait_for
-from signing_helpers import forged_datagram
+from signing_helpers import FORGED_LINK_IDS, GENUINE_LINK_ID, forged_datagram
 from sitl_helpers import announce, arm_manual, mavutil, until
 
 from smlc_rover.ports import free_port
@@ -65,7 +65,7 @@ def sitl_key(tmp_path: Path) -> str:
 def signed_gcs(port: int, key: bytes = KEY) -> mavutil.mavfile:
     """A signed ground station (255/190) on the SITL's listening link that has announced itself."""
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
-    gcs.setup_signing(key, sign_outgoing=True)
+    gcs.setup_signing(key, sign_outgoing=True, link_id=GENUINE_LINK_ID)
     announce(gcs)
     return gcs
 
@@ -76,13 +76,13 @@ def test_a_forged_datagram_locks_neither_the_service_nor_the_sitl_out(tmp_path, 
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:  # the vehicle's streams forged to the service before the vehicle speaks
         stranger.sendto(forged_datagram(1), ("127.0.0.1", port))
-        assert wait_for(lambda: link.counters.signing_rejected >= 256, 10.0)
+        assert wait_for(lambda: link.counters.signing_rejected >= FORGED_LINK_IDS, 10.0)
         links = f'link.mavlink=["udpin:127.0.0.1:0", "udpout:127.0.0.1:{port}"]'
         running = start_sitl(links, sitl_key(tmp_path))
         ep = running.endpoint
         # and the ground station's streams forged to the SITL before the ground station speaks
         stranger.sendto(forged_datagram(255, 190), ("127.0.0.1", running.port))
-        assert until(lambda: ep.counters.bad_signature >= 256)
+        assert until(lambda: ep.counters.bad_signature >= FORGED_LINK_IDS)
     finally:
         stranger.close()
     gcs = signed_gcs(running.port)
@@ -90,7 +90,8 @@ def test_a_forged_datagram_locks_neither_the_service_nor_the_sitl_out(tmp_path, 
         arm_manual(gcs)
         assert wait_for(lambda: signed_service.state.value == "ACTIVE", 20.0)
         assert until(lambda: ep.autopilot.override is not None)  # the service's signed throttle
-        assert link.counters.signing_rejected == 256 and ep.counters.bad_signature == 256
+        assert link.counters.signing_rejected == FORGED_LINK_IDS
+        assert ep.counters.bad_signature == FORGED_LINK_IDS
     finally:
         gcs.close()
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 from mavlink_helpers import VEHICLE, Peer, mavlink, poll_until
-from signing_helpers import WallClock, forged_datagram, signature_timestamp
+from signing_helpers import FORGED_LINK_IDS, GENUINE_LINK_ID, WallClock, forged_datagram, signature_timestamp
 
 from smlc_rover.mavlink import VehicleLink, VehicleStatus, wire
 from smlc_rover.mavlink.signing import setup_signing, stamp
@@ -86,19 +86,19 @@ def test_a_forged_frame_with_a_huge_timestamp_locks_no_stream_out(
     key_file.write_bytes(KEY)
     link, port = make_link(signing_key_file=str(key_file))
     vehicle = make_peer(port, VEHICLE)
-    vehicle.conn.setup_signing(KEY, sign_outgoing=True)  # its stream's link id is one of the 256
+    vehicle.conn.setup_signing(KEY, sign_outgoing=True, link_id=GENUINE_LINK_ID)  # one of those forged
     if sender.startswith("a stranger"):
         make_peer(port, VEHICLE).raw(forged_datagram(VEHICLE))
     else:
         heartbeat(vehicle)
         assert len(statuses(link)) == 1
         vehicle.raw(forged_datagram(VEHICLE))
-    poll_until(link, lambda _: link.counters.signing_rejected >= 256)
-    assert link.counters.signing_rejected == 256
+    poll_until(link, lambda _: link.counters.signing_rejected >= FORGED_LINK_IDS)
+    assert link.counters.signing_rejected == FORGED_LINK_IDS
     for _ in range(3):
         heartbeat(vehicle)
         assert len(statuses(link)) == 1  # the genuine frames after the forged ones still count
-    assert link.counters.signing_rejected == 256
+    assert link.counters.signing_rejected == FORGED_LINK_IDS
 
 
 def codec(clock: Callable[[], float], system: int = VEHICLE, key: bytes = KEY, link_id: int = 7) -> Any:

@@ -7,7 +7,7 @@ import socket
 import time
 
 from pymavlink import mavutil
-from signing_helpers import forged_datagram
+from signing_helpers import FORGED_LINK_IDS, GENUINE_LINK_ID, forged_datagram
 from sitl_helpers import arm_manual, command, mavlink, until, wait_for
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
@@ -146,14 +146,14 @@ def test_a_forged_frame_with_a_huge_timestamp_locks_no_ground_station_out(start_
     ep = running.endpoint
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:  # before the GCS speaks
         stranger.sendto(forged_datagram(255, 190), ("127.0.0.1", running.port))
-    assert until(lambda: ep.counters.bad_signature >= 256)
+    assert until(lambda: ep.counters.bad_signature >= FORGED_LINK_IDS)
     signed = mavutil.mavlink_connection(
         f"udpout:127.0.0.1:{running.port}", source_system=255, source_component=190
     )
     try:
-        signed.setup_signing(key, sign_outgoing=True)  # its stream's link id is one of the 256
+        signed.setup_signing(key, sign_outgoing=True, link_id=GENUINE_LINK_ID)  # one of those forged
         signed.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         assert command(signed, ARM, 1) == mavlink.MAV_RESULT_ACCEPTED
-        assert ep.autopilot.armed and ep.counters.bad_signature == 256
+        assert ep.autopilot.armed and ep.counters.bad_signature == FORGED_LINK_IDS
     finally:
         signed.close()
