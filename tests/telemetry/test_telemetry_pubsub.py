@@ -48,7 +48,9 @@ def test_subscriber_rejects_unknown_schema_with_the_reason(endpoint):
     foreign = zenoh.open(peer_config([endpoint]))  # a publisher of a future schema version
     sub = TelemetrySubscriber(consumer_config([endpoint]), "*", PREFIX)
     key = f"{PREFIX}/{VEHICLE}/v1/telemetry"
-    publisher = foreign.declare_publisher(key)
+    # BLOCK: on a loaded machine the default (DROP) may lose one of the four, which this
+    # test is not about
+    publisher = foreign.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
     try:
         assert sub.wait_until(lambda: publisher.matching_status.matching, timeout=5.0)
         publisher.put(encode({**full_sample(), "schema": "v9", "seq": 0, "vehicle": VEHICLE}))
