@@ -65,8 +65,9 @@ def _controller(running: Running) -> LockstepClient:
 
 @pytest.fixture
 def lockstep_with_gcs_link(start_sitl) -> Iterator[tuple[Running, LockstepClient]]:
-    """`_start_two_links` with its controller at t = 0: the test decides when a period ends."""
-    running = _start_two_links(start_sitl)
+    """`_start_two_links` with its controller at t = 0: the test decides when a period ends
+    (and no silence on the wall clock releases a ground station meanwhile)."""
+    running = _start_two_links(start_sitl, "link.peer_release_timeout=3600")
     controller = _controller(running)
     try:
         assert controller.next_period().t == 0.0
@@ -99,8 +100,8 @@ def test_a_ground_station_that_closes_its_port_is_muted_not_replaced_and_resumes
     assert link.unaddressed > skipped
     muted = [r.getMessage() for r in caplog.records if "closed its port: not streamed" in r.getMessage()]
     assert len(muted) == 1 and f"{gone[0]}:{gone[1]}" in muted[0]
+    strangers = link.strangers_total  # before: the SITL's thread may count it at once
     announce(second)  # a refusal (forgeable: red team) hands the link to no stranger
-    strangers = link.strangers_total
     assert until(lambda: link.strangers_total > strangers) and _gcs(link) == gone
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as back:  # the station, back on its port
         back.bind(gone)
