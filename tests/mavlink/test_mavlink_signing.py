@@ -34,14 +34,25 @@ def statuses(link: VehicleLink, timeout: float = 0.5) -> list[VehicleStatus]:
     return [e for e in events if isinstance(e, VehicleStatus)]
 
 
-def test_signed_link_signs_and_rejects_unsigned(
-    tmp_path: Path, make_link: Callable[..., tuple[VehicleLink, int]], make_peer: Callable[..., Peer]
-) -> None:
+def signed_link_and_vehicle(
+    tmp_path: Path,
+    make_link: Callable[..., tuple[VehicleLink, int]],
+    make_peer: Callable[..., Peer],
+    link_id: int = GENUINE_LINK_ID,
+) -> tuple[VehicleLink, int, Peer]:
+    """A link with KEY in a key file, its port, and the vehicle signing with KEY and `link_id`."""
     key_file = tmp_path / "link.key"
     key_file.write_bytes(KEY)
     link, port = make_link(signing_key_file=str(key_file))
-    signed = make_peer(port, VEHICLE)
-    signed.conn.setup_signing(KEY, sign_outgoing=True)
+    vehicle = make_peer(port, VEHICLE)
+    vehicle.conn.setup_signing(KEY, sign_outgoing=True, link_id=link_id)
+    return link, port, vehicle
+
+
+def test_signed_link_signs_and_rejects_unsigned(
+    tmp_path: Path, make_link: Callable[..., tuple[VehicleLink, int]], make_peer: Callable[..., Peer]
+) -> None:
+    link, port, signed = signed_link_and_vehicle(tmp_path, make_link, make_peer)
     heartbeat(signed)
     assert [s.mode_name for s in statuses(link)] == ["HOLD"]
 
@@ -82,11 +93,7 @@ def test_a_forged_frame_with_a_huge_timestamp_locks_no_stream_out(
     make_peer: Callable[..., Peer],
     sender: str,
 ) -> None:
-    key_file = tmp_path / "link.key"
-    key_file.write_bytes(KEY)
-    link, port = make_link(signing_key_file=str(key_file))
-    vehicle = make_peer(port, VEHICLE)
-    vehicle.conn.setup_signing(KEY, sign_outgoing=True, link_id=GENUINE_LINK_ID)  # one of those forged
+    link, port, vehicle = signed_link_and_vehicle(tmp_path, make_link, make_peer)  # a link id forged
     if sender.startswith("a stranger"):
         make_peer(port, VEHICLE).raw(forged_datagram(VEHICLE))
     else:
@@ -158,11 +165,7 @@ def test_the_link_signs_on_the_wall_clock(
     make_link: Callable[..., tuple[VehicleLink, int]],
     make_peer: Callable[..., Peer],
 ) -> None:
-    key_file = tmp_path / "link.key"
-    key_file.write_bytes(KEY)
-    link, port = make_link(signing_key_file=str(key_file))
-    vehicle = make_peer(port, VEHICLE)
-    vehicle.conn.setup_signing(KEY, sign_outgoing=True)
+    link, port, vehicle = signed_link_and_vehicle(tmp_path, make_link, make_peer)
     heartbeat(vehicle)
     assert len(statuses(link)) == 1
     for offset in (0.0, 75.0, 3600.0):  # the link used for an hour

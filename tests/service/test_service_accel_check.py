@@ -154,7 +154,7 @@ def test_config_out_of_range_is_refused_naming_the_key(override):
 # ---- in the ego track --------------------------------------------------------------------
 
 
-def vehicle() -> VehicleState:
+def vehicle(accel_check: AccelCheckConfig | None = CFG) -> VehicleState:
     vs = VehicleState(
         EstimatorConfig(),
         vehicle_system=1,
@@ -162,7 +162,7 @@ def vehicle() -> VehicleState:
         lead_from_range=False,
         state_timeout=0.2,
         ego_gate=JumpGate(2.0, 5.0),
-        accel_check=CFG,
+        accel_check=accel_check,
     )
     vs.ingest(VehicleStatus(1, 1, True, 0, 4, 10, 3), 0.0)
     return vs
@@ -199,14 +199,7 @@ def test_the_track_estimates_the_acceleration_from_position_and_speed_once_distr
 
 
 def test_without_the_check_the_track_believes_the_zero():
-    vs = VehicleState(
-        EstimatorConfig(),
-        vehicle_system=1,
-        vehicle_component=1,
-        lead_from_range=False,
-        state_timeout=0.2,
-        ego_gate=JumpGate(2.0, 5.0),
-    )
+    vs = vehicle(accel_check=None)
     believed = run_vehicle(vs, 0.0, 6.0, lambda t, a: 0.0 if t >= 4.0 else a)
     assert max(believed[round(5.4 / DT) : round(6.0 / DT)]) > -0.5  # the contrast of the test above
 
