@@ -305,19 +305,15 @@ class VehicleLink:
     def request_mode(self, custom_mode: int) -> None:
         """Ask the vehicle for ArduPilot Rover mode `custom_mode` (MAV_CMD_DO_SET_MODE); a
         refusal in its COMMAND_ACK is logged."""
+        flags = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        self._send_command(mavlink.MAV_CMD_DO_SET_MODE, 0, flags, custom_mode)
+
+    def _send_command(self, command: int, confirmation: int, *params: float) -> None:
+        """A COMMAND_LONG to the vehicle's autopilot: `command` with its first params (the rest 0)."""
+        padded = (*params, *(0,) * (7 - len(params)))
         self._send(
             self._conn.mav.command_long_encode(
-                self._s.vehicle_system,
-                self._s.vehicle_component,
-                mavlink.MAV_CMD_DO_SET_MODE,
-                0,
-                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                custom_mode,
-                0,
-                0,
-                0,
-                0,
-                0,
+                self._s.vehicle_system, self._s.vehicle_component, command, confirmation, *padded
             )
         )
 
@@ -333,21 +329,8 @@ class VehicleLink:
         """Send the rate request that is due, if any; return any request given up on."""
         given_up, attempt = self._intervals.tick(self._clock())
         if attempt is not None:
-            self._send(
-                self._conn.mav.command_long_encode(
-                    self._s.vehicle_system,
-                    self._s.vehicle_component,
-                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                    attempt.confirmation,
-                    attempt.message_id,
-                    attempt.interval_us,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                )
-            )
+            command = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+            self._send_command(command, attempt.confirmation, attempt.message_id, attempt.interval_us)
         if given_up is not None:
             log.warning(
                 "no COMMAND_ACK for the rate of message %d after %d attempts",
