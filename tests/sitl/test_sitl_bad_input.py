@@ -127,7 +127,9 @@ def test_non_finite_command_parameters_are_denied_not_a_crash(start_sitl) -> Non
 def test_a_restarted_ground_station_on_a_new_port_is_admitted_once_the_old_one_is_silent(start_sitl) -> None:
     running = start_sitl("link.peer_release_timeout=1")
     first = running.client()
-    wait_for(first, "HEARTBEAT")  # pinned to the first ground station's port
+    # pinned to the first ground station's port: streamed to at 100 Hz (the 1 Hz heartbeat
+    # could come after the 1 s release on a loaded machine)
+    wait_for(first, "LOCAL_POSITION_NED")
     first.close()
     second = running.client()  # a new socket: a new port
     ack = None
